@@ -1,0 +1,28 @@
+#!/usr/bin/env bash
+# One entry point for a fresh machine with only Python 3.11:
+#   ./dev.sh run    set up (once) and run the main job: simulator + manager as processes over Zenoh
+#   ./dev.sh test   set up (once) and run the whole test suite
+# The setup installs torch==2.13.0 (CPU build, from local disk) BEFORE the project, so that the
+# project's torch requirement is already met and pip never pulls a multi-GB CUDA build.
+# A second run with nothing changed skips the installs (a stamp keyed on pyproject.toml).
+set -euo pipefail
+cd "$(dirname "$0")"
+PY=${PYTHON:-python3.11}
+command -v "$PY" >/dev/null 2>&1 || PY=python3
+VENV=.venv
+stamp="$VENV/.installed-$(sha256sum pyproject.toml | cut -c1-16)"
+if [ ! -f "$stamp" ]; then
+    echo "dev.sh: setting up $VENV (first run, or pyproject.toml changed)"
+    [ -x "$VENV/bin/python" ] || "$PY" -m venv "$VENV"
+    "$VENV/bin/python" -m pip install -q --disable-pip-version-check torch==2.13.0
+    "$VENV/bin/python" -m pip install -q --disable-pip-version-check -e '.[dev]'
+    rm -f "$VENV"/.installed-*
+    touch "$stamp"
+fi
+cmd=${1:-run}
+shift || true
+case "$cmd" in
+    run)  exec "$VENV/bin/hybrid-run" "$@" ;;
+    test) exec "$VENV/bin/python" -m pytest "$@" ;;
+    *)    echo "usage: ./dev.sh run|test [args...]" >&2; exit 2 ;;
+esac
