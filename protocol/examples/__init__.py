@@ -1,0 +1,1 @@
+"""Runnable examples written with the ``protocol`` package alone."""

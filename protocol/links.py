@@ -1,0 +1,789 @@
+"""The two ends of the protocol on a Zenoh session: :class:`SimulatorLink` and :class:`ManagerLink`.
+
+Threading model, and why:
+
+* Zenoh runs each callback entity (subscriber, queryable) on one thread of its own. The links
+  do their decoding and matching *in* those callbacks, because a hand-off to another Python
+  thread costs tens of microseconds on a round trip of about two hundred.
+* ``SimulatorLink.request`` is called from the simulator's own thread and waits on a lock with
+  a timeout (never an untimed wait: a signal handler that only sets a flag could not end it).
+* Nothing a peer sends can raise out of a callback: every callback body catches everything,
+  counts it and, for a rejected message, publishes an ``error`` message (rate limited so a
+  flood of garbage cannot turn into a flood of replies).
+* The links never close the session they were given; the ``open`` class methods create a link
+  that owns its session and closes it too.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import threading
+import time
+from collections import OrderedDict, deque
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from typing import Any, Final, Self
+
+import zenoh
+
+from protocol.errors import FIELD, ProtocolError
+from protocol.keys import KeySpace, check_id
+from protocol.messages import (
+    _UNPACK_KW,
+    Delegation,
+    ErrorMessage,
+    Hello,
+    Intervention,
+    _packb,
+    _unpackb,
+    check_event_against_hello,
+    decode_delegation,
+    decode_error,
+    decode_hello,
+    decode_intervention,
+)
+from protocol.transport import TransportConfig, open_session
+from protocol.version import PROTOCOL_VERSION
+
+log = logging.getLogger("protocol")
+
+#: ``handler(hello, event) -> driver | None`` of a manager.
+Handler = Callable[[Hello, Intervention], "str | None"]
+
+#: How many recently finished (episode, seq) exchanges a simulator remembers, to tell a
+#: duplicate or late reply from a stale one.
+_RECENT: Final = 256
+
+
+class NoManagerError(RuntimeError):
+    """``request`` ended early: no manager is alive (or the accepted one vanished).
+
+    Raised instead of returning None so that the simulator cannot mistake "nobody is there"
+    for "the manager was slow"; the recommended reaction is to end the episode with outcome
+    ``aborted`` and :meth:`SimulatorLink.wait_for_manager` before the next one.
+    """
+
+
+class LinkClosedError(RuntimeError):
+    """The link was closed (possibly while a request was waiting)."""
+
+
+@dataclass
+class SimulatorStats:
+    """Counters of a :class:`SimulatorLink`; ``stats`` returns a consistent copy."""
+
+    events_published: int = 0  # every event sent, requests and terminal ones
+    requests: int = 0  # events that waited for a delegation
+    accepted: int = 0  # requests answered by a valid delegation
+    timeouts: int = 0  # requests that got no valid delegation in time
+    no_manager: int = 0  # requests ended early by NoManagerError
+    duplicates: int = 0  # further delegations for an already answered (episode, seq)
+    late: int = 0  # delegations for an (episode, seq) whose request had timed out
+    stale: int = 0  # delegations for any other (episode, seq)
+    foreign: int = 0  # delegations from a manager other than accept_from
+    rejected: int = 0  # received messages rejected (malformed, version, type, field)
+    rejected_by_code: dict[str, int] = field(default_factory=dict)
+    errors_sent: int = 0  # error messages published about rejected input
+    errors_suppressed: int = 0  # error messages not published (rate limit)
+    errors_received: int = 0  # error messages from managers about this simulator
+    hello_queries: int = 0  # hello queries answered
+    managers_lost: int = 0  # manager liveliness tokens that disappeared
+
+
+@dataclass
+class ManagerStats:
+    """Counters of a :class:`ManagerLink`; ``stats`` returns a consistent copy."""
+
+    events: int = 0  # valid events handed to the handler (terminal included)
+    terminal_events: int = 0
+    replies: int = 0  # delegations published
+    abstained: int = 0  # non-terminal events for which the handler returned None
+    handler_errors: int = 0  # handler raised, or returned a driver not in the hello
+    rejected: int = 0  # received messages rejected (malformed, version, type, field)
+    rejected_by_code: dict[str, int] = field(default_factory=dict)
+    no_hello: int = 0  # events dropped because the sim's hello could not be obtained
+    hello_queries: int = 0  # hello fetches by query
+    errors_sent: int = 0
+    errors_suppressed: int = 0
+    errors_received: int = 0  # error messages from simulators about this manager
+    sims_lost: int = 0  # simulator liveliness tokens that disappeared
+
+
+class _RateLimit:
+    """A token bucket: at most ``rate`` error replies per second, bursts of ``rate``."""
+
+    def __init__(self, rate: float) -> None:
+        self.rate = rate
+        self.tokens = rate
+        self.stamp = time.monotonic()
+
+    def take(self) -> bool:
+        now = time.monotonic()
+        self.tokens = min(self.rate, self.tokens + (now - self.stamp) * self.rate)
+        self.stamp = now
+        if self.tokens >= 1.0:
+            self.tokens -= 1.0
+            return True
+        return False
+
+
+def _peek_manager_id(data: bytes) -> str | None:
+    """Who sent a rejected delegation, if its bytes say so (best effort, never raises)."""
+    try:
+        m = _unpackb(data, **_UNPACK_KW) if len(data) <= 256 * 1024 else None
+        mid = m.get("manager_id") if type(m) is dict else None
+        return mid if type(mid) is str and len(mid) <= 128 else None
+    except Exception:
+        return None
+
+
+class _Link:
+    """What both ends share: declared entities, error reporting, stats and shutdown."""
+
+    _stats: Any
+
+    def __init__(self, session: zenoh.Session, own_id: str, max_errors_per_s: float) -> None:
+        self._session = session
+        self._own_id = own_id
+        self._own_session = False
+        self._mutex = threading.Lock()
+        self._entities: list[Any] = []
+        self._closed = False
+        self._limit = _RateLimit(max_errors_per_s)
+        self._error_pub: zenoh.Publisher | None = None
+        self._received_errors: deque[ErrorMessage] = deque(maxlen=64)
+        self._on_error: Callable[[ErrorMessage], None] | None = None
+
+    def _declare(self, entity: Any) -> Any:
+        self._entities.append(entity)
+        return entity
+
+    @property
+    def stats(self) -> Any:
+        with self._mutex:
+            snap = replace(self._stats)
+            snap.rejected_by_code = dict(self._stats.rejected_by_code)
+            return snap
+
+    def received_errors(self) -> list[ErrorMessage]:
+        """The last (up to 64) error messages peers sent about this side, oldest first."""
+        with self._mutex:
+            return list(self._received_errors)
+
+    def _reject(self, exc: ProtocolError, target: str | None) -> None:
+        """Count a rejected message and tell the peer why (rate limited)."""
+        with self._mutex:
+            st = self._stats
+            st.rejected += 1
+            st.rejected_by_code[exc.code] = st.rejected_by_code.get(exc.code, 0) + 1
+            send = self._limit.take() and not self._closed
+            if send:
+                st.errors_sent += 1
+            else:
+                st.errors_suppressed += 1
+        if send and self._error_pub is not None:
+            log.warning("%s rejected a message (from %s): %s", self._own_id, target or "?", exc)
+            msg = ErrorMessage.from_exception(self._own_id, exc, target)
+            self._error_pub.put(msg.encode())
+        else:
+            log.debug("%s rejected a message: %s", self._own_id, exc)
+
+    def _on_error_sample(self, sample: zenoh.Sample) -> None:
+        try:
+            err = decode_error(sample.payload.to_bytes())
+        except ProtocolError:
+            return  # an unreadable error report: answering it could loop between peers
+        if not self._error_is_for_me(err):
+            return
+        with self._mutex:
+            self._stats.errors_received += 1
+            self._received_errors.append(err)
+        log.warning("%s: peer %s reported %s: %s", self._own_id, err.sender, err.code, err.message)
+        if self._on_error is not None:
+            self._on_error(err)
+
+    def _error_is_for_me(self, err: ErrorMessage) -> bool:
+        return err.target == self._own_id
+
+    def _guard(self, fn: Callable[[Any], None]) -> Callable[[Any], None]:
+        """Wrap a Zenoh callback so that nothing escapes into Zenoh's thread."""
+
+        def callback(arg: Any) -> None:
+            try:
+                fn(arg)
+            except Exception:
+                if not self._closed:
+                    log.exception("%s: unexpected error in a Zenoh callback", self._own_id)
+
+        return callback
+
+    def _undeclare_all(self) -> None:
+        for entity in reversed(self._entities):
+            with contextlib.suppress(Exception):  # already gone with a closed session
+                entity.undeclare()
+        self._entities.clear()
+        if self._own_session:
+            self._session.close()
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        self.close()  # type: ignore[attr-defined]
+
+
+class SimulatorLink(_Link):
+    """The simulator's end: publishes events, waits for delegations, serves its hello.
+
+    One request at a time (a simulator's episode is sequential); the rest is thread-safe.
+    Rules (README.md, "Delegation rules"): the first valid delegation for the pending
+    (episode, seq) wins; later ones for it are duplicates; replies for other exchanges are
+    late (their request timed out) or stale; a driver not in ``hello.drivers`` is rejected and
+    reported. With ``accept_from`` only that manager's delegations count (others: ``foreign``).
+    """
+
+    def __init__(
+        self,
+        session: zenoh.Session,
+        keys: KeySpace,
+        hello: Hello,
+        *,
+        accept_from: str | None = None,
+        on_error: Callable[[ErrorMessage], None] | None = None,
+        express: bool = True,
+        max_errors_per_s: float = 20.0,
+    ) -> None:
+        super().__init__(session, hello.sim_id, max_errors_per_s)
+        self.keys = keys
+        self.hello = hello
+        self.accept_from = None if accept_from is None else check_id(accept_from, "accept_from")
+        self._on_error = on_error
+        self._stats = SimulatorStats()
+        self._drivers = frozenset(hello.drivers)
+        self._hello_bytes = hello.encode()
+        self._hello_key = keys.hello(hello.sim_id)
+        # Request state, guarded by _mutex. _wake is held while nobody has signalled.
+        self._wake = threading.Lock()
+        self._wake.acquire()
+        self._waiting = False
+        self._pending: tuple[int, int] | None = None
+        self._signalled = False
+        self._result: Delegation | None = None
+        self._aborted: str | None = None
+        self._recent: OrderedDict[tuple[int, int], str] = OrderedDict()
+        self._managers: set[str] = set()
+        self._managers_changed = threading.Condition(self._mutex)
+        sim = hello.sim_id
+        block = zenoh.CongestionControl.BLOCK
+        try:
+            self._error_pub = self._declare(
+                session.declare_publisher(keys.sim_error(sim), congestion_control=block)
+            )
+            self._event_pub = self._declare(
+                session.declare_publisher(
+                    keys.event(sim), congestion_control=block, express=express
+                )
+            )
+            self._declare(
+                session.declare_subscriber(keys.delegation(sim), self._guard(self._on_delegation))
+            )
+            self._declare(
+                session.declare_queryable(self._hello_key, self._guard(self._on_hello_query))
+            )
+            self._declare(
+                session.declare_subscriber(
+                    keys.all_manager_errors, self._guard(self._on_error_sample)
+                )
+            )
+            self._declare(
+                session.liveliness().declare_subscriber(
+                    keys.alive_managers, self._guard(self._on_manager_alive), history=True
+                )
+            )
+            self._declare(session.liveliness().declare_token(keys.alive_sim(sim)))
+            session.put(self._hello_key, self._hello_bytes, congestion_control=block)
+        except BaseException:
+            self._undeclare_all()
+            raise
+
+    @classmethod
+    def open(cls, transport: TransportConfig, keys: KeySpace, hello: Hello, **kwargs: Any) -> Self:
+        """A link on a session of its own, closed with the link."""
+        session = open_session(transport)
+        try:
+            link = cls(session, keys, hello, **kwargs)
+        except BaseException:
+            session.close()
+            raise
+        link._own_session = True
+        return link
+
+    # --- the simulator's calls -----------------------------------------------------------------
+    def request(self, event: Intervention, timeout_s: float | None = None) -> Delegation | None:
+        """Publish a non-terminal event and wait for its delegation.
+
+        Returns the first valid delegation for (event.episode, event.seq), or None after
+        ``timeout_s`` (default ``hello.reply_timeout_s``). Raises :class:`NoManagerError` at
+        once when no (accepted) manager is alive, or as soon as the last one vanishes while
+        waiting; the event has been published in both cases.
+        """
+        if event.terminal:
+            raise ValueError("a terminal event gets no reply: use publish()")
+        check_event_against_hello(event, self.hello)
+        timeout = self.hello.reply_timeout_s if timeout_s is None else timeout_s
+        payload = event.encode()
+        key = (event.episode, event.seq)
+        with self._mutex:
+            if self._closed:
+                raise LinkClosedError("the simulator link is closed")
+            if self._waiting:
+                raise RuntimeError("request() called while another request is waiting")
+            self._waiting = True
+            self._pending = key
+            self._signalled = False
+            self._result = None
+            self._aborted = None
+            self._stats.requests += 1
+            self._stats.events_published += 1
+        self._event_pub.put(payload)
+        with self._mutex:
+            if not self._signalled and not self._manager_present():
+                self._aborted = "no manager alive"
+        acquired = False
+        if self._aborted is None:
+            acquired = self._wake.acquire(timeout=timeout)
+        with self._mutex:
+            if self._signalled and not acquired:
+                # Signalled (and released, under this mutex) after the timeout or the abort:
+                # take the lock back so the next request starts with it held.
+                self._wake.acquire(blocking=False)
+            self._waiting = False
+            self._pending = None
+            result, aborted = self._result, self._aborted
+            self._remember(key, "answered" if result is not None else "timeout")
+            st = self._stats
+            if result is not None:
+                st.accepted += 1
+                return result
+            if aborted is None:
+                st.timeouts += 1
+                return None
+            if aborted == "closed":
+                raise LinkClosedError("the simulator link was closed during a request")
+            st.no_manager += 1
+        raise NoManagerError(f"{self.hello.sim_id}: {aborted} (episode {key[0]}, seq {key[1]})")
+
+    def publish(self, event: Intervention) -> None:
+        """Publish an event without waiting: terminal events, or events nobody must answer."""
+        check_event_against_hello(event, self.hello)
+        payload = event.encode()
+        with self._mutex:
+            if self._closed:
+                raise LinkClosedError("the simulator link is closed")
+            self._stats.events_published += 1
+        self._event_pub.put(payload)
+
+    def managers_alive(self) -> set[str]:
+        """Ids of the managers whose liveliness token is present now."""
+        with self._mutex:
+            return set(self._managers)
+
+    def wait_for_manager(self, timeout_s: float, manager_id: str | None = None) -> bool:
+        """Wait until a manager (``manager_id``, or the accepted one, or any) is alive."""
+        wanted = manager_id or self.accept_from
+        with self._managers_changed:
+            return self._managers_changed.wait_for(
+                lambda: (wanted in self._managers) if wanted else bool(self._managers),
+                timeout=timeout_s,
+            )
+
+    def close(self) -> None:
+        """Undeclare everything (and close the session if the link owns it). Idempotent."""
+        with self._mutex:
+            if self._closed:
+                return
+            self._closed = True
+            if self._waiting and not self._signalled:
+                self._aborted = "closed"
+                self._signalled = True
+                self._wake.release()
+        self._undeclare_all()
+
+    # --- callbacks (Zenoh threads) ----------------------------------------------------------------
+    def _manager_present(self) -> bool:
+        if self.accept_from is not None:
+            return self.accept_from in self._managers
+        return bool(self._managers)
+
+    def _remember(self, key: tuple[int, int], state: str) -> None:
+        self._recent[key] = state
+        if len(self._recent) > _RECENT:
+            self._recent.popitem(last=False)
+
+    def _on_delegation(self, sample: zenoh.Sample) -> None:
+        data = sample.payload.to_bytes()
+        try:
+            d = decode_delegation(data)
+        except ProtocolError as exc:
+            self._reject(exc, _peek_manager_id(data))
+            return
+        if d.sim_id != self.hello.sim_id:
+            self._reject(
+                ProtocolError(
+                    FIELD,
+                    f"delegation.sim_id: {d.sim_id!r} sent to simulator {self.hello.sim_id!r}",
+                    episode=d.episode,
+                    seq=d.seq,
+                ),
+                d.manager_id,
+            )
+            return
+        if d.driver not in self._drivers:
+            self._reject(
+                ProtocolError(
+                    FIELD,
+                    f"delegation.driver: {d.driver!r} is not one of {list(self.hello.drivers)}",
+                    episode=d.episode,
+                    seq=d.seq,
+                ),
+                d.manager_id,
+            )
+            return
+        key = (d.episode, d.seq)
+        with self._mutex:
+            st = self._stats
+            if self.accept_from is not None and d.manager_id != self.accept_from:
+                st.foreign += 1
+                return
+            if self._waiting and key == self._pending:
+                if self._result is not None:
+                    st.duplicates += 1
+                    return
+                self._result = d
+                if not self._signalled:  # (an abort may have signalled already)
+                    self._signalled = True
+                    self._wake.release()
+                return
+            state = self._recent.get(key)
+            if state == "answered":
+                st.duplicates += 1
+            elif state == "timeout":
+                st.late += 1
+            else:
+                st.stale += 1
+
+    def _on_hello_query(self, query: zenoh.Query) -> None:
+        query.reply(self._hello_key, self._hello_bytes)
+        with self._mutex:
+            self._stats.hello_queries += 1
+
+    def _on_manager_alive(self, sample: zenoh.Sample) -> None:
+        mid = self.keys.manager_id_of(str(sample.key_expr))
+        if mid is None:
+            return
+        with self._mutex:
+            if sample.kind == zenoh.SampleKind.PUT:
+                self._managers.add(mid)
+            else:
+                self._managers.discard(mid)
+                self._stats.managers_lost += 1
+                if self._waiting and not self._signalled and not self._manager_present():
+                    self._aborted = f"manager {mid} vanished and no other is alive"
+                    self._signalled = True
+                    self._wake.release()
+            self._managers_changed.notify_all()
+
+
+class ManagerLink(_Link):
+    """The manager's end: hears events, calls ``handler(hello, event)``, sends its answer.
+
+    ``handler`` returns a driver name (sent as a delegation for a non-terminal event), or None
+    (abstain). It also sees terminal events (its return value is ignored), so a learning
+    manager can close its episode. ``handler``, ``on_sim_lost`` and ``on_error`` are never
+    called concurrently (one lock), so the manager's own state needs no locking against them;
+    they must be quick, since one slow call delays every simulator served (do learning
+    elsewhere). ``sims`` is ``"*"`` (every simulator under the prefix) or one sim id.
+    """
+
+    def __init__(
+        self,
+        session: zenoh.Session,
+        keys: KeySpace,
+        manager_id: str,
+        handler: Handler,
+        sims: str = "*",
+        *,
+        on_sim_lost: Callable[[str], None] | None = None,
+        on_error: Callable[[ErrorMessage], None] | None = None,
+        express: bool = True,
+        hello_timeout_s: float = 1.0,
+        max_errors_per_s: float = 20.0,
+    ) -> None:
+        super().__init__(session, check_id(manager_id, "manager_id"), max_errors_per_s)
+        if sims != "*":
+            check_id(sims, "sims")
+        self.keys = keys
+        self.manager_id = manager_id
+        self.sims = sims
+        self._handler = handler
+        self._on_sim_lost = on_sim_lost
+        self._on_error = on_error
+        self._express = express
+        self._hello_timeout_s = hello_timeout_s
+        self._stats = ManagerStats()
+        self._dispatch = threading.RLock()
+        self._hellos: dict[str, Hello] = {}
+        self._hello_retry_at: dict[str, float] = {}
+        self._publishers: dict[str, zenoh.Publisher] = {}
+        self._sims: set[str] = set()
+        self._sims_changed = threading.Condition(self._mutex)
+        one = None if sims == "*" else sims
+        block = zenoh.CongestionControl.BLOCK
+        try:
+            self._error_pub = self._declare(
+                session.declare_publisher(keys.manager_error(manager_id), congestion_control=block)
+            )
+            self._declare(
+                session.declare_subscriber(
+                    keys.hello(one) if one else keys.all_hellos, self._guard(self._on_hello)
+                )
+            )
+            self._declare(
+                session.declare_subscriber(
+                    keys.event(one) if one else keys.all_events, self._guard(self._on_event)
+                )
+            )
+            self._declare(
+                session.declare_subscriber(
+                    keys.sim_error(one) if one else keys.all_sim_errors,
+                    self._guard(self._on_error_sample),
+                )
+            )
+            self._declare(
+                session.liveliness().declare_subscriber(
+                    keys.alive_sim(one) if one else keys.alive_sims,
+                    self._guard(self._on_sim_alive),
+                    history=True,
+                )
+            )
+            # Last: a simulator that sees this token knows the event subscriber exists.
+            self._declare(session.liveliness().declare_token(keys.alive_manager(manager_id)))
+        except BaseException:
+            self._undeclare_all()
+            raise
+
+    @classmethod
+    def open(
+        cls,
+        transport: TransportConfig,
+        keys: KeySpace,
+        manager_id: str,
+        handler: Handler,
+        sims: str = "*",
+        **kwargs: Any,
+    ) -> Self:
+        """A link on a session of its own, closed with the link."""
+        session = open_session(transport)
+        try:
+            link = cls(session, keys, manager_id, handler, sims, **kwargs)
+        except BaseException:
+            session.close()
+            raise
+        link._own_session = True
+        return link
+
+    # --- the manager's calls ---------------------------------------------------------------------
+    def sims_alive(self) -> set[str]:
+        """Ids of the simulators whose liveliness token is present now."""
+        with self._mutex:
+            return set(self._sims)
+
+    def wait_for_sim(self, timeout_s: float, sim_id: str | None = None) -> bool:
+        """Wait until a simulator (``sim_id``, or any) is alive."""
+        with self._sims_changed:
+            return self._sims_changed.wait_for(
+                lambda: (sim_id in self._sims) if sim_id else bool(self._sims), timeout=timeout_s
+            )
+
+    def hellos(self) -> dict[str, Hello]:
+        """The hellos known now, by sim id."""
+        return dict(self._hellos)
+
+    def close(self) -> None:
+        """Undeclare everything (and close the session if the link owns it). Idempotent."""
+        with self._mutex:
+            if self._closed:
+                return
+            self._closed = True
+        # No lock held while undeclaring: Zenoh may wait for a callback in flight, and that
+        # callback may be waiting for the dispatch lock. Callbacks see _closed and return.
+        pubs = list(self._publishers.values())
+        self._publishers.clear()
+        for pub in pubs:
+            with contextlib.suppress(Exception):
+                pub.undeclare()
+        self._undeclare_all()
+
+    # --- callbacks (Zenoh threads) ----------------------------------------------------------------
+    def _error_is_for_me(self, err: ErrorMessage) -> bool:
+        # A simulator that could not read who sent a bad delegation reports target None.
+        return err.target is None or err.target == self._own_id
+
+    def _on_error_sample(self, sample: zenoh.Sample) -> None:
+        with self._dispatch:
+            super()._on_error_sample(sample)
+
+    def _on_hello(self, sample: zenoh.Sample) -> None:
+        try:
+            hello = decode_hello(sample.payload.to_bytes())
+        except ProtocolError as exc:
+            self._reject(exc, self.keys.sim_id_of(str(sample.key_expr)))
+            return
+        if self.keys.sim_id_of(str(sample.key_expr)) == hello.sim_id:
+            self._hellos[hello.sim_id] = hello
+
+    def _fetch_hello(self, sim_id: str) -> Hello | None:
+        """Ask the simulator's queryable for its hello (a manager that joined late)."""
+        now = time.monotonic()
+        if self._hello_retry_at.get(sim_id, 0.0) > now:
+            return None
+        with self._mutex:
+            self._stats.hello_queries += 1
+        for reply in self._session.get(self.keys.hello(sim_id), timeout=self._hello_timeout_s):
+            if reply.ok is None:
+                continue
+            try:
+                hello = decode_hello(reply.ok.payload.to_bytes())
+            except ProtocolError as exc:
+                self._reject(exc, sim_id)
+                continue
+            if hello.sim_id == sim_id:
+                self._hellos[sim_id] = hello
+                self._hello_retry_at.pop(sim_id, None)
+                return hello
+        self._hello_retry_at[sim_id] = now + 1.0  # do not query at every event of a mute sim
+        log.warning("%s: no hello from simulator %s; its events are dropped", self._own_id, sim_id)
+        return None
+
+    def _on_event(self, sample: zenoh.Sample) -> None:
+        key = str(sample.key_expr)
+        try:
+            event = decode_intervention(sample.payload.to_bytes())
+        except ProtocolError as exc:
+            self._reject(exc, self.keys.sim_id_of(key))
+            return
+        sim_id = event.sim_id
+        if key != f"{self.keys.prefix}/sim/{sim_id}/event":
+            self._reject(
+                ProtocolError(
+                    FIELD,
+                    f"intervention.sim_id: {sim_id!r} published on key {key!r}",
+                    episode=event.episode,
+                    seq=event.seq,
+                ),
+                self.keys.sim_id_of(key),
+            )
+            return
+        hello = self._hellos.get(sim_id) or self._fetch_hello(sim_id)
+        if hello is None:
+            with self._mutex:
+                self._stats.no_hello += 1
+            return
+        try:
+            check_event_against_hello(event, hello)
+        except ProtocolError as exc:
+            self._reject(exc, sim_id)
+            return
+        with self._dispatch:
+            if self._closed:
+                return
+            st = self._stats
+            try:
+                driver = self._handler(hello, event)
+            except Exception:
+                log.exception("%s: handler failed on %s", self._own_id, event)
+                with self._mutex:
+                    st.events += 1
+                    st.handler_errors += 1
+                return
+            if event.terminal:
+                with self._mutex:
+                    st.events += 1
+                    st.terminal_events += 1
+                return
+            if driver is None:
+                with self._mutex:
+                    st.events += 1
+                    st.abstained += 1
+                return
+            if driver not in hello.drivers:
+                log.error(
+                    "%s: handler chose %r, not one of %s: no reply sent",
+                    self._own_id,
+                    driver,
+                    list(hello.drivers),
+                )
+                with self._mutex:
+                    st.events += 1
+                    st.handler_errors += 1
+                return
+            pub = self._publishers.get(sim_id)
+            if pub is None:
+                pub = self._session.declare_publisher(
+                    self.keys.delegation(sim_id),
+                    congestion_control=zenoh.CongestionControl.BLOCK,
+                    express=self._express,
+                )
+                self._publishers[sim_id] = pub
+            # Every field was validated already (event, hello, manager id): pack directly.
+            pub.put(
+                _packb(
+                    {
+                        "protocol": PROTOCOL_VERSION,
+                        "type": "delegation",
+                        "sim_id": sim_id,
+                        "episode": event.episode,
+                        "seq": event.seq,
+                        "driver": driver,
+                        "manager_id": self.manager_id,
+                    }
+                )
+            )
+            with self._mutex:
+                st.events += 1
+                st.replies += 1
+
+    def _on_sim_alive(self, sample: zenoh.Sample) -> None:
+        sim_id = self.keys.sim_id_of(str(sample.key_expr))
+        if sim_id is None:
+            return
+        if sample.kind == zenoh.SampleKind.PUT:
+            with self._mutex:
+                self._sims.add(sim_id)
+                self._sims_changed.notify_all()
+            return
+        with self._mutex:
+            self._sims.discard(sim_id)
+            self._stats.sims_lost += 1
+            self._sims_changed.notify_all()
+        with self._dispatch:
+            # A restarted simulator may come back with another hello: forget this one.
+            self._hellos.pop(sim_id, None)
+            self._hello_retry_at.pop(sim_id, None)
+            pub = self._publishers.pop(sim_id, None)
+            if pub is not None:
+                pub.undeclare()
+            if self._on_sim_lost is not None and not self._closed:
+                self._on_sim_lost(sim_id)
+
+
+__all__ = [
+    "Handler",
+    "LinkClosedError",
+    "ManagerLink",
+    "ManagerStats",
+    "NoManagerError",
+    "SimulatorLink",
+    "SimulatorStats",
+]

@@ -1,0 +1,776 @@
+"""The four message types, their encoding (msgpack maps with string keys) and their validation.
+
+Design choices (the full contract is in README.md):
+
+* A message object cannot exist in an invalid state: every dataclass validates (and normalises:
+  lists to tuples, integer floats to floats) in ``__post_init__``. The sender therefore fails at
+  construction, next to the bug, and the receiver validates exactly once, while decoding.
+* Validation is hand-written straight-line code, not a schema library: a decision round trip
+  has a budget of a few tens of microseconds and a generic validator costs more than that.
+* Decoding is bounded before any work is done (payload size, then msgpack's own limits), and
+  every failure, whatever the input bytes, is a :class:`~protocol.errors.ProtocolError`.
+* Unknown extra fields are ignored, so a peer may add optional fields within one version.
+* Error messages name the field (``intervention.obs[3]``) and use msgpack type names (map,
+  array, str, int, float, bool, nil, bin) so they make sense to a peer in any language.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+from typing import Any, ClassVar, Final, Literal, TypeAlias
+
+import msgpack
+
+from protocol.errors import FIELD, MALFORMED, OVERSIZED, UNKNOWN_TYPE, VERSION, ProtocolError
+from protocol.keys import ID_PATTERN
+from protocol.version import PROTOCOL_VERSION
+
+# --- vocabularies -------------------------------------------------------------------------------
+
+#: Every intervention cue of protocol version 1.
+CUES: Final = ("speed", "proximity", "collision", "start", "goal", "timeout")
+#: How an episode can end. ``aborted``: stopped by the simulator (e.g. no manager left).
+OUTCOMES: Final = ("goal", "collision", "timeout", "aborted")
+#: When the simulator asks: at every violating step, or only when a violation starts.
+ASKING_RULES: Final = ("every_step", "on_onset")
+#: Cues that end the episode; they appear only in terminal events.
+TERMINAL_CUES: Final = ("collision", "goal", "timeout")
+
+Cue: TypeAlias = Literal["speed", "proximity", "collision", "start", "goal", "timeout"]
+Outcome: TypeAlias = Literal["goal", "collision", "timeout", "aborted"]
+AskingRule: TypeAlias = Literal["every_step", "on_onset"]
+
+_CUE_SET: Final = frozenset(CUES)
+_OUTCOME_SET: Final = frozenset(OUTCOMES)
+_TERMINAL_CUE_SET: Final = frozenset(TERMINAL_CUES)
+
+# --- limits -------------------------------------------------------------------------------------
+
+#: Payloads above this are rejected before unpacking (an intervention is ~0.5 KiB).
+MAX_PAYLOAD_BYTES: Final = 256 * 1024
+#: msgpack limits passed to the unpacker; they bound memory and time on hostile input.
+MAX_STR_LEN: Final = 64 * 1024
+MAX_ARRAY_LEN: Final = 32 * 1024
+MAX_MAP_LEN: Final = 256
+#: Integer fields must fit a signed 64-bit integer, so that any language can hold them.
+INT64_MAX: Final = 2**63 - 1
+INT64_MIN: Final = -(2**63)
+#: ``seed`` may also be any unsigned 64-bit value (numpy-style seeds).
+UINT64_MAX: Final = 2**64 - 1
+
+_UNPACK_KW: Final[dict[str, Any]] = {
+    "raw": False,
+    "use_list": False,
+    "strict_map_key": True,
+    "max_str_len": MAX_STR_LEN,
+    "max_bin_len": MAX_STR_LEN,
+    "max_array_len": MAX_ARRAY_LEN,
+    "max_map_len": MAX_MAP_LEN,
+    "max_ext_len": 0,
+}
+_unpackb = msgpack.unpackb
+_packb = msgpack.packb
+
+# --- small validation helpers (hot path: keep them flat) ------------------------------------------
+
+_TYPE_NAMES: Final = {
+    dict: "map",
+    tuple: "array",
+    list: "array",
+    str: "str",
+    int: "int",
+    float: "float",
+    bool: "bool",
+    type(None): "nil",
+    bytes: "bin",
+}
+
+
+def _tname(value: object) -> str:
+    return _TYPE_NAMES.get(type(value), type(value).__name__)
+
+
+def _show(value: object) -> str:
+    """A short one-line rendering of a bad value for an error message."""
+    if type(value) is str and len(value) > 40:
+        value = value[:40] + "..."
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _bad(where: str, expected: str, value: object) -> ProtocolError:
+    return ProtocolError(FIELD, f"{where}: expected {expected}, got {_tname(value)} {_show(value)}")
+
+
+def _str(where: str, value: object) -> str:
+    if type(value) is not str:
+        raise _bad(where, "str", value)
+    return value
+
+
+def _nonempty_str(where: str, value: object) -> str:
+    if type(value) is not str or not value:
+        raise _bad(where, "non-empty str", value)
+    return value
+
+
+def _opt_str(where: str, value: object) -> str | None:
+    if value is not None and type(value) is not str:
+        raise _bad(where, "str or nil", value)
+    return value
+
+
+def _key_id(where: str, value: object) -> str:
+    if type(value) is not str or ID_PATTERN.fullmatch(value) is None:
+        raise _bad(where, "str matching [A-Za-z0-9_.-]+", value)
+    return value
+
+
+def _count(where: str, value: object) -> int:
+    """A non-negative int64 (episode, seq, step, onset counts)."""
+    if type(value) is not int or value < 0 or value > INT64_MAX:
+        raise _bad(where, "int >= 0", value)
+    return value
+
+
+def _opt_count(where: str, value: object) -> int | None:
+    if value is None:
+        return None
+    return _count(where, value)
+
+
+def _seed(where: str, value: object) -> int:
+    if type(value) is not int or value < INT64_MIN or value > UINT64_MAX:
+        raise _bad(where, "int (int64 or uint64)", value)
+    return value
+
+
+def _float(where: str, value: object) -> float:
+    """A finite float; msgpack ints are accepted (some encoders pack 1.0 as 1)."""
+    tv = type(value)
+    if tv is float:
+        if math.isfinite(value):  # type: ignore[arg-type]
+            return value  # type: ignore[return-value]
+    elif tv is int and INT64_MIN <= value <= UINT64_MAX:  # type: ignore[operator]
+        return float(value)  # type: ignore[arg-type]
+    raise _bad(where, "finite float", value)
+
+
+def _bool(where: str, value: object) -> bool:
+    if type(value) is not bool:
+        raise _bad(where, "bool", value)
+    return value
+
+
+def _str_tuple(where: str, value: object, *, min_len: int = 0, unique: bool = False) -> tuple:
+    """An array of str, returned as a tuple (decoding already yields tuples)."""
+    tv = type(value)
+    if tv is list:
+        value = tuple(value)  # type: ignore[arg-type]
+    elif tv is not tuple:
+        raise _bad(where, "array of str", value)
+    for i, item in enumerate(value):  # type: ignore[arg-type]
+        if type(item) is not str:
+            raise _bad(f"{where}[{i}]", "str", item)
+    if len(value) < min_len:  # type: ignore[arg-type]
+        raise ProtocolError(FIELD, f"{where}: expected at least {min_len} item(s), got none")
+    if unique and len(set(value)) != len(value):  # type: ignore[arg-type]
+        raise ProtocolError(FIELD, f"{where}: items must be unique, got {_show(value)}")
+    return value  # type: ignore[return-value]
+
+
+def _cue_tuple(where: str, value: object) -> tuple:
+    value = _str_tuple(where, value, unique=True)
+    for i, cue in enumerate(value):
+        if cue not in _CUE_SET:
+            raise ProtocolError(
+                FIELD, f"{where}[{i}]: unknown cue {_show(cue)}, expected one of {list(CUES)}"
+            )
+    return value
+
+
+def _float_tuple(where: str, value: object) -> tuple:
+    """Finite floats. Fast path: everything already a float and the sum finite."""
+    tv = type(value)
+    if tv is list:
+        value = tuple(value)  # type: ignore[arg-type]
+    elif tv is not tuple:
+        raise _bad(where, "array of float", value)
+    for item in value:  # type: ignore[attr-defined]
+        if type(item) is not float:
+            break
+    else:
+        if math.isfinite(sum(value)):  # type: ignore[arg-type]
+            return value  # type: ignore[return-value]
+    # Slow path: ints to convert, a bad item to name, or a sum that overflowed.
+    return tuple(_float(f"{where}[{i}]", item) for i, item in enumerate(value))  # type: ignore[arg-type]
+
+
+def _onsets(where: str, value: object) -> dict[str, int]:
+    if not isinstance(value, Mapping):
+        raise _bad(where, "map of cue to int", value)
+    out = dict(value)
+    for cue, n in out.items():
+        if type(cue) is not str or cue not in _CUE_SET:
+            raise ProtocolError(
+                FIELD, f"{where}: unknown cue {_show(cue)}, expected one of {list(CUES)}"
+            )
+        if type(n) is not int or n < 0 or n > INT64_MAX:
+            raise _bad(f"{where}[{cue!r}]", "int >= 0", n)
+    return out
+
+
+def _set(obj: object, name: str, value: object) -> None:
+    # Normalising a frozen dataclass's field in __post_init__.
+    object.__setattr__(obj, name, value)
+
+
+# --- the messages -------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class Hello:
+    """What a simulator is: the manager needs it to read events without the simulator's code.
+
+    ``drivers[0]`` is the simulator's default driver (used when the start event gets no reply).
+    ``obs_names``/``obs_units`` describe every entry of an event's ``obs`` vector, in order.
+    """
+
+    TYPE: ClassVar[str] = "hello"
+
+    sim_id: str
+    team: str
+    drivers: tuple[str, ...]
+    tasks: tuple[str, ...]
+    cues: tuple[str, ...]
+    obs_names: tuple[str, ...]
+    obs_units: tuple[str, ...]
+    asking_rule: str
+    reply_timeout_s: float
+
+    def __post_init__(self) -> None:
+        _key_id("hello.sim_id", self.sim_id)
+        _str("hello.team", self.team)
+        drivers = _str_tuple("hello.drivers", self.drivers, min_len=1, unique=True)
+        for i, d in enumerate(drivers):
+            _nonempty_str(f"hello.drivers[{i}]", d)
+        _set(self, "drivers", drivers)
+        _set(self, "tasks", _str_tuple("hello.tasks", self.tasks, min_len=1, unique=True))
+        _set(self, "cues", _cue_tuple("hello.cues", self.cues))
+        names = _str_tuple("hello.obs_names", self.obs_names)
+        units = _str_tuple("hello.obs_units", self.obs_units)
+        if len(names) != len(units):
+            raise ProtocolError(
+                FIELD,
+                f"hello.obs_units: {len(units)} unit(s) for {len(names)} obs_names; "
+                "they must have the same length",
+            )
+        _set(self, "obs_names", names)
+        _set(self, "obs_units", units)
+        if type(self.asking_rule) is not str or self.asking_rule not in ASKING_RULES:
+            raise _bad("hello.asking_rule", f"one of {list(ASKING_RULES)}", self.asking_rule)
+        timeout = _float("hello.reply_timeout_s", self.reply_timeout_s)
+        if timeout <= 0:
+            raise _bad("hello.reply_timeout_s", "float > 0", self.reply_timeout_s)
+        _set(self, "reply_timeout_s", timeout)
+
+    def to_wire(self) -> dict[str, Any]:
+        return {
+            "protocol": PROTOCOL_VERSION,
+            "type": "hello",
+            "sim_id": self.sim_id,
+            "team": self.team,
+            "drivers": self.drivers,
+            "tasks": self.tasks,
+            "cues": self.cues,
+            "obs_names": self.obs_names,
+            "obs_units": self.obs_units,
+            "asking_rule": self.asking_rule,
+            "reply_timeout_s": self.reply_timeout_s,
+        }
+
+    @classmethod
+    def from_wire(cls, m: Mapping[str, Any]) -> Hello:
+        try:
+            return cls(
+                m["sim_id"],
+                m["team"],
+                m["drivers"],
+                m["tasks"],
+                m["cues"],
+                m["obs_names"],
+                m["obs_units"],
+                m["asking_rule"],
+                m["reply_timeout_s"],
+            )
+        except KeyError as exc:
+            raise _missing("hello", exc) from None
+
+    def encode(self) -> bytes:
+        return _packb(self.to_wire())
+
+
+@dataclass(frozen=True, slots=True, eq=True)
+class Intervention:
+    """One critical point of an episode (β = 1): the simulator's question to the manager.
+
+    Not hashable (``onsets`` is a dict). ``onsets`` counts the cue onsets since the previous
+    event of the same episode, which is all the manager needs to compute its reward.
+    """
+
+    TYPE: ClassVar[str] = "intervention"
+
+    sim_id: str
+    episode: int
+    seed: int
+    task: str
+    seq: int
+    step: int
+    t: float
+    cues: tuple[str, ...]
+    onsets: dict[str, int]
+    driver: str | None
+    obs: tuple[float, ...]
+    terminal: bool = False
+    outcome: str | None = None
+
+    __hash__ = None  # type: ignore[assignment]
+
+    def __post_init__(self) -> None:
+        _key_id("intervention.sim_id", self.sim_id)
+        _count("intervention.episode", self.episode)
+        _seed("intervention.seed", self.seed)
+        _nonempty_str("intervention.task", self.task)
+        seq = _count("intervention.seq", self.seq)
+        _count("intervention.step", self.step)
+        t = _float("intervention.t", self.t)
+        if t < 0:
+            raise _bad("intervention.t", "float >= 0", self.t)
+        cues = _cue_tuple("intervention.cues", self.cues)
+        onsets = _onsets("intervention.onsets", self.onsets)
+        driver = self.driver
+        if driver is not None and (type(driver) is not str or not driver):
+            raise _bad("intervention.driver", "non-empty str or nil", driver)
+        obs = _float_tuple("intervention.obs", self.obs)
+        terminal = _bool("intervention.terminal", self.terminal)
+        outcome = _opt_str("intervention.outcome", self.outcome)
+        # Cross-field rules: the legal shapes of an event (README.md, "intervention").
+        if terminal:
+            if outcome is None or outcome not in _OUTCOME_SET:
+                raise _bad("intervention.outcome", f"one of {list(OUTCOMES)} (terminal)", outcome)
+            if outcome != "aborted" and outcome not in cues:
+                raise ProtocolError(
+                    FIELD, f"intervention.cues: outcome {outcome!r} but cue {outcome!r} missing"
+                )
+        else:
+            if outcome is not None:
+                raise _bad("intervention.outcome", "nil (event is not terminal)", outcome)
+            for cue in cues:
+                if cue in _TERMINAL_CUE_SET:
+                    raise ProtocolError(
+                        FIELD, f"intervention.cues: {cue!r} only allowed in a terminal event"
+                    )
+        if ("start" in cues) != (seq == 0):
+            raise ProtocolError(
+                FIELD,
+                f"intervention.cues: 'start' must be present exactly when seq == 0 (seq={seq})",
+                episode=self.episode,
+                seq=seq,
+            )
+        if cues is not self.cues:
+            _set(self, "cues", cues)
+        if onsets is not self.onsets:
+            _set(self, "onsets", onsets)
+        if obs is not self.obs:
+            _set(self, "obs", obs)
+        if t is not self.t:
+            _set(self, "t", t)
+
+    def to_wire(self) -> dict[str, Any]:
+        return {
+            "protocol": PROTOCOL_VERSION,
+            "type": "intervention",
+            "sim_id": self.sim_id,
+            "episode": self.episode,
+            "seed": self.seed,
+            "task": self.task,
+            "seq": self.seq,
+            "step": self.step,
+            "t": self.t,
+            "cues": self.cues,
+            "onsets": self.onsets,
+            "driver": self.driver,
+            "obs": self.obs,
+            "terminal": self.terminal,
+            "outcome": self.outcome,
+        }
+
+    @classmethod
+    def from_wire(cls, m: Mapping[str, Any]) -> Intervention:
+        try:
+            return cls(
+                m["sim_id"],
+                m["episode"],
+                m["seed"],
+                m["task"],
+                m["seq"],
+                m["step"],
+                m["t"],
+                m["cues"],
+                m["onsets"],
+                m["driver"],
+                m["obs"],
+                m["terminal"],
+                m["outcome"],
+            )
+        except KeyError as exc:
+            raise _missing("intervention", exc, m) from None
+        except ProtocolError as exc:
+            if exc.episode is None:
+                exc.episode, exc.seq = _context(m)
+            raise
+
+    def encode(self) -> bytes:
+        return _packb(self.to_wire())
+
+
+@dataclass(frozen=True, slots=True)
+class Delegation:
+    """The manager's answer to one non-terminal event: who drives from now on."""
+
+    TYPE: ClassVar[str] = "delegation"
+
+    sim_id: str
+    episode: int
+    seq: int
+    driver: str
+    manager_id: str
+
+    def __post_init__(self) -> None:
+        _key_id("delegation.sim_id", self.sim_id)
+        _count("delegation.episode", self.episode)
+        _count("delegation.seq", self.seq)
+        _nonempty_str("delegation.driver", self.driver)
+        _key_id("delegation.manager_id", self.manager_id)
+
+    def to_wire(self) -> dict[str, Any]:
+        return {
+            "protocol": PROTOCOL_VERSION,
+            "type": "delegation",
+            "sim_id": self.sim_id,
+            "episode": self.episode,
+            "seq": self.seq,
+            "driver": self.driver,
+            "manager_id": self.manager_id,
+        }
+
+    @classmethod
+    def from_wire(cls, m: Mapping[str, Any]) -> Delegation:
+        try:
+            return cls(m["sim_id"], m["episode"], m["seq"], m["driver"], m["manager_id"])
+        except KeyError as exc:
+            raise _missing("delegation", exc, m) from None
+        except ProtocolError as exc:
+            if exc.episode is None:
+                exc.episode, exc.seq = _context(m)
+            raise
+
+    def encode(self) -> bytes:
+        return _packb(self.to_wire())
+
+    @classmethod
+    def answer(cls, event: Intervention, driver: str, manager_id: str) -> Delegation:
+        """The delegation that answers ``event``: echoes its sim id, episode and seq."""
+        return cls(event.sim_id, event.episode, event.seq, driver, manager_id)
+
+
+@dataclass(frozen=True, slots=True)
+class ErrorMessage:
+    """A report that a received message was rejected, sent back so the peer can see why.
+
+    ``target`` (an addition to the lead's design) is the id of the peer whose message was
+    rejected, when known, so a peer can pick the errors about itself out of a shared key.
+    Error messages are read whatever their ``protocol`` version: the five fields below are
+    frozen across versions, so two peers of different versions can always explain themselves.
+    """
+
+    TYPE: ClassVar[str] = "error"
+
+    sender: str
+    code: str
+    message: str
+    episode: int | None = None
+    seq: int | None = None
+    target: str | None = None
+
+    def __post_init__(self) -> None:
+        _str("error.sender", self.sender)
+        _str("error.code", self.code)
+        _str("error.message", self.message)
+        _opt_count("error.episode", self.episode)
+        _opt_count("error.seq", self.seq)
+        _opt_str("error.target", self.target)
+
+    def to_wire(self) -> dict[str, Any]:
+        return {
+            "protocol": PROTOCOL_VERSION,
+            "type": "error",
+            "sender": self.sender,
+            "code": self.code,
+            "message": self.message,
+            "episode": self.episode,
+            "seq": self.seq,
+            "target": self.target,
+        }
+
+    @classmethod
+    def from_wire(cls, m: Mapping[str, Any]) -> ErrorMessage:
+        try:
+            return cls(
+                m["sender"],
+                m["code"],
+                m["message"],
+                m.get("episode"),
+                m.get("seq"),
+                m.get("target"),
+            )
+        except KeyError as exc:
+            raise _missing("error", exc) from None
+
+    def encode(self) -> bytes:
+        return _packb(self.to_wire())
+
+    @classmethod
+    def from_exception(
+        cls, sender: str, exc: ProtocolError, target: str | None = None
+    ) -> ErrorMessage:
+        """The error message that reports a rejection to the peer."""
+        return cls(sender, exc.code, exc.message, exc.episode, exc.seq, target)
+
+
+Message: TypeAlias = Hello | Intervention | Delegation | ErrorMessage
+
+_BY_TYPE: Final[dict[str, Any]] = {
+    "hello": Hello,
+    "intervention": Intervention,
+    "delegation": Delegation,
+    "error": ErrorMessage,
+}
+#: Every message type of this version.
+MESSAGE_TYPES: Final = tuple(_BY_TYPE)
+
+
+def _missing(kind: str, exc: KeyError, m: Mapping[str, Any] | None = None) -> ProtocolError:
+    episode, seq = _context(m) if m is not None else (None, None)
+    return ProtocolError(
+        FIELD, f"{kind}: missing field {_show(exc.args[0])}", episode=episode, seq=seq
+    )
+
+
+def _context(m: Mapping[str, Any]) -> tuple[int | None, int | None]:
+    """Best-effort (episode, seq) of a rejected message, for the error report."""
+    ep, seq = m.get("episode"), m.get("seq")
+    ok_ep = type(ep) is int and 0 <= ep <= INT64_MAX
+    ok_seq = type(seq) is int and 0 <= seq <= INT64_MAX
+    return (ep if ok_ep else None, seq if ok_seq else None)  # type: ignore[return-value]
+
+
+# --- encode / decode ----------------------------------------------------------------------------
+
+
+def encode(message: Message) -> bytes:
+    """The wire bytes of a message (already valid: it was validated when built)."""
+    return _packb(message.to_wire())
+
+
+def unpack(data: bytes | bytearray | memoryview) -> dict[str, Any]:
+    """Bounded msgpack unpacking plus the envelope checks (map, ``protocol``, ``type``).
+
+    Returns the raw map; the ``type`` is known and the version is ours (or it is an error
+    message, which is read at any version).
+    """
+    size = len(data)
+    if size > MAX_PAYLOAD_BYTES:
+        raise ProtocolError(
+            OVERSIZED, f"payload of {size} bytes exceeds the limit of {MAX_PAYLOAD_BYTES} bytes"
+        )
+    try:
+        m = _unpackb(data, **_UNPACK_KW)
+    except Exception as exc:  # msgpack raises several ValueError subclasses, and more
+        detail = " ".join(str(exc).split())[:80] or type(exc).__name__
+        raise ProtocolError(MALFORMED, f"not one msgpack document: {detail}") from None
+    if type(m) is not dict:
+        raise ProtocolError(MALFORMED, f"top level is {_tname(m)}, expected a map")
+    mtype = m.get("type")
+    version = m.get("protocol")
+    if version != PROTOCOL_VERSION or type(version) is not int:
+        if mtype == "error" and "protocol" in m:
+            return m  # errors are readable across versions (ErrorMessage docstring)
+        if "protocol" not in m:
+            raise ProtocolError(VERSION, "missing field 'protocol' (the protocol version)")
+        if type(version) is not int:
+            raise ProtocolError(
+                VERSION, f"protocol version must be an int, got {_tname(version)} {_show(version)}"
+            )
+        raise ProtocolError(
+            VERSION,
+            f"protocol version {version} received, this side speaks {PROTOCOL_VERSION}",
+            episode=_context(m)[0],
+            seq=_context(m)[1],
+        )
+    if type(mtype) is not str or mtype not in _BY_TYPE:
+        if "type" not in m:
+            raise ProtocolError(UNKNOWN_TYPE, "missing field 'type'")
+        raise ProtocolError(
+            UNKNOWN_TYPE,
+            f"unknown message type {_show(mtype)}, expected one of {list(MESSAGE_TYPES)}",
+        )
+    return m
+
+
+def decode(data: bytes | bytearray | memoryview) -> Message:
+    """Decode and validate any message. Raises only :class:`ProtocolError`."""
+    m = unpack(data)
+    return _BY_TYPE[m["type"]].from_wire(m)
+
+
+def _decode_as(data: bytes | bytearray | memoryview, cls: Any) -> Any:
+    m = unpack(data)
+    if m["type"] != cls.TYPE:
+        episode, seq = _context(m)
+        raise ProtocolError(
+            UNKNOWN_TYPE,
+            f"expected a {cls.TYPE!r} message here, got {m['type']!r}",
+            episode=episode,
+            seq=seq,
+        )
+    return cls.from_wire(m)
+
+
+def decode_hello(data: bytes | bytearray | memoryview) -> Hello:
+    """Decode a message that must be a hello (another type: code ``unknown_type``)."""
+    return _decode_as(data, Hello)
+
+
+def decode_intervention(data: bytes | bytearray | memoryview) -> Intervention:
+    """Decode a message that must be an intervention (another type: ``unknown_type``)."""
+    return _decode_as(data, Intervention)
+
+
+def decode_delegation(data: bytes | bytearray | memoryview) -> Delegation:
+    """Decode a message that must be a delegation (another type: ``unknown_type``)."""
+    return _decode_as(data, Delegation)
+
+
+def decode_error(data: bytes | bytearray | memoryview) -> ErrorMessage:
+    """Decode an error message, whatever its protocol version (see :class:`ErrorMessage`)."""
+    return _decode_as(data, ErrorMessage)
+
+
+# --- checks that need the simulator's hello -------------------------------------------------------
+
+
+def check_event_against_hello(event: Intervention, hello: Hello) -> None:
+    """The rules an event must follow given its simulator's hello (code ``field``).
+
+    Separate from ``__post_init__`` because a message on its own cannot know them.
+    """
+    where = {"episode": event.episode, "seq": event.seq}
+    if event.sim_id != hello.sim_id:
+        raise ProtocolError(
+            FIELD,
+            f"intervention.sim_id: {event.sim_id!r} does not match the hello's {hello.sim_id!r}",
+            **where,
+        )
+    if len(event.obs) != len(hello.obs_names):
+        raise ProtocolError(
+            FIELD,
+            f"intervention.obs: {len(event.obs)} value(s), the hello declares "
+            f"{len(hello.obs_names)} obs_names",
+            **where,
+        )
+    if event.driver is not None and event.driver not in hello.drivers:
+        raise ProtocolError(
+            FIELD,
+            f"intervention.driver: {_show(event.driver)} is not one of {list(hello.drivers)}",
+            **where,
+        )
+    if event.task not in hello.tasks:
+        raise ProtocolError(
+            FIELD, f"intervention.task: {_show(event.task)} not in {list(hello.tasks)}", **where
+        )
+    if len(event.cues) and not set(event.cues).issubset(hello.cues):
+        extra = sorted(set(event.cues) - set(hello.cues))
+        raise ProtocolError(
+            FIELD, f"intervention.cues: {extra} not in the hello's cues {list(hello.cues)}", **where
+        )
+
+
+def check_delegation_against_hello(delegation: Delegation, hello: Hello) -> None:
+    """A delegation must name this simulator and one of its drivers (code ``field``)."""
+    where = {"episode": delegation.episode, "seq": delegation.seq}
+    if delegation.sim_id != hello.sim_id:
+        raise ProtocolError(
+            FIELD,
+            f"delegation.sim_id: {delegation.sim_id!r} is not this simulator ({hello.sim_id!r})",
+            **where,
+        )
+    if delegation.driver not in hello.drivers:
+        raise ProtocolError(
+            FIELD,
+            f"delegation.driver: {_show(delegation.driver)} is not one of {list(hello.drivers)}",
+            **where,
+        )
+
+
+def make_hello(
+    sim_id: str,
+    *,
+    team: str,
+    drivers: Iterable[str],
+    tasks: Iterable[str],
+    obs_names: Iterable[str],
+    obs_units: Iterable[str],
+    cues: Iterable[str] = CUES,
+    asking_rule: str = "every_step",
+    reply_timeout_s: float = 1.0,
+) -> Hello:
+    """Keyword-only construction of a hello with the usual defaults."""
+    return Hello(
+        sim_id,
+        team,
+        tuple(drivers),
+        tuple(tasks),
+        tuple(cues),
+        tuple(obs_names),
+        tuple(obs_units),
+        asking_rule,
+        reply_timeout_s,
+    )
+
+
+__all__ = [
+    "ASKING_RULES",
+    "CUES",
+    "MAX_PAYLOAD_BYTES",
+    "MESSAGE_TYPES",
+    "OUTCOMES",
+    "TERMINAL_CUES",
+    "Delegation",
+    "ErrorMessage",
+    "Hello",
+    "Intervention",
+    "Message",
+    "check_delegation_against_hello",
+    "check_event_against_hello",
+    "decode",
+    "decode_delegation",
+    "decode_error",
+    "decode_hello",
+    "decode_intervention",
+    "encode",
+    "make_hello",
+    "unpack",
+]

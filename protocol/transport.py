@@ -1,0 +1,168 @@
+"""How a process joins the Zenoh network: one frozen config, one ``open_session``.
+
+The defaults encode what was measured on Zenoh 1.10 (see README.md, "Transport"):
+
+* peer mode, listening on loopback only (``tcp/127.0.0.1:0``) unless told otherwise, so a
+  default process never exposes a port on other interfaces;
+* multicast scouting off: processes meet only through explicit ``listen``/``connect``
+  endpoints, so two experiments on one host never cross-talk;
+* shared memory off (it brings nothing for sub-KiB messages and leaves files in /dev/shm);
+* a 2 s link lease, so a *hung* peer is declared dead (liveliness DELETE) in about 2 s
+  instead of the default 10 s; a killed peer is seen at once in any case;
+* a short connect retry (250 ms doubling to 1 s): in peer mode ``open`` does not fail when a
+  ``connect`` endpoint is not listening yet, it returns and keeps retrying in the background,
+  so a simulator may start before its manager and simply wait for the manager's liveliness.
+  In client mode Zenoh's own default stands: ``open`` fails at once when no endpoint answers.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Final
+
+import zenoh
+
+MODES: Final = ("peer", "client", "router")
+#: Where a peer listens when no ``listen`` endpoint is given: loopback, a free port.
+DEFAULT_LISTEN: Final = ("tcp/127.0.0.1:0",)
+
+
+@dataclass(frozen=True, slots=True)
+class TransportConfig:
+    """Everything the protocol needs to know about the Zenoh session it runs on.
+
+    ``config_file`` (a Zenoh JSON5 file) is loaded first and everything below is written over
+    it, except ``mode`` when None and ``listen``/``connect`` when empty: use it for what this
+    class does not express (TLS, user/password, access control).
+    """
+
+    mode: str | None = None
+    listen: tuple[str, ...] = ()
+    connect: tuple[str, ...] = ()
+    config_file: str | None = None
+    multicast_scouting: bool = False
+    shared_memory: bool = False
+    #: ``transport/link/tx/lease``: how long a silent peer lives on (liveliness, links).
+    lease_ms: int = 2000
+    #: ``connect/retry``: first and longest wait between attempts to reach a ``connect``
+    #: endpoint that does not answer (peer and router modes).
+    connect_retry_ms: tuple[int, int] = (250, 1000)
+
+    def __post_init__(self) -> None:
+        if self.mode is not None and self.mode not in MODES:
+            raise ValueError(f"mode must be one of {list(MODES)} or None, got {self.mode!r}")
+        for name in ("listen", "connect"):
+            value = getattr(self, name)
+            if isinstance(value, str) or not all(isinstance(e, str) and e for e in value):
+                raise ValueError(f"{name} must be a sequence of endpoint strings, got {value!r}")
+            object.__setattr__(self, name, tuple(value))
+        if self.lease_ms < 500:
+            raise ValueError(f"lease_ms must be >= 500, got {self.lease_ms}")
+        first, longest = self.connect_retry_ms
+        if not 0 < first <= longest:
+            raise ValueError(
+                f"connect_retry_ms must be 0 < first <= longest, got {(first, longest)}"
+            )
+
+    @property
+    def effective_mode(self) -> str:
+        return self.mode or "peer"
+
+    def to_zenoh_config(self) -> zenoh.Config:
+        """The ``zenoh.Config`` this describes (every key checked to exist in Zenoh 1.10)."""
+        cfg = zenoh.Config.from_file(self.config_file) if self.config_file else zenoh.Config()
+        if self.mode is not None or not self.config_file:
+            cfg.insert_json5("mode", json.dumps(self.effective_mode))
+        listen = self.listen
+        if not listen and not self.config_file and self.effective_mode == "peer":
+            listen = DEFAULT_LISTEN
+        if listen:
+            cfg.insert_json5("listen/endpoints", json.dumps(list(listen)))
+        if self.connect:
+            cfg.insert_json5("connect/endpoints", json.dumps(list(self.connect)))
+        first, longest = self.connect_retry_ms
+        cfg.insert_json5(
+            "connect/retry",
+            json.dumps(
+                {"period_init_ms": first, "period_max_ms": longest, "period_increase_factor": 2}
+            ),
+        )
+        cfg.insert_json5("scouting/multicast/enabled", json.dumps(self.multicast_scouting))
+        cfg.insert_json5("transport/shared_memory/enabled", json.dumps(self.shared_memory))
+        cfg.insert_json5("transport/link/tx/lease", str(int(self.lease_ms)))
+        return cfg
+
+    # --- command line --------------------------------------------------------------------------
+    @staticmethod
+    def add_arguments(parser: argparse.ArgumentParser) -> None:
+        """Add ``--mode --listen --connect --zenoh-config --multicast-scouting --lease-ms``."""
+        group = parser.add_argument_group("Zenoh transport")
+        group.add_argument("--mode", choices=MODES, default=None, help="Zenoh mode (peer)")
+        group.add_argument(
+            "--listen",
+            action="append",
+            default=[],
+            metavar="ENDPOINT",
+            help="endpoint to listen on, e.g. tcp/127.0.0.1:7447 (repeatable; "
+            "default for a peer: tcp/127.0.0.1:0)",
+        )
+        group.add_argument(
+            "--connect",
+            action="append",
+            default=[],
+            metavar="ENDPOINT",
+            help="endpoint to connect to (repeatable); a peer retries until it answers",
+        )
+        group.add_argument(
+            "--zenoh-config", default=None, metavar="FILE", help="Zenoh JSON5 config file"
+        )
+        group.add_argument(
+            "--multicast-scouting",
+            action="store_true",
+            help="let Zenoh discover peers by multicast (off by default)",
+        )
+        group.add_argument(
+            "--lease-ms", type=int, default=2000, help="link lease: a hung peer is dropped after it"
+        )
+
+    @classmethod
+    def from_namespace(cls, ns: argparse.Namespace) -> TransportConfig:
+        return cls(
+            mode=ns.mode,
+            listen=tuple(ns.listen),
+            connect=tuple(ns.connect),
+            config_file=ns.zenoh_config,
+            multicast_scouting=bool(ns.multicast_scouting),
+            lease_ms=int(ns.lease_ms),
+        )
+
+    @classmethod
+    def from_args(cls, argv: Sequence[str]) -> TransportConfig:
+        """Read only the transport flags of ``argv`` (other flags are left alone)."""
+        parser = argparse.ArgumentParser(add_help=False)
+        cls.add_arguments(parser)
+        ns, _ = parser.parse_known_args(list(argv))
+        return cls.from_namespace(ns)
+
+
+_log_initialised = False
+
+
+def open_session(cfg: TransportConfig | None = None) -> zenoh.Session:
+    """Open a Zenoh session for ``cfg`` (default: a loopback peer).
+
+    Always close it (``with open_session(...) as s:`` or ``s.close()``): a session with a
+    callback subscriber left open keeps the process alive at exit. Never fork a process that
+    holds an open session; start other processes with ``spawn``/``subprocess``.
+    Raises ``zenoh.ZError`` when Zenoh refuses (bad endpoint, client mode with nothing to
+    connect to, port in use).
+    """
+    global _log_initialised
+    if not _log_initialised:
+        # Honour RUST_LOG once per process, the only way to see Zenoh's own diagnostics.
+        zenoh.try_init_log_from_env()
+        _log_initialised = True
+    return zenoh.open((cfg or TransportConfig()).to_zenoh_config())

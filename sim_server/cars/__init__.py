@@ -1,0 +1,1 @@
+"""Cars: their state along a path, how two cars' paths make them interact, and their Box2D bodies."""

@@ -1,0 +1,130 @@
+"""How two cars interact, from where their paths cross or share a lane.
+
+One distance serves both the drivers' interaction test and the manager's proximity cue, so that
+a driver that keeps clear of what it sees never fires the cue (SPEC "Drivers"). It is measured
+along the paths, to the conflict point:
+
+- crossing or merge (before the shared lane begins): ``hypot(c_i - s_i, c_j - s_j)``, the
+  distance of two cars approaching a right-angle crossing, with (c_i, c_j) the conflict point's
+  arc length on each path. The relation counts while neither car has cleared the point by more
+  than ``clear_distance``.
+- a shared lane (following, after a merge or before a diverge): the gap along the lane.
+
+Everything is plain floats: this runs for every pair of cars at every step.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from sim_server.roads import Path
+from sim_server.roads.conflicts import relate
+
+CROSS = 0
+SHARED = 1
+
+INF = float("inf")
+
+
+@dataclass(frozen=True, slots=True)
+class Link:
+    """One place where path i meets path j, in both paths' arc lengths.
+
+    For CROSS, (a0, b0) is the crossing point. For SHARED, [a0, a1] on path i coincides with
+    [b0, b0 + a1 - a0] on path j, same direction; (a0, b0) is where the shared lane begins.
+    """
+
+    kind: int
+    a0: float
+    b0: float
+    a1: float = 0.0
+
+
+def links_between(a: Path, b: Path) -> tuple[Link, ...]:
+    """Where path a meets path b, ordered along a. Computed once per pair of paths."""
+    rel = relate(a, b)
+    out = [Link(CROSS, float(sa), float(sb)) for sa, sb in rel.crossings]
+    out += [Link(SHARED, float(o.a_start), float(o.b_start), float(o.a_end)) for o in rel.overlaps]
+    return tuple(sorted(out, key=lambda link: link.a0))
+
+
+@dataclass(frozen=True, slots=True)
+class Contact:
+    """The current interaction of car i with car j through one link.
+
+    ``leader`` is True when j is ahead of i on a shared lane (i must keep its distance);
+    ``follower`` is True when j is behind i on it (j's problem, but still close for the cue).
+    ``ahead_i`` / ``ahead_j`` are the distances still to go to the conflict point.
+    """
+
+    distance: float
+    kind: int
+    ahead_i: float
+    ahead_j: float
+    leader: bool = False
+    follower: bool = False
+
+
+def contact(link: Link, s_i: float, s_j: float, clear: float) -> Contact | None:
+    """The interaction of i (at s_i) with j (at s_j) through ``link``, or None if it no longer
+    (or not yet, for a shared lane j has not entered) binds them."""
+    ai = link.a0 - s_i
+    aj = link.b0 - s_j
+    if link.kind == CROSS:
+        if ai < -clear or aj < -clear:
+            return None
+        return Contact(math.hypot(ai, aj), CROSS, ai, aj)
+    length = link.a1 - link.a0
+    j_in = -aj >= 0.0 and -aj <= length
+    i_in = -ai >= 0.0 and -ai <= length
+    if j_in or i_in:
+        gap = (s_j - link.b0) - (s_i - link.a0)  # > 0: j ahead of i on the shared lane
+        if j_in and gap > 0.0:
+            return Contact(gap, SHARED, ai, aj, leader=True)
+        if i_in and gap < 0.0:
+            return Contact(-gap, SHARED, ai, aj, follower=True)
+        return None
+    if ai < 0.0 or aj < 0.0:  # one has left the shared lane already: they diverged
+        return None
+    return Contact(math.hypot(ai, aj), CROSS, ai, aj)  # both approach the merge point
+
+
+def closest_contact(
+    links: tuple[Link, ...], s_i: float, s_j: float, clear: float
+) -> Contact | None:
+    """The binding interaction of i with j: the closest over all links that still count."""
+    best: Contact | None = None
+    for link in links:
+        c = contact(link, s_i, s_j, clear)
+        if c is not None and (best is None or c.distance < best.distance):
+            best = c
+    return best
+
+
+def first_time_within(ai: float, aj: float, vi: float, vj: float, d: float, horizon: float) -> float:
+    """Earliest t in [0, horizon] at which hypot(ai - vi t, aj - vj t) < d, at constant speeds;
+    INF if never. Closed form: a quadratic in t, so the prediction costs no loop."""
+    c = ai * ai + aj * aj - d * d
+    if c < 0.0:
+        return 0.0
+    a = vi * vi + vj * vj
+    if a <= 1e-12:
+        return INF
+    b = -2.0 * (ai * vi + aj * vj)
+    disc = b * b - 4.0 * a * c
+    if disc < 0.0:
+        return INF
+    t = (-b - math.sqrt(disc)) / (2.0 * a)
+    return t if 0.0 <= t <= horizon else INF
+
+
+def gap_closing_time(gap: float, v_follower: float, v_leader: float, d: float, horizon: float) -> float:
+    """Earliest t in [0, horizon] at which a following gap falls below d at constant speeds."""
+    if gap < d:
+        return 0.0
+    closing = v_follower - v_leader
+    if closing <= 1e-12:
+        return INF
+    t = (gap - d) / closing
+    return t if t <= horizon else INF

@@ -1,0 +1,36 @@
+"""When β asks the manager, and which cue onsets a step carries.
+
+β(s, d_s) = 1 when a constraint is violated and no delegation was made in s at this step, or
+when s is the start or terminal. Read literally this asks again at every step a violation lasts
+(``every_step``, the default); ``on_onset`` asks only when a violation begins. Either way an
+onset is counted once per violation, since the manager's reward counts onsets.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+ASKING_RULES = ("every_step", "on_onset")
+
+
+@dataclass(slots=True)
+class CueTracker:
+    rule: str = "every_step"
+    _active: frozenset[str] = field(default_factory=frozenset)
+    onset_counts: dict[str, int] = field(default_factory=dict)  # whole episode, per cue
+
+    def __post_init__(self) -> None:
+        if self.rule not in ASKING_RULES:
+            raise ValueError(f"unknown asking rule {self.rule!r}; known: {list(ASKING_RULES)}")
+
+    def update(self, fired: frozenset[str]) -> tuple[frozenset[str], bool]:
+        """Record this step's fired cues; return (onsets, whether β asks for a violation)."""
+        onsets = fired - self._active
+        self._active = fired
+        for cue in onsets:
+            self.onset_counts[cue] = self.onset_counts.get(cue, 0) + 1
+        ask = bool(fired) if self.rule == "every_step" else bool(onsets)
+        return onsets, ask
+
+    def copy(self) -> CueTracker:
+        return CueTracker(self.rule, self._active, dict(self.onset_counts))

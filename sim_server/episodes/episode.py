@@ -1,0 +1,337 @@
+"""One episode of the Intervening MDP, stepped to the points where β = 1.
+
+    ep = Episode(scenario, team, task="left", seed=7)
+    point = ep.next_point()           # the start: β = 1
+    while not point.terminal:
+        ep.delegate("ai")             # who drives from here on
+        point = ep.next_point()       # runs the world until β = 1 again
+    ep.result()                       # outcome, cue onsets, decisions, driver shares
+
+Between points the manager sees nothing. An episode is exactly reproducible from (seed, task,
+team, delegations): the layout is drawn from the seed at reset and every detection draw is a
+counter-based hash of (seed, step, driver, observed car). ``snapshot``/``restore`` branch it at
+any point (the oracle does this).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from sim_server.cars.car import Car
+from sim_server.cars.interaction import Link
+from sim_server.cars.physics import CarBodies
+from sim_server.constraints import (
+    CueTracker,
+    goal_reached,
+    proximity_violation,
+    speed_violation,
+)
+from sim_server.drivers import Neighbour, RuleBasedPolicy
+from sim_server.episodes.observation import Observer
+from sim_server.episodes.scenario import Scenario
+from sim_server.perception import CarView, make_context
+from sim_server.teams import Team
+
+PARKED = 1.0e4  # where finished background cars wait, far from everything
+
+
+@dataclass(frozen=True, slots=True)
+class DecisionPoint:
+    """A state where β = 1: what the manager is told (the protocol's intervention event)."""
+
+    seq: int
+    step: int
+    t: float
+    cues: tuple[str, ...]
+    onsets: dict[str, int]  # cue onsets since the previous point
+    driver: str | None  # in control until now; None at the start
+    obs: tuple[float, ...]
+    terminal: bool
+    outcome: str | None  # "goal" | "collision" | "timeout" when terminal
+
+
+@dataclass
+class EpisodeResult:
+    seed: int
+    task: str
+    team: str
+    outcome: str
+    steps: int
+    decisions: list[str]  # the driver chosen at each non-terminal point
+    points: int  # points where β = 1, terminal included
+    onset_counts: dict[str, int]
+    driver_steps: dict[str, int]
+    switches: int
+    background_collisions: int = 0
+    cue_steps: dict[str, int] = field(default_factory=dict)  # steps each violation lasted
+
+
+@dataclass
+class _State:
+    """Everything that changes during an episode: what a snapshot copies."""
+
+    s: list[float]
+    v: list[float]
+    active: list[bool]
+    step: int = 0
+    ctrl: int | None = None
+    seq: int = 0
+    awaiting: bool = False  # a non-terminal point was returned and awaits its delegation
+    done: bool = False
+    outcome: str | None = None
+    contacts: tuple[tuple[int, int], ...] = ()
+    onsets_since: dict[str, int] = field(default_factory=dict)
+    decisions: list[str] = field(default_factory=list)
+    driver_steps: list[int] = field(default_factory=list)
+    switches: int = 0
+    bg_collisions: int = 0
+    cue_steps: dict[str, int] = field(default_factory=dict)
+
+    def copy(self) -> _State:
+        return _State(
+            list(self.s), list(self.v), list(self.active), self.step, self.ctrl, self.seq,
+            self.awaiting, self.done, self.outcome, self.contacts, dict(self.onsets_since),
+            list(self.decisions), list(self.driver_steps), self.switches, self.bg_collisions,
+            dict(self.cue_steps),
+        )
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    state: _State
+    tracker: CueTracker
+
+
+class Episode:
+    def __init__(
+        self,
+        scenario: Scenario,
+        team: Team,
+        task: str,
+        seed: int,
+        asking_rule: str = "every_step",
+        observe_contexts: bool = True,
+    ) -> None:
+        self.scenario, self.team, self.task, self.seed = scenario, team, task, int(seed)
+        self.params = scenario.params
+        highlight = tuple(
+            c for d in team.drivers if (c := getattr(d.context, "blind_color", None)) is not None
+        )
+        layout = scenario.layout(task, self.seed, highlight)
+        self.cars: list[Car] = layout.cars
+        self.team_car = self.cars[0]
+        self.s_goal, self.max_steps = layout.s_goal, layout.max_steps
+        self.links: dict[tuple[int, int], tuple[Link, ...]] = layout.links
+        self.bodies = CarBodies(self.cars)
+        self.tracker = CueTracker(asking_rule)
+        self.observer = Observer(scenario, team, observe_contexts)
+        self._state = _State(
+            [c.s for c in self.cars], [c.v for c in self.cars], [True] * len(self.cars),
+            driver_steps=[0] * len(team.drivers),
+        )
+        self._background_sight = make_context({"kind": "none"})
+        self._team_links = [(c, self.links[(0, c.id)]) for c in self.cars[1:]]
+        # background car i's neighbours: other background cars (they give way to each other by
+        # arrival) and the team car, followed only (background cars ignore it otherwise)
+        self._bg_neighbours = {
+            c.id: [
+                (o, self.links[(c.id, o.id)], not o.is_team, o.is_team)
+                for o in self.cars
+                if o.id != c.id
+            ]
+            for c in self.cars[1:]
+        }
+        self.bodies.place()
+        self._state.contacts = tuple(self.bodies.step(0.0))
+
+    # ------------------------------------------------------------------ public API
+    @property
+    def done(self) -> bool:
+        return self._state.done
+
+    @property
+    def step_count(self) -> int:
+        return self._state.step
+
+    @property
+    def controller(self) -> str | None:
+        st = self._state
+        return None if st.ctrl is None else self.team.drivers[st.ctrl].name
+
+    def next_point(self) -> DecisionPoint:
+        """Run the world until β = 1 (the start, a violated constraint, or the end)."""
+        st = self._state
+        if st.done:
+            raise RuntimeError("the episode is over")
+        if st.awaiting:
+            raise RuntimeError("delegate() a driver for the pending point first")
+        if st.step > 0 or st.seq > 0:
+            self._advance()
+        while True:
+            point = self._evaluate()
+            if point is not None:
+                return point
+            self._advance()
+
+    def delegate(self, driver: str | int) -> None:
+        st = self._state
+        if not st.awaiting:
+            raise RuntimeError("no point awaits a delegation")
+        idx = driver if isinstance(driver, int) else self.team.index(driver)
+        if not 0 <= idx < len(self.team.drivers):
+            raise ValueError(f"driver index {idx} out of range for team {self.team.name!r}")
+        if st.ctrl is not None and idx != st.ctrl:
+            st.switches += 1
+        st.ctrl = idx
+        st.decisions.append(self.team.drivers[idx].name)
+        st.awaiting = False
+
+    def run(self, decide: Callable[[DecisionPoint], str | int]) -> EpisodeResult:
+        point = self.next_point()
+        while not point.terminal:
+            self.delegate(decide(point))
+            point = self.next_point()
+        return self.result()
+
+    def result(self) -> EpisodeResult:
+        st = self._state
+        if not st.done:
+            raise RuntimeError("the episode is not over")
+        return EpisodeResult(
+            seed=self.seed,
+            task=self.task,
+            team=self.team.name,
+            outcome=st.outcome or "",
+            steps=st.step,
+            decisions=list(st.decisions),
+            points=st.seq,
+            onset_counts=dict(self.tracker.onset_counts),
+            driver_steps={d.name: n for d, n in zip(self.team.drivers, st.driver_steps, strict=True)},
+            switches=st.switches,
+            background_collisions=st.bg_collisions,
+            cue_steps=dict(st.cue_steps),
+        )
+
+    def snapshot(self) -> Snapshot:
+        return Snapshot(self._state.copy(), self.tracker.copy())
+
+    def restore(self, snap: Snapshot) -> None:
+        self._state = st = snap.state.copy()
+        self.tracker = snap.tracker.copy()
+        for car, s, v in zip(self.cars, st.s, st.v, strict=True):
+            car.s, car.v = s, v
+        self._park()
+        self.bodies.place()  # Box2D re-evaluates contacts from these poses at the next step
+
+    # ------------------------------------------------------------------ internals
+    def _violations(self) -> frozenset[str]:
+        p, team = self.params, self.team_car
+        fired = []
+        if speed_violation(team.v, p.limit(team.path.section(team.s)), p.speed_tolerance):
+            fired.append("speed")
+        st = self._state
+        others = [(c, links) for c, links in self._team_links if st.active[c.id]]
+        if proximity_violation(team, others, p.min_safe_distance, p.clear_distance):
+            fired.append("proximity")
+        return frozenset(fired)
+
+    def _evaluate(self) -> DecisionPoint | None:
+        st, p = self._state, self.params
+        violations = self._violations()
+        onsets, ask = self.tracker.update(violations)
+        for cue in violations:
+            st.cue_steps[cue] = st.cue_steps.get(cue, 0) + 1
+        outcome = None
+        if any(0 in pair for pair in st.contacts):
+            outcome = "collision"
+        elif goal_reached(self.team_car.s, self.s_goal, p.goal_threshold):
+            outcome = "goal"
+        elif st.step >= self.max_steps:
+            outcome = "timeout"
+        fired = set(violations)
+        new = set(onsets)
+        if outcome is not None:
+            fired.add(outcome)
+            new.add(outcome)
+        start = st.seq == 0 and st.step == 0
+        if start:
+            fired.add("start")
+            new.add("start")
+        for cue in new:
+            st.onsets_since[cue] = st.onsets_since.get(cue, 0) + 1
+        if outcome is None and not start and not ask:
+            return None
+        if outcome is not None:
+            st.done, st.outcome = True, outcome
+            self.tracker.onset_counts[outcome] = self.tracker.onset_counts.get(outcome, 0) + 1
+        else:
+            st.awaiting = True
+        point = DecisionPoint(
+            seq=st.seq,
+            step=st.step,
+            t=round(st.step * p.dt, 9),
+            cues=tuple(c for c in _CUE_ORDER if c in fired),
+            onsets=dict(st.onsets_since),
+            driver=self.controller,
+            obs=self.observer.observe(self, fired),
+            terminal=outcome is not None,
+            outcome=outcome,
+        )
+        st.seq += 1
+        st.onsets_since = {}
+        return point
+
+    def _advance(self) -> None:
+        """One world step: every active car's driver acts on the same state (in increasing
+        vehicle number), then all actions apply and Box2D reports contacts."""
+        st, p = self._state, self.params
+        cars = self.cars
+        views = [
+            CarView(*car.path.pose(car.s), car.length, car.width, car.color, car.id) for car in cars
+        ]
+        actions = [0.0] * len(cars)
+        team = self.team_car
+        driver = self.team.drivers[st.ctrl]
+        me = views[0]
+        neighbours = [
+            Neighbour(car, links, False, False)
+            for car, links in self._team_links
+            if st.active[car.id] and driver.sees(me, views[car.id], self.seed, st.step)
+        ]
+        actions[0] = driver.policy.act(team, neighbours, p)
+        bg_ctx = self._background_sight
+        for car in cars[1:]:
+            if not st.active[car.id]:
+                continue
+            mine = views[car.id]
+            nbs = [
+                Neighbour(o, links, gives_way, follow_only)
+                for o, links, gives_way, follow_only in self._bg_neighbours[car.id]
+                if st.active[o.id] and bg_ctx.detection_probability(mine, views[o.id]) > 0.0
+            ]
+            actions[car.id] = _BG_POLICY.act(car, nbs, p)
+        for car, a in zip(cars, actions, strict=True):
+            if st.active[car.id]:
+                car.advance(a, p.dt)
+                if not car.is_team and car.s >= car.path.length:
+                    st.active[car.id] = False
+        st.driver_steps[st.ctrl] += 1
+        st.step += 1
+        for i, car in enumerate(cars):
+            st.s[i], st.v[i] = car.s, car.v
+        self._park()
+        self.bodies.place()
+        contacts = self.bodies.step(p.dt)
+        st.contacts = tuple(c for c in contacts if 0 in c)
+        st.bg_collisions += len(contacts) - len(st.contacts)
+
+    def _park(self) -> None:
+        """Finished background cars leave the map: far away, where nothing touches them."""
+        for car in self.cars:
+            if not self._state.active[car.id] and car.s < PARKED:
+                car.s = PARKED + 100.0 * car.id
+
+
+_CUE_ORDER = ("start", "speed", "proximity", "collision", "goal", "timeout")
+_BG_POLICY = RuleBasedPolicy()  # background cars: error-free rule-based drivers

@@ -1,0 +1,143 @@
+"""The manager's observation at a decision point, as a fixed-size vector with a name and a unit
+for every entry (sent once in the protocol's hello).
+
+It is the manager's own error-free view (SPEC "What the manager observes"): the team car, every
+other car with its colour and how its path meets the team's, the estimate of how each driver
+perceives (context kind and severity; zeros when switched off, the ablation), the cues that
+fired and the current driver. Never the drivers' detections or actions.
+Scales keep entries near [-1, 1]: distances over ``DIST`` m, speeds over the straight limit.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+from protocol import CUES
+from sim_server.cars.interaction import CROSS, closest_contact
+from sim_server.episodes.scenario import TASKS
+from sim_server.perception import CONTEXT_FEATURE_NAMES, context_features
+
+if TYPE_CHECKING:
+    from sim_server.episodes.episode import Episode
+    from sim_server.episodes.scenario import Scenario
+    from sim_server.teams import Team
+
+DIST = 50.0  # m, the sensing radius: the scale of every distance
+TIME = 10.0  # s, the scale of arrival times
+SECTIONS = ("straight", "left", "right")
+_CAR_FIELDS = (
+    ("present", "bool"),
+    ("rel_x", f"m/{DIST:g} (team frame, ahead)"),
+    ("rel_y", f"m/{DIST:g} (team frame, left)"),
+    ("rel_heading_cos", "1"),
+    ("rel_heading_sin", "1"),
+    ("speed", "(m/s)/v_max_straight"),
+    ("color_r", "1/255"),
+    ("color_g", "1/255"),
+    ("color_b", "1/255"),
+    ("crosses", "bool: path crosses or merges ahead"),
+    ("shares", "bool: on a shared lane with the team"),
+    ("distance", f"m/{DIST:g} interaction distance (1 = none)"),
+    ("team_to_conflict", f"m/{DIST:g} team to the conflict point"),
+    ("car_to_conflict", f"m/{DIST:g} car to the conflict point"),
+    ("team_eta", f"s/{TIME:g} team's arrival at the conflict point (1 = never)"),
+    ("car_eta", f"s/{TIME:g} car's arrival at the conflict point (1 = never)"),
+)
+
+
+def _clip(x: float, lo: float = -1.0, hi: float = 1.0) -> float:
+    return lo if x < lo else (hi if x > hi else x)
+
+
+def _eta(ahead: float, v: float) -> float:
+    if ahead <= 0.0:
+        return 0.0
+    return _clip(ahead / v / TIME, 0.0, 1.0) if v > 0.05 else 1.0
+
+
+class Observer:
+    def __init__(self, scenario: Scenario, team: Team, observe_contexts: bool = True) -> None:
+        self.scenario, self.team, self.observe_contexts = scenario, team, observe_contexts
+        self.n_others = scenario.config.n_background
+        names: list[tuple[str, str]] = [
+            ("team.progress", "fraction of the way to the goal"),
+            ("team.speed", "(m/s)/v_max_straight"),
+            ("team.speed_limit", "(m/s)/v_max_straight"),
+            ("team.heading_cos", "1 (world frame)"),
+            ("team.heading_sin", "1 (world frame)"),
+            ("team.next_turn", f"m/{DIST:g} to the next section change (1 = none)"),
+            ("team.time", "fraction of the time limit"),
+        ]
+        names += [(f"team.section.{s}", "bool") for s in SECTIONS]
+        names += [(f"team.task.{t}", "bool") for t in TASKS]
+        for k in range(1, self.n_others + 1):
+            names += [(f"car{k}.{f}", u) for f, u in _CAR_FIELDS]
+        for d in team.drivers:
+            names += [(f"context.{d.name}.{f}", "see perception docs") for f in CONTEXT_FEATURE_NAMES]
+        names += [(f"cue.{c}", "bool") for c in CUES]
+        names += [(f"driver.{d.name}", "bool (all 0 at the start)") for d in team.drivers]
+        self.names = tuple(n for n, _ in names)
+        self.units = tuple(u for _, u in names)
+        ctx: list[float] = []
+        for d in team.drivers:
+            feats = context_features(d.context)
+            ctx += feats if observe_contexts else [0.0] * len(feats)
+        self._context = tuple(float(x) for x in ctx)
+
+    def observe(self, ep: Episode, fired: set[str]) -> tuple[float, ...]:
+        p = ep.params
+        vmax = p.v_max_straight
+        team = ep.team_car
+        x0, y0, h0 = team.path.pose(team.s)
+        ch, sh = math.cos(h0), math.sin(h0)
+        section = team.path.section(team.s)
+        nxt = team.path.next_change(team.s)
+        out = [
+            _clip(team.s / ep.s_goal, 0.0, 1.0),
+            team.v / vmax,
+            p.limit(section) / vmax,
+            ch,
+            sh,
+            1.0 if nxt is None else _clip((nxt[0] - team.s) / DIST, 0.0, 1.0),
+            ep.step_count / ep.max_steps,
+        ]
+        out += [1.0 if section == i else 0.0 for i in range(len(SECTIONS))]
+        out += [1.0 if ep.task == t else 0.0 for t in TASKS]
+        st = ep._state
+        for car in ep.cars[1 : 1 + self.n_others]:
+            if not st.active[car.id]:
+                out += [0.0] * len(_CAR_FIELDS)
+                continue
+            x, y, h = car.path.pose(car.s)
+            dx, dy = x - x0, y - y0
+            c = closest_contact(ep.links[(0, car.id)], team.s, car.s, p.clear_distance)
+            out += [
+                1.0,
+                _clip((dx * ch + dy * sh) / DIST),
+                _clip((-dx * sh + dy * ch) / DIST),
+                math.cos(h - h0),
+                math.sin(h - h0),
+                car.v / vmax,
+                car.color[0] / 255.0,
+                car.color[1] / 255.0,
+                car.color[2] / 255.0,
+            ]
+            if c is None:
+                out += [0.0, 0.0, 1.0, 1.0, 1.0, 1.0, 1.0]
+            else:
+                out += [
+                    1.0 if c.kind == CROSS else 0.0,
+                    0.0 if c.kind == CROSS else 1.0,
+                    _clip(c.distance / DIST, 0.0, 1.0),
+                    _clip(c.ahead_i / DIST),
+                    _clip(c.ahead_j / DIST),
+                    _eta(c.ahead_i, team.v),
+                    _eta(c.ahead_j, car.v),
+                ]
+        out += [0.0] * (len(_CAR_FIELDS) * (self.n_others - (len(ep.cars) - 1)))
+        out += self._context
+        out += [1.0 if c in fired else 0.0 for c in CUES]
+        ctrl = st.ctrl
+        out += [1.0 if ctrl == i else 0.0 for i in range(len(ep.team.drivers))]
+        return tuple(out)

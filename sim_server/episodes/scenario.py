@@ -1,0 +1,174 @@
+"""The experiment's scenario: a team car with a task at one intersection and background cars
+whose routes cross or merge with the team's, placed so that they meet it.
+
+Everything random here is drawn once, at reset, from the episode seed (a numpy Generator is fine
+for a handful of draws); per-step randomness lives in the counter-based detection draws.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from sim_server.cars.car import Car
+from sim_server.cars.interaction import links_between
+from sim_server.drivers.rule_based import speed_keeping_action
+from sim_server.parameters import DrivingParams
+from sim_server.roads import Path, single_intersection
+
+TASKS = ("left", "right", "straight")
+ARMS = ("N", "E", "S", "W")
+TEAM_COLOR = (30, 90, 200)
+PALETTE = (
+    (200, 30, 30),  # red
+    (230, 200, 40),  # yellow
+    (40, 160, 60),  # green
+    (235, 235, 235),  # white
+    (110, 110, 110),  # grey
+    (150, 60, 200),  # purple
+)
+
+
+@dataclass(frozen=True)
+class ScenarioConfig:
+    """Defaults documented in docs/simulator.md. Ranges are uniform draws per episode."""
+
+    cell_size: float = 40.0
+    arm_cells: int = 1
+    team_arm: str = "S"
+    n_background: int = 2
+    team_start: tuple[float, float] = (0.0, 10.0)  # m along the team's path
+    team_speed: tuple[float, float] = (6.0, 9.5)  # m/s at the start
+    background_speed: tuple[float, float] = (6.0, 9.5)
+    arrival_offset: tuple[float, float] = (-2.0, 2.0)  # s: a background car's arrival at its
+    # conflict point with the team, relative to the team's free-flow arrival there
+    goal_before_end: float = 5.0  # m: the goal lies this far before the end of the team's path
+    time_limit_factor: float = 2.0  # x the team's free-flow time from start to goal
+    color_jitter: int = 12  # per channel, for cars given a highlighted colour
+
+    @classmethod
+    def from_mapping(cls, values: dict) -> ScenarioConfig:
+        known = set(cls.__dataclass_fields__)
+        unknown = sorted(set(values) - known)
+        if unknown:
+            raise ValueError(f"unknown scenario parameter(s) {unknown}; known: {sorted(known)}")
+        conv = {k: tuple(v) if isinstance(v, list) else v for k, v in values.items()}
+        return cls(**conv)
+
+
+@dataclass
+class Layout:
+    """One episode's initial condition: everything the reset drew."""
+
+    task: str
+    cars: list[Car]
+    s_goal: float
+    max_steps: int
+    links: dict[tuple[int, int], tuple] = field(default_factory=dict)
+
+
+def free_flow_time(path: Path, s0: float, v0: float, s_target: float, p: DrivingParams) -> float:
+    """Seconds a car alone needs from (s0, v0) to s_target under the speed-keeping rule."""
+    s, v, t = s0, v0, 0.0
+    limit = 10_000
+    while s < s_target and limit:
+        a = speed_keeping_action(path, s, v, p)
+        v = max(0.0, v + a * p.dt)
+        s += v * p.dt
+        t += p.dt
+        limit -= 1
+    return t
+
+
+def _start_for_arrival(path: Path, s_conflict: float, v0: float, target_t: float, p) -> float:
+    """Start position from which a free-flowing car reaches s_conflict after target_t seconds
+    (bisection: the arrival time falls monotonically with the start position)."""
+    lo, hi = 0.0, max(0.0, s_conflict - 1.0)
+    if free_flow_time(path, lo, v0, s_conflict, p) <= target_t:
+        return lo
+    for _ in range(12):
+        mid = 0.5 * (lo + hi)
+        if free_flow_time(path, mid, v0, s_conflict, p) > target_t:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
+class Scenario:
+    """Builds the map once; ``layout(task, seed, highlight)`` draws one episode's start."""
+
+    def __init__(self, config: ScenarioConfig | None = None, params: DrivingParams | None = None):
+        self.config = config or ScenarioConfig()
+        self.params = params or DrivingParams()
+        c = self.config
+        if c.team_arm not in ARMS:
+            raise ValueError(f"team_arm must be one of {ARMS}, got {c.team_arm!r}")
+        self.road_map = single_intersection(cell_size=c.cell_size, arm_cells=c.arm_cells)
+        self.paths: dict[tuple[str, str], Path] = {
+            (arm, m): self.road_map.intersection_path(arm, m) for arm in ARMS for m in TASKS
+        }
+        # Background candidates per task: routes from the other arms that cross or merge with
+        # the team's path ahead of its start.
+        self.candidates: dict[str, list[tuple[str, Path, float, float]]] = {}
+        for task in TASKS:
+            team = self.paths[(c.team_arm, task)]
+            options = []
+            for (arm, _maneuver), path in self.paths.items():
+                if arm == c.team_arm:
+                    continue
+                links = links_between(team, path)
+                if links:
+                    first = links[0]
+                    options.append((arm, path, first.a0, first.b0))
+            self.candidates[task] = options
+
+    def layout(self, task: str, seed: int, highlight: tuple[tuple[int, int, int], ...] = ()) -> Layout:
+        if task not in TASKS:
+            raise ValueError(f"unknown task {task!r}; tasks: {list(TASKS)}")
+        c, p = self.config, self.params
+        rng = np.random.default_rng(seed)
+        team_path = self.paths[(c.team_arm, task)]
+        s_goal = team_path.length - c.goal_before_end
+        team = Car(
+            id=0,
+            path=team_path,
+            s=float(rng.uniform(*c.team_start)),
+            v=float(rng.uniform(*c.team_speed)),
+            color=TEAM_COLOR,
+            is_team=True,
+            length=p.car_length,
+            width=p.car_width,
+        )
+        options = self.candidates[task]
+        n = min(c.n_background, len(options))
+        # Distinct entry arms, so background cars never start on one another.
+        order = rng.permutation(len(options))
+        chosen, arms = [], set()
+        for k in order:
+            arm = options[k][0]
+            if arm in arms:
+                continue
+            arms.add(arm)
+            chosen.append(options[k])
+            if len(chosen) == n:
+                break
+        colors = [PALETTE[int(i)] for i in rng.choice(len(PALETTE), size=len(chosen), replace=False)]
+        for hl, slot in zip(highlight, rng.permutation(len(chosen)), strict=False):
+            jitter = rng.integers(-c.color_jitter, c.color_jitter + 1, size=3)
+            colors[int(slot)] = tuple(int(min(255, max(0, ch + j))) for ch, j in zip(hl, jitter, strict=True))
+        cars = [team]
+        for i, (_arm, path, s_team_conf, s_bg_conf) in enumerate(chosen, start=1):
+            v0 = float(rng.uniform(*c.background_speed))
+            t_team = free_flow_time(team_path, team.s, team.v, s_team_conf, p)
+            target = max(0.0, t_team + float(rng.uniform(*c.arrival_offset)))
+            s0 = _start_for_arrival(path, s_bg_conf, v0, target, p)
+            cars.append(Car(i, path, s0, v0, colors[i - 1], False, p.car_length, p.car_width))
+        t_free = free_flow_time(team_path, team.s, team.v, s_goal, p)
+        max_steps = int(math.ceil(c.time_limit_factor * t_free / p.dt))
+        links = {
+            (a.id, b.id): links_between(a.path, b.path) for a in cars for b in cars if a.id != b.id
+        }
+        return Layout(task, cars, s_goal, max_steps, links)

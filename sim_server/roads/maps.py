@@ -1,0 +1,154 @@
+"""Ready-made maps: the experiments' single intersection, a T-junction, and grids.
+
+In :func:`single_intersection` and :func:`t_junction` the junction is cell (0, 0), centred on
+the origin, with ``arm_cells`` straight cells on each arm; arms are named by compass ("N",
+"E", "S", "W"). The straight path across ``single_intersection(40, 1)`` is 120 m: 1.5 cells of
+approach, 1.5 cells of exit.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from functools import cached_property
+
+from .cells import Cell, Edge, FourWayCell, JunctionCell, Maneuver, StraightCell, TCell
+from .network import ManeuverLike, Port, RoadMap
+from .path import Path
+
+ArmName = str
+"""A compass letter: "N", "E", "S" or "W"."""
+
+
+class JunctionMap(RoadMap):
+    """A road map around one junction cell, whose arms are addressed by compass name.
+
+    Paths between arms are named "<from arm>-<maneuver>", e.g. "S-left" (the car coming from
+    the south, i.e. driving north, turning left towards the west).
+    """
+
+    def __init__(self, cells: Iterable[Cell], junction: JunctionCell, arm_cells: int) -> None:
+        super().__init__(cells)
+        self.junction = junction
+        self.arm_cells = arm_cells
+
+    @property
+    def arms(self) -> tuple[ArmName, ...]:
+        """The junction's arms in compass order N, E, S, W (those it has)."""
+        return tuple(e.name for e in _COMPASS if self.junction.has_arm(e))
+
+    def arm_entry(self, arm: ArmName | Edge) -> Port:
+        """The map entry at the far end of ``arm``: its outermost cell's outer edge."""
+        edge = Edge.parse(arm)
+        if not self.junction.has_arm(edge):
+            raise ValueError(f"the junction has no {edge.name} arm (arms: {self.arms})")
+        dx, dy = edge.vector
+        i, j = self.junction.index
+        k = self.arm_cells
+        return Port((i + k * dx, j + k * dy), edge)
+
+    def exit_arm(self, from_arm: ArmName | Edge, maneuver: ManeuverLike) -> ArmName:
+        """The arm a car coming from ``from_arm`` leaves by after ``maneuver``."""
+        entry = Edge.parse(from_arm)
+        wanted = Maneuver.parse(maneuver)
+        for piece in self.junction.pieces_from(entry):
+            if piece.maneuver is wanted:
+                return piece.exit.name
+        raise ValueError(f"no {wanted.value} from the {entry.name} arm of this junction")
+
+    def intersection_path(self, from_arm: ArmName | Edge, maneuver: ManeuverLike) -> Path:
+        """The path from the far end of ``from_arm``'s inbound lane, through the junction, to
+        the far end of the exit arm's outbound lane. Cached: the same Path object each time."""
+        edge = Edge.parse(from_arm)
+        m = Maneuver.parse(maneuver)
+        return self.path(self.arm_entry(edge), (m,), name=f"{edge.name}-{m.value}")
+
+    @cached_property
+    def intersection_paths(self) -> dict[tuple[ArmName, Maneuver], Path]:
+        """Every (from arm, maneuver) the junction offers, with its path."""
+        return {
+            (arm, piece.maneuver): self.intersection_path(arm, piece.maneuver)
+            for arm in self.arms
+            for piece in self.junction.pieces_from(Edge.parse(arm))
+        }
+
+
+_COMPASS = (Edge.N, Edge.E, Edge.S, Edge.W)
+
+
+def single_intersection(
+    cell_size: float = 40.0,
+    arm_cells: int = 1,
+    *,
+    lane_width: float = 3.5,
+    box_half_width: float = 7.0,
+) -> JunctionMap:
+    """The experiments' map: a four-way junction at the origin with ``arm_cells`` straight
+    cells on each arm (0: the junction cell alone)."""
+    junction = FourWayCell(
+        0, 0, cell_size=cell_size, lane_width=lane_width, box_half_width=box_half_width
+    )
+    return _junction_map(junction, arm_cells)
+
+
+def t_junction(
+    cell_size: float = 40.0,
+    arm_cells: int = 1,
+    *,
+    closed: ArmName | Edge = "N",
+    lane_width: float = 3.5,
+    box_half_width: float = 7.0,
+) -> JunctionMap:
+    """A T-junction at the origin whose wall faces ``closed`` (default north: arms E, S, W),
+    with ``arm_cells`` straight cells on each of its three arms."""
+    rotation = (Edge.parse(closed) - Edge.N) % 4
+    junction = TCell(
+        0,
+        0,
+        rotation,
+        cell_size=cell_size,
+        lane_width=lane_width,
+        box_half_width=box_half_width,
+    )
+    return _junction_map(junction, arm_cells)
+
+
+def grid(
+    n: int,
+    m: int,
+    *,
+    cell_size: float = 40.0,
+    lane_width: float = 3.5,
+    box_half_width: float = 7.0,
+) -> RoadMap:
+    """``n`` columns (eastwards, i = 0..n-1) by ``m`` rows (northwards, j = 0..m-1) of
+    adjacent four-way junctions; the outer arms are the map's entries."""
+    if n < 1 or m < 1:
+        raise ValueError(f"a grid needs n, m >= 1, got {n} x {m}")
+    return RoadMap(
+        FourWayCell(i, j, cell_size=cell_size, lane_width=lane_width, box_half_width=box_half_width)
+        for i in range(n)
+        for j in range(m)
+    )
+
+
+def _junction_map(junction: JunctionCell, arm_cells: int) -> JunctionMap:
+    if arm_cells < 0:
+        raise ValueError(f"arm_cells must be >= 0, got {arm_cells}")
+    cells: list[Cell] = [junction]
+    for edge in sorted(junction.arms):
+        dx, dy = edge.vector
+        rotation = 0 if dy == 0 else 1  # StraightCell runs east-west at rotation 0
+        for k in range(1, arm_cells + 1):
+            cells.append(
+                StraightCell(
+                    junction.i + k * dx,
+                    junction.j + k * dy,
+                    rotation,
+                    cell_size=junction.cell_size,
+                    lane_width=junction.lane_width,
+                )
+            )
+    return JunctionMap(cells, junction, arm_cells)
+
+
+__all__ = ["ArmName", "JunctionMap", "grid", "single_intersection", "t_junction"]
