@@ -20,7 +20,11 @@ class CarBodies:
         self._bodies = []
         for car in cars:
             x, y, h = car.pose()
-            body = self.world.CreateDynamicBody(position=(x, y), angle=h, fixedRotation=True)
+            # allowSleep=False: Box2D does not update contacts between two sleeping bodies, and
+            # bodies moved only by SetTransform have no velocity, so they would fall asleep.
+            body = self.world.CreateDynamicBody(
+                position=(x, y), angle=h, fixedRotation=True, allowSleep=False
+            )
             body.CreatePolygonFixture(
                 box=(car.length / 2.0, car.width / 2.0), density=1.0, isSensor=True
             )

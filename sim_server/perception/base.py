@@ -38,7 +38,9 @@ class Context:
 
     def __post_init__(self) -> None:
         where = self.kind or type(self).__name__
-        self._store("sensing_radius", require_positive(where, "sensing_radius", self.sensing_radius))
+        self._store(
+            "sensing_radius", require_positive(where, "sensing_radius", self.sensing_radius)
+        )
         self._store("_r2", self.sensing_radius * self.sensing_radius)
 
     def _store(self, name: str, value: Any) -> None:

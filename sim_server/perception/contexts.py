@@ -158,7 +158,7 @@ class NightContext(DecayContext):
         return _exp(-d / self.tau)
 
     def describe(self) -> dict[str, float]:
-        features = DecayContext.describe(self)
+        features = super().describe()
         features["headlight_range"] = min(1.0, self.headlight_range / self.sensing_radius)
         features["headlight_half_angle"] = self.headlight_half_angle_deg / 180.0
         return features

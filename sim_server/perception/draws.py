@@ -7,10 +7,12 @@ were taken before (which depends on who drove); a hash of the counters does not.
 cheaper: about 0.6 us in pure Python against ~12 us for a numpy Generator call.
 
 The hash packs the four counters into two 64-bit words, (seed, step) and (observer, target),
-mixes the second by multiplication with the golden-ratio constant, xors them and applies the
-murmur3 64-bit finaliser (fmix64), whose avalanche makes neighbouring counters independent;
-the top 53 bits give a float in [0, 1). tests/sim/perception/test_draws.py checks uniformity
-(chi-square, KS), correlation between neighbouring counters, and determinism.
+mixes the second by multiplication with the golden-ratio constant, xors them with each other
+and a fixed offset, and applies the murmur3 64-bit finaliser (fmix64), whose avalanche makes
+neighbouring counters independent; the top 53 bits give a float in [0, 1).
+tests/sim/perception/test_draws.py checks uniformity (chi-square, KS), correlation between
+neighbouring counters, and determinism, and pins two values: changing the hash changes every
+recorded episode.
 
 Counter ranges: step, observer and target are taken modulo 2^32; a seed outside [0, 2^32) is
 first folded to 32 bits by hashing (so distinct seeds outside that range may, rarely, share a
@@ -26,6 +28,9 @@ _GOLDEN = 0x9E3779B97F4A7C15
 _F1 = 0xFF51AFD7ED558CCD
 _F2 = 0xC4CEB9FE1A85EC53
 _TO_UNIT = 2.0**-53
+# fmix64 maps 0 to 0, and all-zero counters are common (seed 0, step 0, driver 0, car 0): the
+# offset moves that fixed point to an arbitrary counter combination.
+_OFFSET = 0x2545F4914F6CDD1D
 
 
 def fmix64(h: int) -> int:
@@ -50,8 +55,10 @@ def uniform(seed: int, step: int, observer: int, target: int) -> float:
     """The detection uniform in [0, 1) for one (seed, step, observer driver, target car)."""
     if seed < 0 or seed > _M32:
         seed = _fold_seed(seed)
-    h = ((seed << 32) | (step & _M32)) ^ (
-        ((((observer & _M32) << 32) | (target & _M32)) * _GOLDEN) & _M64
+    h = (
+        ((seed << 32) | (step & _M32))
+        ^ (((((observer & _M32) << 32) | (target & _M32)) * _GOLDEN) & _M64)
+        ^ _OFFSET
     )
     h ^= h >> 33
     h = (h * _F1) & _M64

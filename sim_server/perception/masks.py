@@ -236,8 +236,8 @@ def masked_fraction(
     width_car = target.width
     ax, ay = length * cr, length * sr  # observer-frame vector of the car's length axis
     bx, by = -width_car * sr, width_car * cr  # ... and of its width axis
-    # The tests of Sector.contains, inlined: a method call per sample point would double the
-    # cost of this loop.
+    # Sector.contains, inlined over pre-unpacked parameters: a method call and attribute reads
+    # per sample point cost ~10 % more in this, the slowest path of perception.
     tests = [(m._ranged, *m._r2, m._mode, *m._e0, *m._e1) for m in masks]
     points = _grid(grid)
     hidden = 0

@@ -118,7 +118,9 @@ def test_distracted_masks_by_area() -> None:
     ctx = make_context({"kind": "distracted", "masks": [[30, 150]]})
     assert ctx.detection_probability(ME, at(90, 20)) == 0.0  # on the left: hidden
     assert ctx.detection_probability(ME, at(0, 20)) == 1.0  # ahead: seen
-    half = CarView(20 * math.cos(math.radians(30)), 20 * math.sin(math.radians(30)), math.radians(30))
+    half = CarView(
+        20 * math.cos(math.radians(30)), 20 * math.sin(math.radians(30)), math.radians(30)
+    )
     assert ctx.detection_probability(ME, half) == 0.5
     ranged = DistractedContext(masks=(Sector(-180, 180, r_min=20),))  # far field only
     assert ranged.detection_probability(ME, at(45, 10)) == 1.0

@@ -41,7 +41,7 @@ def test_smaller_y_tau_decays_faster() -> None:
     [(20, 0.0), (20, 1.0), (20, 1.5), (20, -0.2), (0, 0.5), (-5, 0.5), (math.inf, 0.5)],
 )
 def test_tau_rejects_invalid_severity(x_tau: float, y_tau: float) -> None:
-    with pytest.raises(ValueError, match="x_tau|y_tau"):
+    with pytest.raises(ValueError, match=r"x_tau|y_tau"):
         tau_from_severity(x_tau, y_tau)
 
 
@@ -50,7 +50,7 @@ def test_redmean_black_white_is_the_maximum() -> None:
     d = redmean_distance((0, 0, 0), (255, 255, 255))
     assert d == pytest.approx(255 * math.sqrt(8 + 255 / 256))
     assert d == pytest.approx(764.8339663572415)
-    assert REDMEAN_MAX == pytest.approx(d)
+    assert pytest.approx(d) == REDMEAN_MAX
 
 
 @pytest.mark.parametrize(
