@@ -261,6 +261,9 @@ class SimulatorLink(_Link):
         self._on_error = on_error
         self._stats = SimulatorStats()
         self._drivers = frozenset(hello.drivers)
+        self._tasks = frozenset(hello.tasks)
+        self._cues = frozenset(hello.cues)
+        self._n_obs = len(hello.obs_names)
         self._hello_bytes = hello.encode()
         self._hello_key = keys.hello(hello.sim_id)
         # Request state, guarded by _mutex. _wake is held while nobody has signalled.
@@ -285,9 +288,7 @@ class SimulatorLink(_Link):
                     keys.event(sim), congestion_control=block, express=express
                 )
             )
-            self._declare(
-                session.declare_subscriber(keys.delegation(sim), self._guard(self._on_delegation))
-            )
+            self._declare(session.declare_subscriber(keys.delegation(sim), self._on_delegation))
             self._declare(
                 session.declare_queryable(self._hello_key, self._guard(self._on_hello_query))
             )
@@ -330,7 +331,7 @@ class SimulatorLink(_Link):
         """
         if event.terminal:
             raise ValueError("a terminal event gets no reply: use publish()")
-        check_event_against_hello(event, self.hello)
+        self._check(event)
         timeout = self.hello.reply_timeout_s if timeout_s is None else timeout_s
         payload = event.encode()
         key = (event.episode, event.seq)
@@ -343,21 +344,18 @@ class SimulatorLink(_Link):
             self._pending = key
             self._signalled = False
             self._result = None
-            self._aborted = None
-            self._stats.requests += 1
-            self._stats.events_published += 1
+            # Nobody to answer: publish anyway (observers log it), then do not wait.
+            self._aborted = None if self._manager_present() else "no manager alive"
         self._event_pub.put(payload)
-        with self._mutex:
-            if not self._signalled and not self._manager_present():
-                self._aborted = "no manager alive"
-        acquired = False
-        if self._aborted is None:
-            acquired = self._wake.acquire(timeout=timeout)
+        acquired = self._aborted is None and self._wake.acquire(timeout=timeout)
         with self._mutex:
             if self._signalled and not acquired:
                 # Signalled (and released, under this mutex) after the timeout or the abort:
                 # take the lock back so the next request starts with it held.
                 self._wake.acquire(blocking=False)
+            st = self._stats
+            st.requests += 1
+            st.events_published += 1
             self._waiting = False
             self._pending = None
             result, aborted = self._result, self._aborted
@@ -376,7 +374,7 @@ class SimulatorLink(_Link):
 
     def publish(self, event: Intervention) -> None:
         """Publish an event without waiting: terminal events, or events nobody must answer."""
-        check_event_against_hello(event, self.hello)
+        self._check(event)
         payload = event.encode()
         with self._mutex:
             if self._closed:
@@ -410,6 +408,17 @@ class SimulatorLink(_Link):
                 self._wake.release()
         self._undeclare_all()
 
+    def _check(self, event: Intervention) -> None:
+        """The simulator's own events must fit its hello (a bug here is the simulator's)."""
+        if (
+            event.sim_id != self._own_id
+            or len(event.obs) != self._n_obs
+            or event.task not in self._tasks
+            or (event.driver is not None and event.driver not in self._drivers)
+            or not self._cues.issuperset(event.cues)
+        ):
+            check_event_against_hello(event, self.hello)  # raises, naming the field
+
     # --- callbacks (Zenoh threads) ----------------------------------------------------------------
     def _manager_present(self) -> bool:
         if self.accept_from is not None:
@@ -422,41 +431,32 @@ class SimulatorLink(_Link):
             self._recent.popitem(last=False)
 
     def _on_delegation(self, sample: zenoh.Sample) -> None:
-        data = sample.payload.to_bytes()
+        # The hot callback of the simulator: no _guard frame, it catches everything itself.
+        try:
+            self._handle_delegation(sample.payload.to_bytes())
+        except Exception:
+            if not self._closed:
+                log.exception("%s: unexpected error handling a delegation", self._own_id)
+
+    def _handle_delegation(self, data: bytes) -> None:
         try:
             d = decode_delegation(data)
         except ProtocolError as exc:
             self._reject(exc, _peek_manager_id(data))
             return
-        if d.sim_id != self.hello.sim_id:
-            self._reject(
-                ProtocolError(
-                    FIELD,
-                    f"delegation.sim_id: {d.sim_id!r} sent to simulator {self.hello.sim_id!r}",
-                    episode=d.episode,
-                    seq=d.seq,
-                ),
-                d.manager_id,
-            )
-            return
-        if d.driver not in self._drivers:
-            self._reject(
-                ProtocolError(
-                    FIELD,
-                    f"delegation.driver: {d.driver!r} is not one of {list(self.hello.drivers)}",
-                    episode=d.episode,
-                    seq=d.seq,
-                ),
-                d.manager_id,
-            )
+        if d.sim_id != self._own_id or d.driver not in self._drivers:
+            if d.sim_id != self._own_id:
+                why = f"delegation.sim_id: {d.sim_id!r} sent to simulator {self._own_id!r}"
+            else:
+                why = f"delegation.driver: {d.driver!r} is not one of {list(self.hello.drivers)}"
+            self._reject(ProtocolError(FIELD, why, episode=d.episode, seq=d.seq), d.manager_id)
             return
         key = (d.episode, d.seq)
         with self._mutex:
             st = self._stats
             if self.accept_from is not None and d.manager_id != self.accept_from:
                 st.foreign += 1
-                return
-            if self._waiting and key == self._pending:
+            elif self._waiting and key == self._pending:
                 if self._result is not None:
                     st.duplicates += 1
                     return
@@ -464,14 +464,14 @@ class SimulatorLink(_Link):
                 if not self._signalled:  # (an abort may have signalled already)
                     self._signalled = True
                     self._wake.release()
-                return
-            state = self._recent.get(key)
-            if state == "answered":
-                st.duplicates += 1
-            elif state == "timeout":
-                st.late += 1
             else:
-                st.stale += 1
+                state = self._recent.get(key)
+                if state == "answered":
+                    st.duplicates += 1
+                elif state == "timeout":
+                    st.late += 1
+                else:
+                    st.stale += 1
 
     def _on_hello_query(self, query: zenoh.Query) -> None:
         query.reply(self._hello_key, self._hello_bytes)
@@ -493,6 +493,21 @@ class SimulatorLink(_Link):
                     self._signalled = True
                     self._wake.release()
             self._managers_changed.notify_all()
+
+
+class _Sim:
+    """What the manager's hot path needs about one simulator, computed once per hello."""
+
+    __slots__ = ("cues", "drivers", "event_key", "hello", "n_obs", "publisher", "tasks")
+
+    def __init__(self, hello: Hello, publisher: zenoh.Publisher | None) -> None:
+        self.hello = hello
+        self.publisher = publisher
+        self.n_obs = len(hello.obs_names)
+        self.drivers = frozenset(hello.drivers)
+        self.tasks = frozenset(hello.tasks)
+        self.cues = frozenset(hello.cues)
+        self.event_key = ""  # set by the link (it knows the prefix)
 
 
 class ManagerLink(_Link):
@@ -535,7 +550,7 @@ class ManagerLink(_Link):
         self._dispatch = threading.RLock()
         self._hellos: dict[str, Hello] = {}
         self._hello_retry_at: dict[str, float] = {}
-        self._publishers: dict[str, zenoh.Publisher] = {}
+        self._known: dict[str, _Sim] = {}
         self._sims: set[str] = set()
         self._sims_changed = threading.Condition(self._mutex)
         one = None if sims == "*" else sims
@@ -551,7 +566,7 @@ class ManagerLink(_Link):
             )
             self._declare(
                 session.declare_subscriber(
-                    keys.event(one) if one else keys.all_events, self._guard(self._on_event)
+                    keys.event(one) if one else keys.all_events, self._on_event
                 )
             )
             self._declare(
@@ -618,8 +633,8 @@ class ManagerLink(_Link):
             self._closed = True
         # No lock held while undeclaring: Zenoh may wait for a callback in flight, and that
         # callback may be waiting for the dispatch lock. Callbacks see _closed and return.
-        pubs = list(self._publishers.values())
-        self._publishers.clear()
+        pubs = [sim.publisher for sim in self._known.values() if sim.publisher is not None]
+        self._known.clear()
         for pub in pubs:
             with contextlib.suppress(Exception):
                 pub.undeclare()
@@ -667,75 +682,80 @@ class ManagerLink(_Link):
         return None
 
     def _on_event(self, sample: zenoh.Sample) -> None:
-        key = str(sample.key_expr)
+        # The hot callback of the manager: no _guard frame, it catches everything itself.
         try:
-            event = decode_intervention(sample.payload.to_bytes())
+            self._handle_event(str(sample.key_expr), sample.payload.to_bytes())
+        except Exception:
+            if not self._closed:
+                log.exception("%s: unexpected error handling an event", self._own_id)
+
+    def _handle_event(self, key: str, data: bytes) -> None:
+        # Counters written only on this thread are bumped without the mutex (GIL-atomic
+        # enough for one writer); `stats` reads them under it.
+        try:
+            event = decode_intervention(data)
         except ProtocolError as exc:
             self._reject(exc, self.keys.sim_id_of(key))
             return
         sim_id = event.sim_id
-        if key != f"{self.keys.prefix}/sim/{sim_id}/event":
-            self._reject(
-                ProtocolError(
-                    FIELD,
-                    f"intervention.sim_id: {sim_id!r} published on key {key!r}",
-                    episode=event.episode,
-                    seq=event.seq,
-                ),
-                self.keys.sim_id_of(key),
-            )
-            return
-        hello = self._hellos.get(sim_id) or self._fetch_hello(sim_id)
-        if hello is None:
-            with self._mutex:
+        sim = self._known.get(sim_id)
+        if sim is None or sim.hello is not self._hellos.get(sim_id):
+            if key != f"{self.keys.prefix}/sim/{sim_id}/event":
+                self._reject_key(event, key)
+                return
+            hello = self._hellos.get(sim_id) or self._fetch_hello(sim_id)
+            if hello is None:
                 self._stats.no_hello += 1
+                return
+            sim = self._known[sim_id] = _Sim(hello, sim.publisher if sim else None)
+            sim.event_key = key
+        elif key != sim.event_key:
+            self._reject_key(event, key)
             return
-        try:
-            check_event_against_hello(event, hello)
-        except ProtocolError as exc:
-            self._reject(exc, sim_id)
-            return
+        if (
+            len(event.obs) != sim.n_obs
+            or event.task not in sim.tasks
+            or (event.driver is not None and event.driver not in sim.drivers)
+            or not sim.cues.issuperset(event.cues)
+        ):
+            try:
+                check_event_against_hello(event, sim.hello)
+            except ProtocolError as exc:
+                self._reject(exc, sim_id)
+                return
+        st = self._stats
         with self._dispatch:
             if self._closed:
                 return
-            st = self._stats
+            st.events += 1
             try:
-                driver = self._handler(hello, event)
+                driver = self._handler(sim.hello, event)
             except Exception:
                 log.exception("%s: handler failed on %s", self._own_id, event)
-                with self._mutex:
-                    st.events += 1
-                    st.handler_errors += 1
+                st.handler_errors += 1
                 return
             if event.terminal:
-                with self._mutex:
-                    st.events += 1
-                    st.terminal_events += 1
+                st.terminal_events += 1
                 return
             if driver is None:
-                with self._mutex:
-                    st.events += 1
-                    st.abstained += 1
+                st.abstained += 1
                 return
-            if driver not in hello.drivers:
+            if driver not in sim.drivers:
                 log.error(
                     "%s: handler chose %r, not one of %s: no reply sent",
                     self._own_id,
                     driver,
-                    list(hello.drivers),
+                    list(sim.hello.drivers),
                 )
-                with self._mutex:
-                    st.events += 1
-                    st.handler_errors += 1
+                st.handler_errors += 1
                 return
-            pub = self._publishers.get(sim_id)
+            pub = sim.publisher
             if pub is None:
-                pub = self._session.declare_publisher(
+                pub = sim.publisher = self._session.declare_publisher(
                     self.keys.delegation(sim_id),
                     congestion_control=zenoh.CongestionControl.BLOCK,
                     express=self._express,
                 )
-                self._publishers[sim_id] = pub
             # Every field was validated already (event, hello, manager id): pack directly.
             pub.put(
                 _packb(
@@ -750,9 +770,18 @@ class ManagerLink(_Link):
                     }
                 )
             )
-            with self._mutex:
-                st.events += 1
-                st.replies += 1
+            st.replies += 1
+
+    def _reject_key(self, event: Intervention, key: str) -> None:
+        self._reject(
+            ProtocolError(
+                FIELD,
+                f"intervention.sim_id: {event.sim_id!r} published on key {key!r}",
+                episode=event.episode,
+                seq=event.seq,
+            ),
+            self.keys.sim_id_of(key),
+        )
 
     def _on_sim_alive(self, sample: zenoh.Sample) -> None:
         sim_id = self.keys.sim_id_of(str(sample.key_expr))
@@ -771,9 +800,9 @@ class ManagerLink(_Link):
             # A restarted simulator may come back with another hello: forget this one.
             self._hellos.pop(sim_id, None)
             self._hello_retry_at.pop(sim_id, None)
-            pub = self._publishers.pop(sim_id, None)
-            if pub is not None:
-                pub.undeclare()
+            sim = self._known.pop(sim_id, None)
+            if sim is not None and sim.publisher is not None:
+                sim.publisher.undeclare()
             if self._on_sim_lost is not None and not self._closed:
                 self._on_sim_lost(sim_id)
 

@@ -73,7 +73,12 @@ _UNPACK_KW: Final[dict[str, Any]] = {
 _unpackb = msgpack.unpackb
 _packb = msgpack.packb
 
-# --- small validation helpers (hot path: keep them flat) ------------------------------------------
+# --- small validation helpers ------------------------------------------------------------------
+# The hot paths (intervention, delegation) are flat functions below; these helpers serve the
+# cold paths and produce the precise error message once a fast check has failed.
+
+#: Stands for a field absent from a received map.
+_MISSING: Final = type("_Missing", (), {"__repr__": lambda _self: "<missing>"})()
 
 _TYPE_NAMES: Final = {
     dict: "map",
@@ -86,6 +91,14 @@ _TYPE_NAMES: Final = {
     type(None): "nil",
     bytes: "bin",
 }
+_FLOAT_ONLY: Final = {float}
+_new = object.__new__
+_isfinite = math.isfinite
+
+#: Ids already found key-safe (sim and manager ids repeat in every message; a set lookup is
+#: ten times cheaper than the regular expression). Bounded: cleared when full.
+_SAFE_IDS: set[str] = set()
+_SAFE_IDS_MAX: Final = 4096
 
 
 def _tname(value: object) -> str:
@@ -101,6 +114,8 @@ def _show(value: object) -> str:
 
 
 def _bad(where: str, expected: str, value: object) -> ProtocolError:
+    if value is _MISSING:
+        return ProtocolError(FIELD, f"{where}: missing (required field)")
     return ProtocolError(FIELD, f"{where}: expected {expected}, got {_tname(value)} {_show(value)}")
 
 
@@ -123,8 +138,13 @@ def _opt_str(where: str, value: object) -> str | None:
 
 
 def _key_id(where: str, value: object) -> str:
+    if type(value) is str and value in _SAFE_IDS:
+        return value
     if type(value) is not str or ID_PATTERN.fullmatch(value) is None:
         raise _bad(where, "str matching [A-Za-z0-9_.-]+", value)
+    if len(_SAFE_IDS) >= _SAFE_IDS_MAX:
+        _SAFE_IDS.clear()
+    _SAFE_IDS.add(value)
     return value
 
 
@@ -151,7 +171,7 @@ def _float(where: str, value: object) -> float:
     """A finite float; msgpack ints are accepted (some encoders pack 1.0 as 1)."""
     tv = type(value)
     if tv is float:
-        if math.isfinite(value):  # type: ignore[arg-type]
+        if _isfinite(value):  # type: ignore[arg-type]
             return value  # type: ignore[return-value]
     elif tv is int and INT64_MIN <= value <= UINT64_MAX:  # type: ignore[operator]
         return float(value)  # type: ignore[arg-type]
@@ -192,19 +212,12 @@ def _cue_tuple(where: str, value: object) -> tuple:
 
 
 def _float_tuple(where: str, value: object) -> tuple:
-    """Finite floats. Fast path: everything already a float and the sum finite."""
+    """Finite floats (ints converted), naming the first bad item."""
     tv = type(value)
     if tv is list:
         value = tuple(value)  # type: ignore[arg-type]
     elif tv is not tuple:
         raise _bad(where, "array of float", value)
-    for item in value:  # type: ignore[attr-defined]
-        if type(item) is not float:
-            break
-    else:
-        if math.isfinite(sum(value)):  # type: ignore[arg-type]
-            return value  # type: ignore[return-value]
-    # Slow path: ints to convert, a bad item to name, or a sum that overflowed.
     return tuple(_float(f"{where}[{i}]", item) for i, item in enumerate(value))  # type: ignore[arg-type]
 
 
@@ -222,15 +235,202 @@ def _onsets(where: str, value: object) -> dict[str, int]:
     return out
 
 
-def _set(obj: object, name: str, value: object) -> None:
-    # Normalising a frozen dataclass's field in __post_init__.
-    object.__setattr__(obj, name, value)
+# --- field validation, one flat function per message type ----------------------------------
+# Each takes a getter (``dict.get`` of a received map, or of a new object's ``__dict__``) and
+# returns the validated, normalised field values. The fast checks are inlined; on any doubt
+# the helper above re-checks the field and raises with a precise message.
+
+_Getter: TypeAlias = Any
+
+
+def _hello_values(g: _Getter) -> dict[str, Any]:
+    sim_id = _key_id("hello.sim_id", g("sim_id", _MISSING))
+    team = _str("hello.team", g("team", _MISSING))
+    drivers = _str_tuple("hello.drivers", g("drivers", _MISSING), min_len=1, unique=True)
+    for i, d in enumerate(drivers):
+        _nonempty_str(f"hello.drivers[{i}]", d)
+    tasks = _str_tuple("hello.tasks", g("tasks", _MISSING), min_len=1, unique=True)
+    for i, task in enumerate(tasks):
+        _nonempty_str(f"hello.tasks[{i}]", task)
+    cues = _cue_tuple("hello.cues", g("cues", _MISSING))
+    names = _str_tuple("hello.obs_names", g("obs_names", _MISSING))
+    units = _str_tuple("hello.obs_units", g("obs_units", _MISSING))
+    if len(names) != len(units):
+        raise ProtocolError(
+            FIELD,
+            f"hello.obs_units: {len(units)} unit(s) for {len(names)} obs_names; "
+            "they must have the same length",
+        )
+    rule = g("asking_rule", _MISSING)
+    if type(rule) is not str or rule not in ASKING_RULES:
+        raise _bad("hello.asking_rule", f"one of {list(ASKING_RULES)}", rule)
+    raw_timeout = g("reply_timeout_s", _MISSING)
+    timeout = _float("hello.reply_timeout_s", raw_timeout)
+    if timeout <= 0:
+        raise _bad("hello.reply_timeout_s", "float > 0", raw_timeout)
+    return {
+        "sim_id": sim_id,
+        "team": team,
+        "drivers": drivers,
+        "tasks": tasks,
+        "cues": cues,
+        "obs_names": names,
+        "obs_units": units,
+        "asking_rule": rule,
+        "reply_timeout_s": timeout,
+    }
+
+
+def _intervention_values(g: _Getter) -> dict[str, Any]:
+    # Hot path: every event is validated here once. Keep it flat (no calls on success).
+    sim_id = g("sim_id", _MISSING)
+    episode = g("episode", _MISSING)
+    seed = g("seed", _MISSING)
+    task = g("task", _MISSING)
+    seq = g("seq", _MISSING)
+    step = g("step", _MISSING)
+    t = g("t", _MISSING)
+    cues = g("cues", _MISSING)
+    onsets = g("onsets", _MISSING)
+    driver = g("driver", _MISSING)
+    obs = g("obs", _MISSING)
+    terminal = g("terminal", _MISSING)
+    outcome = g("outcome", _MISSING)
+    if type(sim_id) is not str or sim_id not in _SAFE_IDS:
+        sim_id = _key_id("intervention.sim_id", sim_id)
+    if type(episode) is not int or episode < 0 or episode > INT64_MAX:
+        raise _bad("intervention.episode", "int >= 0", episode)
+    if type(seed) is not int or seed < INT64_MIN or seed > UINT64_MAX:
+        raise _bad("intervention.seed", "int (int64 or uint64)", seed)
+    if type(task) is not str or not task:
+        raise _bad("intervention.task", "non-empty str", task)
+    if type(seq) is not int or seq < 0 or seq > INT64_MAX:
+        raise _bad("intervention.seq", "int >= 0", seq)
+    if type(step) is not int or step < 0 or step > INT64_MAX:
+        raise _bad("intervention.step", "int >= 0", step)
+    if type(t) is not float or not 0.0 <= t < math.inf:
+        t = _float("intervention.t", t)
+        if t < 0:
+            raise _bad("intervention.t", "float >= 0", t)
+    if type(cues) is not tuple:
+        cues = _cue_tuple("intervention.cues", cues)
+    else:
+        for cue in cues:
+            if type(cue) is not str or cue not in _CUE_SET:
+                _cue_tuple("intervention.cues", cues)  # raises, naming the cue
+        if len(cues) > 1 and len(set(cues)) != len(cues):
+            _cue_tuple("intervention.cues", cues)  # raises: duplicates
+    if type(onsets) is not dict:
+        onsets = _onsets("intervention.onsets", onsets)
+    else:
+        for cue, n in onsets.items():
+            if cue not in _CUE_SET or type(n) is not int or n < 0 or n > INT64_MAX:
+                _onsets("intervention.onsets", onsets)  # raises, naming the entry
+        onsets = dict(onsets)
+    if driver is not None and (type(driver) is not str or not driver):
+        raise _bad("intervention.driver", "non-empty str or nil", driver)
+    if type(obs) is not tuple or (
+        obs and (set(map(type, obs)) != _FLOAT_ONLY or not _isfinite(sum(obs)))
+    ):
+        obs = _float_tuple("intervention.obs", obs)
+    if type(terminal) is not bool:
+        raise _bad("intervention.terminal", "bool", terminal)
+    # Cross-field rules: the legal shapes of an event (README.md, "intervention").
+    if terminal:
+        if type(outcome) is not str or outcome not in _OUTCOME_SET:
+            raise _bad("intervention.outcome", f"one of {list(OUTCOMES)} (terminal)", outcome)
+        if outcome != "aborted" and outcome not in cues:
+            raise ProtocolError(
+                FIELD, f"intervention.cues: outcome {outcome!r} but cue {outcome!r} missing"
+            )
+    else:
+        if outcome is not None:
+            raise _bad("intervention.outcome", "nil (event is not terminal)", outcome)
+        for cue in cues:
+            if cue in _TERMINAL_CUE_SET:
+                raise ProtocolError(
+                    FIELD, f"intervention.cues: {cue!r} only allowed in a terminal event"
+                )
+    if ("start" in cues) != (seq == 0):
+        raise ProtocolError(
+            FIELD, f"intervention.cues: 'start' must be present exactly when seq == 0 (seq={seq})"
+        )
+    return {
+        "sim_id": sim_id,
+        "episode": episode,
+        "seed": seed,
+        "task": task,
+        "seq": seq,
+        "step": step,
+        "t": t,
+        "cues": cues,
+        "onsets": onsets,
+        "driver": driver,
+        "obs": obs,
+        "terminal": terminal,
+        "outcome": outcome,
+    }
+
+
+def _delegation_values(g: _Getter) -> dict[str, Any]:
+    # Hot path, like _intervention_values.
+    sim_id = g("sim_id", _MISSING)
+    episode = g("episode", _MISSING)
+    seq = g("seq", _MISSING)
+    driver = g("driver", _MISSING)
+    manager_id = g("manager_id", _MISSING)
+    if type(sim_id) is not str or sim_id not in _SAFE_IDS:
+        sim_id = _key_id("delegation.sim_id", sim_id)
+    if type(episode) is not int or episode < 0 or episode > INT64_MAX:
+        raise _bad("delegation.episode", "int >= 0", episode)
+    if type(seq) is not int or seq < 0 or seq > INT64_MAX:
+        raise _bad("delegation.seq", "int >= 0", seq)
+    if type(driver) is not str or not driver:
+        raise _bad("delegation.driver", "non-empty str", driver)
+    if type(manager_id) is not str or manager_id not in _SAFE_IDS:
+        manager_id = _key_id("delegation.manager_id", manager_id)
+    return {
+        "sim_id": sim_id,
+        "episode": episode,
+        "seq": seq,
+        "driver": driver,
+        "manager_id": manager_id,
+    }
+
+
+def _error_values(g: _Getter) -> dict[str, Any]:
+    # episode, seq and target may be absent: error messages are read across versions.
+    return {
+        "sender": _str("error.sender", g("sender", _MISSING)),
+        "code": _str("error.code", g("code", _MISSING)),
+        "message": _str("error.message", g("message", _MISSING)),
+        "episode": _opt_count("error.episode", g("episode", None)),
+        "seq": _opt_count("error.seq", g("seq", None)),
+        "target": _opt_str("error.target", g("target", None)),
+    }
+
+
+def _from_wire(cls: Any, values: Any, m: Mapping[str, Any]) -> Any:
+    """Build a message from a received map without running ``__init__`` twice over.
+
+    The dataclasses are frozen but not slotted precisely so that this is one ``dict.update``.
+    """
+    try:
+        fields = values(m.get)
+    except ProtocolError as exc:
+        if exc.episode is None and exc.seq is None:
+            exc.episode, exc.seq = _context(m)
+        raise
+    obj = _new(cls)
+    obj.__dict__.update(fields)
+    return obj
 
 
 # --- the messages -------------------------------------------------------------------------------
+# frozen (immutable, comparable), not slots (see _from_wire). Constructing one validates it.
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True)
 class Hello:
     """What a simulator is: the manager needs it to read events without the simulator's code.
 
@@ -251,30 +451,7 @@ class Hello:
     reply_timeout_s: float
 
     def __post_init__(self) -> None:
-        _key_id("hello.sim_id", self.sim_id)
-        _str("hello.team", self.team)
-        drivers = _str_tuple("hello.drivers", self.drivers, min_len=1, unique=True)
-        for i, d in enumerate(drivers):
-            _nonempty_str(f"hello.drivers[{i}]", d)
-        _set(self, "drivers", drivers)
-        _set(self, "tasks", _str_tuple("hello.tasks", self.tasks, min_len=1, unique=True))
-        _set(self, "cues", _cue_tuple("hello.cues", self.cues))
-        names = _str_tuple("hello.obs_names", self.obs_names)
-        units = _str_tuple("hello.obs_units", self.obs_units)
-        if len(names) != len(units):
-            raise ProtocolError(
-                FIELD,
-                f"hello.obs_units: {len(units)} unit(s) for {len(names)} obs_names; "
-                "they must have the same length",
-            )
-        _set(self, "obs_names", names)
-        _set(self, "obs_units", units)
-        if type(self.asking_rule) is not str or self.asking_rule not in ASKING_RULES:
-            raise _bad("hello.asking_rule", f"one of {list(ASKING_RULES)}", self.asking_rule)
-        timeout = _float("hello.reply_timeout_s", self.reply_timeout_s)
-        if timeout <= 0:
-            raise _bad("hello.reply_timeout_s", "float > 0", self.reply_timeout_s)
-        _set(self, "reply_timeout_s", timeout)
+        self.__dict__.update(_hello_values(self.__dict__.get))
 
     def to_wire(self) -> dict[str, Any]:
         return {
@@ -293,26 +470,13 @@ class Hello:
 
     @classmethod
     def from_wire(cls, m: Mapping[str, Any]) -> Hello:
-        try:
-            return cls(
-                m["sim_id"],
-                m["team"],
-                m["drivers"],
-                m["tasks"],
-                m["cues"],
-                m["obs_names"],
-                m["obs_units"],
-                m["asking_rule"],
-                m["reply_timeout_s"],
-            )
-        except KeyError as exc:
-            raise _missing("hello", exc) from None
+        return _from_wire(cls, _hello_values, m)
 
     def encode(self) -> bytes:
         return _packb(self.to_wire())
 
 
-@dataclass(frozen=True, slots=True, eq=True)
+@dataclass(frozen=True)
 class Intervention:
     """One critical point of an episode (β = 1): the simulator's question to the manager.
 
@@ -339,54 +503,7 @@ class Intervention:
     __hash__ = None  # type: ignore[assignment]
 
     def __post_init__(self) -> None:
-        _key_id("intervention.sim_id", self.sim_id)
-        _count("intervention.episode", self.episode)
-        _seed("intervention.seed", self.seed)
-        _nonempty_str("intervention.task", self.task)
-        seq = _count("intervention.seq", self.seq)
-        _count("intervention.step", self.step)
-        t = _float("intervention.t", self.t)
-        if t < 0:
-            raise _bad("intervention.t", "float >= 0", self.t)
-        cues = _cue_tuple("intervention.cues", self.cues)
-        onsets = _onsets("intervention.onsets", self.onsets)
-        driver = self.driver
-        if driver is not None and (type(driver) is not str or not driver):
-            raise _bad("intervention.driver", "non-empty str or nil", driver)
-        obs = _float_tuple("intervention.obs", self.obs)
-        terminal = _bool("intervention.terminal", self.terminal)
-        outcome = _opt_str("intervention.outcome", self.outcome)
-        # Cross-field rules: the legal shapes of an event (README.md, "intervention").
-        if terminal:
-            if outcome is None or outcome not in _OUTCOME_SET:
-                raise _bad("intervention.outcome", f"one of {list(OUTCOMES)} (terminal)", outcome)
-            if outcome != "aborted" and outcome not in cues:
-                raise ProtocolError(
-                    FIELD, f"intervention.cues: outcome {outcome!r} but cue {outcome!r} missing"
-                )
-        else:
-            if outcome is not None:
-                raise _bad("intervention.outcome", "nil (event is not terminal)", outcome)
-            for cue in cues:
-                if cue in _TERMINAL_CUE_SET:
-                    raise ProtocolError(
-                        FIELD, f"intervention.cues: {cue!r} only allowed in a terminal event"
-                    )
-        if ("start" in cues) != (seq == 0):
-            raise ProtocolError(
-                FIELD,
-                f"intervention.cues: 'start' must be present exactly when seq == 0 (seq={seq})",
-                episode=self.episode,
-                seq=seq,
-            )
-        if cues is not self.cues:
-            _set(self, "cues", cues)
-        if onsets is not self.onsets:
-            _set(self, "onsets", onsets)
-        if obs is not self.obs:
-            _set(self, "obs", obs)
-        if t is not self.t:
-            _set(self, "t", t)
+        self.__dict__.update(_intervention_values(self.__dict__.get))
 
     def to_wire(self) -> dict[str, Any]:
         return {
@@ -409,34 +526,13 @@ class Intervention:
 
     @classmethod
     def from_wire(cls, m: Mapping[str, Any]) -> Intervention:
-        try:
-            return cls(
-                m["sim_id"],
-                m["episode"],
-                m["seed"],
-                m["task"],
-                m["seq"],
-                m["step"],
-                m["t"],
-                m["cues"],
-                m["onsets"],
-                m["driver"],
-                m["obs"],
-                m["terminal"],
-                m["outcome"],
-            )
-        except KeyError as exc:
-            raise _missing("intervention", exc, m) from None
-        except ProtocolError as exc:
-            if exc.episode is None:
-                exc.episode, exc.seq = _context(m)
-            raise
+        return _from_wire(cls, _intervention_values, m)
 
     def encode(self) -> bytes:
         return _packb(self.to_wire())
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True)
 class Delegation:
     """The manager's answer to one non-terminal event: who drives from now on."""
 
@@ -449,11 +545,7 @@ class Delegation:
     manager_id: str
 
     def __post_init__(self) -> None:
-        _key_id("delegation.sim_id", self.sim_id)
-        _count("delegation.episode", self.episode)
-        _count("delegation.seq", self.seq)
-        _nonempty_str("delegation.driver", self.driver)
-        _key_id("delegation.manager_id", self.manager_id)
+        self.__dict__.update(_delegation_values(self.__dict__.get))
 
     def to_wire(self) -> dict[str, Any]:
         return {
@@ -468,14 +560,7 @@ class Delegation:
 
     @classmethod
     def from_wire(cls, m: Mapping[str, Any]) -> Delegation:
-        try:
-            return cls(m["sim_id"], m["episode"], m["seq"], m["driver"], m["manager_id"])
-        except KeyError as exc:
-            raise _missing("delegation", exc, m) from None
-        except ProtocolError as exc:
-            if exc.episode is None:
-                exc.episode, exc.seq = _context(m)
-            raise
+        return _from_wire(cls, _delegation_values, m)
 
     def encode(self) -> bytes:
         return _packb(self.to_wire())
@@ -486,14 +571,14 @@ class Delegation:
         return cls(event.sim_id, event.episode, event.seq, driver, manager_id)
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True)
 class ErrorMessage:
     """A report that a received message was rejected, sent back so the peer can see why.
 
     ``target`` (an addition to the lead's design) is the id of the peer whose message was
     rejected, when known, so a peer can pick the errors about itself out of a shared key.
-    Error messages are read whatever their ``protocol`` version: the five fields below are
-    frozen across versions, so two peers of different versions can always explain themselves.
+    Error messages are read whatever their ``protocol`` version: these fields are frozen
+    across versions, so two peers of different versions can always explain themselves.
     """
 
     TYPE: ClassVar[str] = "error"
@@ -506,12 +591,7 @@ class ErrorMessage:
     target: str | None = None
 
     def __post_init__(self) -> None:
-        _str("error.sender", self.sender)
-        _str("error.code", self.code)
-        _str("error.message", self.message)
-        _opt_count("error.episode", self.episode)
-        _opt_count("error.seq", self.seq)
-        _opt_str("error.target", self.target)
+        self.__dict__.update(_error_values(self.__dict__.get))
 
     def to_wire(self) -> dict[str, Any]:
         return {
@@ -527,17 +607,7 @@ class ErrorMessage:
 
     @classmethod
     def from_wire(cls, m: Mapping[str, Any]) -> ErrorMessage:
-        try:
-            return cls(
-                m["sender"],
-                m["code"],
-                m["message"],
-                m.get("episode"),
-                m.get("seq"),
-                m.get("target"),
-            )
-        except KeyError as exc:
-            raise _missing("error", exc) from None
+        return _from_wire(cls, _error_values, m)
 
     def encode(self) -> bytes:
         return _packb(self.to_wire())
@@ -560,13 +630,6 @@ _BY_TYPE: Final[dict[str, Any]] = {
 }
 #: Every message type of this version.
 MESSAGE_TYPES: Final = tuple(_BY_TYPE)
-
-
-def _missing(kind: str, exc: KeyError, m: Mapping[str, Any] | None = None) -> ProtocolError:
-    episode, seq = _context(m) if m is not None else (None, None)
-    return ProtocolError(
-        FIELD, f"{kind}: missing field {_show(exc.args[0])}", episode=episode, seq=seq
-    )
 
 
 def _context(m: Mapping[str, Any]) -> tuple[int | None, int | None]:

@@ -1,0 +1,95 @@
+"""The manager agent: a Manager behind a ManagerLink, with the bookkeeping the Manager should not
+have to do (which episode an event belongs to, the episodic reward, dropped episodes).
+
+It serves every simulator under its key prefix (or one), each with its own open episodes.
+"""
+
+from __future__ import annotations
+
+import sys
+import threading
+from dataclasses import dataclass, field
+
+from manager_agent.learning.reward import EpisodeTally, RewardConfig, episodic_reward
+from manager_agent.managers.base import Decision, Manager
+from protocol import Hello, Intervention
+
+
+@dataclass
+class AgentStats:
+    decisions: int = 0
+    episodes_ended: int = 0
+    goals: int = 0
+    dropped: int = 0
+    manager_errors: int = 0
+    outcomes: dict[str, int] = field(default_factory=dict)
+
+
+@dataclass
+class _Open:
+    tally: EpisodeTally
+    complete: bool  # heard from its start event; a partial episode is never learned from
+
+
+class Agent:
+    def __init__(self, manager: Manager, reward: RewardConfig | None = None, log=print) -> None:
+        self.manager = manager
+        self.reward = reward or RewardConfig()
+        self.stats = AgentStats()
+        self.ended = threading.Condition()
+        self._open: dict[tuple[str, int], _Open] = {}
+        self._log = log
+
+    def handle(self, hello: Hello, event: Intervention) -> str | None:
+        """The ManagerLink's handler: the driver for a non-terminal event, None otherwise."""
+        key = (event.sim_id, event.episode)
+        if event.seq == 0:
+            for old in [k for k in self._open if k[0] == event.sim_id]:
+                self._drop(old, "the simulator started another episode")
+            self._open[key] = _Open(EpisodeTally(), complete=True)
+            self.manager.episode_start(hello, event)
+        elif key not in self._open:
+            self._open[key] = _Open(EpisodeTally(), complete=False)
+        ep = self._open[key]
+        ep.tally.add(event.onsets)
+        if event.terminal:
+            del self._open[key]
+            self._end(hello, event, ep)
+            return None
+        try:
+            driver = self.manager.decide(Decision(hello, event))
+        except Exception as exc:  # a user's manager must not take the agent down
+            self.stats.manager_errors += 1
+            self._log(f"manager-agent: {self.manager.name} failed to decide ({type(exc).__name__}: {exc})")
+            return None
+        ep.tally.decisions += 1
+        self.stats.decisions += 1
+        return driver
+
+    def sim_lost(self, sim_id: str) -> None:
+        for key in [k for k in self._open if k[0] == sim_id]:
+            self._drop(key, "the simulator vanished")
+
+    def _end(self, hello: Hello, event: Intervention, ep: _Open) -> None:
+        st = self.stats
+        st.outcomes[event.outcome] = st.outcomes.get(event.outcome, 0) + 1
+        if event.outcome == "aborted" or not ep.complete:
+            why = "aborted by the simulator" if event.outcome == "aborted" else "joined mid-episode"
+            st.dropped += 1
+            self.manager.episode_dropped(event.sim_id, event.episode, why)
+        else:
+            reward = episodic_reward(event.outcome == "goal", ep.tally.onsets, self.reward)
+            self.manager.episode_end(hello, event, reward)
+            st.goals += event.outcome == "goal"
+        with self.ended:
+            st.episodes_ended += 1
+            self.ended.notify_all()
+
+    def _drop(self, key: tuple[str, int], reason: str) -> None:
+        del self._open[key]
+        self.stats.dropped += 1
+        self.manager.episode_dropped(key[0], key[1], reason)
+
+
+def eprint(*args: object) -> None:
+    print(*args, file=sys.stderr, flush=True)

@@ -1,0 +1,88 @@
+"""`manager-agent`: serve delegation decisions to simulators over Zenoh.
+
+    manager-agent --manager random --seed 0 --listen tcp/127.0.0.1:7447
+    manager-agent --manager always-ai --connect tcp/10.0.0.5:7447 --sims sim-3
+    manager-agent --manager my_pkg.mine:MyManager --manager-config mine.toml
+
+Runs until Ctrl-C / SIGTERM (or --episodes terminal events), then closes its session cleanly.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import threading
+import tomllib
+import uuid
+
+from manager_agent.agent import Agent, eprint
+from manager_agent.managers import load_manager
+from protocol import KeySpace, ManagerLink, TransportConfig
+
+
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    ap = argparse.ArgumentParser(prog="manager-agent", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--manager", default="random",
+                    help="random | always-<driver> | sac | package.module:Class | an entry point")
+    ap.add_argument("--manager-config", default=None, metavar="TOML",
+                    help="keyword arguments for the manager (a TOML table)")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--manager-id", default=None, help="key-safe id (default: random)")
+    ap.add_argument("--prefix", default="hdt", help="key prefix shared with the simulators")
+    ap.add_argument("--sims", default="*", help="serve one simulator id, or * for all")
+    ap.add_argument("--episodes", type=int, default=0,
+                    help="exit after this many terminal events (0: run until stopped)")
+    TransportConfig.add_arguments(ap)
+    return ap.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    kwargs: dict = {"seed": args.seed}
+    if args.manager_config:
+        try:
+            with open(args.manager_config, "rb") as f:
+                kwargs.update(tomllib.load(f))
+        except (OSError, tomllib.TOMLDecodeError) as exc:
+            eprint(f"manager-agent: bad --manager-config {args.manager_config}: {exc}")
+            return 2
+    try:
+        manager = load_manager(args.manager, **kwargs)
+        transport = TransportConfig.from_namespace(args)
+        keys = KeySpace(args.prefix)
+    except ValueError as exc:
+        eprint(f"manager-agent: {exc}")
+        return 2
+    manager_id = args.manager_id or f"manager-{uuid.uuid4().hex[:8]}"
+    agent = Agent(manager, log=eprint)
+    stop = threading.Event()
+
+    def on_signal(signum, _frame):
+        stop.set()
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    try:
+        link = ManagerLink.open(transport, keys, manager_id, agent.handle, args.sims,
+                                on_sim_lost=agent.sim_lost)
+    except Exception as exc:
+        eprint(f"manager-agent: cannot open the Zenoh link: {exc}")
+        return 2
+    eprint(f"manager-agent: {manager_id} serving {args.sims!r} under {args.prefix!r} with {manager.name}")
+    try:
+        while not stop.wait(0.1):
+            if args.episodes and agent.stats.episodes_ended >= args.episodes:
+                break
+    finally:
+        link.close()
+        manager.close()
+    st = agent.stats
+    eprint(f"manager-agent: {manager_id} done: {st.decisions} decisions, {st.episodes_ended} episodes "
+           f"ended ({st.goals} goals), {st.dropped} dropped, link {link.stats}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

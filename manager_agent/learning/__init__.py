@@ -1,0 +1,1 @@
+"""What the manager learns from: its own episodic reward, computed from the events it received."""

@@ -1,0 +1,66 @@
+"""Finding a manager by name: built-ins, registered names, import paths and entry points.
+
+    load_manager("random", seed=3)
+    load_manager("always-ai")
+    load_manager("my_pkg.my_module:MyManager", seed=3)   # any importable class
+    load_manager("mine")   # an entry point in group "hybrid_delegation.managers"
+"""
+
+from __future__ import annotations
+
+import importlib
+import inspect
+from collections.abc import Callable
+from importlib.metadata import entry_points
+from typing import Any
+
+from manager_agent.managers.base import Manager
+from manager_agent.managers.builtin import AlwaysManager, RandomManager
+
+ENTRY_POINT_GROUP = "hybrid_delegation.managers"
+_REGISTRY: dict[str, Callable[..., Manager]] = {"random": RandomManager}
+
+
+def register_manager(name: str, factory: Callable[..., Manager]) -> None:
+    _REGISTRY[name] = factory
+
+
+def _construct(factory: Callable[..., Manager], what: str, **kwargs: Any) -> Manager:
+    """Pass only the keyword arguments the factory accepts (seed, config, ...)."""
+    try:
+        params = inspect.signature(factory).parameters
+    except (TypeError, ValueError):
+        params = {}
+    if not any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()):
+        kwargs = {k: v for k, v in kwargs.items() if k in params}
+    manager = factory(**kwargs)
+    if not isinstance(manager, Manager) and not callable(getattr(manager, "decide", None)):
+        raise ValueError(f"manager {what!r} built {type(manager).__name__}, which has no decide()")
+    return manager
+
+
+def load_manager(spec: str, **kwargs: Any) -> Manager:
+    """Build the manager ``spec`` names; errors are one line and list what exists."""
+    if spec.startswith("always-"):
+        return AlwaysManager(spec[len("always-") :])
+    if spec == "sac":
+        from manager_agent.policies.sac_manager import SACManager  # torch only when asked for
+
+        return _construct(SACManager, spec, **kwargs)
+    if spec in _REGISTRY:
+        return _construct(_REGISTRY[spec], spec, **kwargs)
+    if ":" in spec:
+        module_name, _, attr = spec.partition(":")
+        try:
+            module = importlib.import_module(module_name)
+        except ImportError as exc:
+            raise ValueError(f"manager {spec!r}: cannot import {module_name!r}: {exc}") from None
+        factory = getattr(module, attr, None)
+        if factory is None:
+            raise ValueError(f"manager {spec!r}: module {module_name!r} has no {attr!r}")
+        return _construct(factory, spec, **kwargs)
+    for ep in entry_points(group=ENTRY_POINT_GROUP):
+        if ep.name == spec:
+            return _construct(ep.load(), spec, **kwargs)
+    known = sorted(_REGISTRY) + ["sac", "always-<driver>", "package.module:Class"]
+    raise ValueError(f"unknown manager {spec!r}; known: {known}")

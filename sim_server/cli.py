@@ -1,0 +1,154 @@
+"""`sim-server`: run episodes of a team, managed over Zenoh or solo, into a results file.
+
+    sim-server --team night1_none --tasks left,right,straight --seeds 0:50 --results out.jsonl \
+               --connect tcp/127.0.0.1:7447                      # managed by a remote manager
+    sim-server --team night1_none --solo human --seeds 0:50 --results solo.jsonl   # no Zenoh
+    sim-server render out.jsonl --index 3 --out ep3.gif          # replay a recorded episode
+
+Seeds: ``A:B`` (A..B-1) or a comma list; every seed runs every task.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import uuid
+
+from protocol import KeySpace, SimulatorLink, TransportConfig, make_hello
+from sim_server.episodes import TASKS, Episode, Scenario, ScenarioConfig
+from sim_server.server import ManagerUnavailable, Runner
+from sim_server.teams import load_team
+
+
+def eprint(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def parse_seeds(text: str) -> list[int]:
+    try:
+        if ":" in text:
+            a, b = text.split(":", 1)
+            return list(range(int(a), int(b)))
+        return [int(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"seeds must be A:B or a comma list, got {text!r}") from None
+
+
+def parse_tasks(text: str) -> list[str]:
+    tasks = [t.strip() for t in text.split(",") if t.strip()]
+    bad = [t for t in tasks if t not in TASKS]
+    if bad or not tasks:
+        raise argparse.ArgumentTypeError(f"tasks must be among {list(TASKS)}, got {text!r}")
+    return tasks
+
+
+def run_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="sim-server", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--team", default="night1_colorblind1", help="built-in team name or a .toml file")
+    ap.add_argument("--tasks", type=parse_tasks, default=list(TASKS))
+    ap.add_argument("--seeds", type=parse_seeds, default=list(range(10)))
+    ap.add_argument("--results", default=None, help="JSON Lines results file (appended)")
+    ap.add_argument("--solo", default=None, metavar="DRIVER", help="no manager: this driver throughout")
+    ap.add_argument("--asking-rule", choices=("every_step", "on_onset"), default="every_step")
+    ap.add_argument("--no-context-estimate", action="store_true",
+                    help="zero the drivers' context features in the observation (ablation)")
+    ap.add_argument("--sim-id", default=None, help="key-safe id (default: random)")
+    ap.add_argument("--prefix", default="hdt")
+    ap.add_argument("--reply-timeout", type=float, default=2.0, help="s to wait for a delegation")
+    ap.add_argument("--manager-wait", type=float, default=15.0,
+                    help="s to wait for a manager to (re)appear before giving up")
+    ap.add_argument("--accept-from", default=None, help="only this manager id may answer")
+    TransportConfig.add_arguments(ap)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv and argv[0] == "render":
+        return render_main(argv[1:])
+    args = run_parser().parse_args(argv)
+    try:
+        team = load_team(args.team)
+        scenario = Scenario(ScenarioConfig())
+    except ValueError as exc:
+        eprint(f"sim-server: {exc}")
+        return 2
+    episodes = [(task, seed) for seed in args.seeds for task in args.tasks]
+    sim_id = args.sim_id or f"sim-{uuid.uuid4().hex[:8]}"
+    header = {"sim_id": sim_id, "team": team.name, "team_spec": team.spec,
+              "mode": "solo" if args.solo else "managed", "solo_driver": args.solo,
+              "asking_rule": args.asking_rule, "observe_contexts": not args.no_context_estimate,
+              "tasks": args.tasks, "seeds": args.seeds}
+    from sim_server.results import ResultsWriter
+
+    writer = ResultsWriter(args.results, header) if args.results else None
+    runner = Runner(scenario, team, writer, asking_rule=args.asking_rule,
+                    observe_contexts=not args.no_context_estimate, log=eprint)
+
+    def on_term(signum, _frame):
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, on_term)
+    link = None
+    code = 0
+    try:
+        if args.solo:
+            runner.run_solo(episodes, args.solo)
+        else:
+            observer = Episode(scenario, team, TASKS[0], 0).observer
+            hello = make_hello(sim_id, team=team.name, drivers=team.driver_names, tasks=TASKS,
+                               obs_names=observer.names, obs_units=observer.units,
+                               asking_rule=args.asking_rule, reply_timeout_s=args.reply_timeout)
+            link = SimulatorLink.open(TransportConfig.from_namespace(args), KeySpace(args.prefix),
+                                      hello, accept_from=args.accept_from)
+            eprint(f"sim-server: {sim_id} running {len(episodes)} episodes of team {team.name!r}")
+            runner.run_managed(episodes, link, args.manager_wait)
+    except ManagerUnavailable as exc:
+        eprint(f"sim-server: {exc}; stopping ({runner.stats.finished} episodes finished)")
+        code = 3
+    except ValueError as exc:
+        eprint(f"sim-server: {exc}")
+        code = 2
+    except KeyboardInterrupt:
+        eprint("sim-server: interrupted; the results file holds every finished episode")
+        code = 130
+    finally:
+        if link is not None:
+            link.close()
+        if writer is not None:
+            writer.close()
+    st = runner.stats
+    eprint(f"sim-server: {st.finished} episodes finished, {st.goals} reached the goal, "
+           f"{st.aborted} attempts aborted" + (f"; link {link.stats}" if link is not None else ""))
+    return code
+
+
+def render_main(argv: list[str]) -> int:
+    ap = argparse.ArgumentParser(prog="sim-server render", description="Render a recorded episode.")
+    ap.add_argument("results")
+    ap.add_argument("--index", type=int, default=0, help="which episode line (0-based)")
+    ap.add_argument("--out", required=True, help=".gif, .mp4 or .png (last frame)")
+    ap.add_argument("--fps", type=int, default=10)
+    args = ap.parse_args(argv)
+    from sim_server.render import render_episode
+    from sim_server.results import read_results
+    from sim_server.teams import build_team
+
+    runs, episodes = read_results(args.results)
+    if not 0 <= args.index < len(episodes):
+        eprint(f"sim-server render: {args.results} has {len(episodes)} episodes; no index {args.index}")
+        return 2
+    rec = episodes[args.index]
+    run = runs[-1]
+    team = build_team(run["team_spec"])
+    decisions = rec["decisions"] or [rec.get("solo_driver") or team.driver_names[0]]
+    n = render_episode(Scenario(), team, rec["task"], rec["seed"], decisions, args.out, fps=args.fps,
+                       asking_rule=run.get("asking_rule", "every_step"))
+    eprint(f"sim-server render: wrote {n} frames to {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

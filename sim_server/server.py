@@ -1,0 +1,156 @@
+"""Running episodes for a remote manager (managed) or a fixed driver (solo), and recording them.
+
+Managed: every point where β = 1 becomes an intervention event; non-terminal ones wait for the
+delegation; the terminal one is published with its outcome and needs no reply. Faults:
+- no manager at start: wait up to ``manager_wait_s``, say so, then stop (exit code 3); nothing
+  is recorded as a success;
+- the manager vanishes or does not answer in time mid-episode: the attempt is recorded as
+  ``aborted`` (and an ``aborted`` terminal event is published); when a manager is back within
+  ``manager_wait_s`` the same seed runs again from its start, so the set of seeds stays complete.
+Solo: one driver throughout; β is still computed, so the would-be interventions are counted.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+
+from protocol import Intervention, NoManagerError, SimulatorLink
+from sim_server.episodes import DecisionPoint, Episode, EpisodeResult, Scenario
+from sim_server.results import ResultsWriter
+from sim_server.teams import Team
+
+
+class ManagerUnavailable(RuntimeError):
+    pass
+
+
+class Aborted(RuntimeError):
+    pass
+
+
+@dataclass
+class RunStats:
+    finished: int = 0
+    goals: int = 0
+    aborted: int = 0
+    decisions: int = 0
+    outcomes: dict[str, int] = field(default_factory=dict)
+
+
+def to_event(sim_id: str, episode: int, ep: Episode, point: DecisionPoint) -> Intervention:
+    return Intervention(
+        sim_id=sim_id, episode=episode, seed=ep.seed, task=ep.task, seq=point.seq,
+        step=point.step, t=point.t, cues=point.cues, onsets=point.onsets,
+        driver=point.driver, obs=point.obs, terminal=point.terminal, outcome=point.outcome,
+    )
+
+
+class Runner:
+    def __init__(
+        self,
+        scenario: Scenario,
+        team: Team,
+        writer: ResultsWriter | None,
+        *,
+        asking_rule: str = "every_step",
+        observe_contexts: bool = True,
+        log: Callable[[str], None] = lambda m: print(m, file=sys.stderr, flush=True),
+    ) -> None:
+        self.scenario, self.team, self.writer = scenario, team, writer
+        self.asking_rule, self.observe_contexts = asking_rule, observe_contexts
+        self.stats = RunStats()
+        self.log = log
+        self._episode_counter = 0
+
+    def _episode(self, task: str, seed: int) -> Episode:
+        return Episode(self.scenario, self.team, task, seed, self.asking_rule, self.observe_contexts)
+
+    def _record(self, result: EpisodeResult, mode: str, **extra) -> None:
+        st = self.stats
+        st.outcomes[result.outcome] = st.outcomes.get(result.outcome, 0) + 1
+        if result.outcome == "aborted":
+            st.aborted += 1
+        else:
+            st.finished += 1
+            st.goals += result.outcome == "goal"
+        st.decisions += len(result.decisions)
+        if self.writer is not None:
+            self.writer.episode(result, mode=mode, **extra)
+
+    # ------------------------------------------------------------------ solo
+    def run_solo(self, episodes: Iterable[tuple[str, int]], driver: str) -> None:
+        self.team.index(driver)  # a clear error before anything runs
+        for task, seed in episodes:
+            result = self._episode(task, seed).run(lambda _p: driver)
+            self._record(result, "solo", episode=self._next_id(), solo_driver=driver)
+
+    # ------------------------------------------------------------------ managed
+    def run_managed(
+        self, episodes: Iterable[tuple[str, int]], link: SimulatorLink, manager_wait_s: float
+    ) -> None:
+        for task, seed in episodes:
+            while True:
+                if not link.managers_alive():
+                    self.log(f"sim-server: no manager alive; waiting up to {manager_wait_s:g} s")
+                    if not link.wait_for_manager(manager_wait_s):
+                        raise ManagerUnavailable(
+                            f"no manager appeared within {manager_wait_s:g} s "
+                            f"(prefix {link.keys.prefix!r}, sim {link.hello.sim_id!r})"
+                        )
+                episode_id = self._next_id()
+                try:
+                    result, events = self._managed_episode(task, seed, episode_id, link)
+                except Aborted as exc:
+                    self.log(f"sim-server: episode {episode_id} (seed {seed}, {task}) aborted: {exc}; "
+                             "it runs again from its start when a manager is back")
+                    continue
+                self._record(result, "managed", episode=episode_id, events=events)
+                break
+
+    def _managed_episode(self, task: str, seed: int, episode_id: int, link: SimulatorLink):
+        ep = self._episode(task, seed)
+        sim_id = link.hello.sim_id
+        events: list[list] = []
+        point = ep.next_point()
+        while not point.terminal:
+            event = to_event(sim_id, episode_id, ep, point)
+            try:
+                reply = link.request(event)
+            except NoManagerError as exc:
+                self._abort(ep, link, event, episode_id, events, str(exc))
+            if reply is None:
+                self._abort(ep, link, event, episode_id, events,
+                            f"no delegation within {link.hello.reply_timeout_s:g} s")
+            ep.delegate(reply.driver)
+            events.append([point.seq, point.step, list(point.cues), reply.driver])
+            point = ep.next_point()
+        link.publish(to_event(sim_id, episode_id, ep, point))
+        events.append([point.seq, point.step, list(point.cues), None])
+        return ep.result(), events
+
+    def _abort(self, ep: Episode, link, event: Intervention, episode_id: int, events, why: str):
+        st = ep._state
+        aborted = EpisodeResult(
+            seed=ep.seed, task=ep.task, team=self.team.name, outcome="aborted", steps=st.step,
+            decisions=list(st.decisions), points=st.seq,
+            onset_counts=dict(ep.tracker.onset_counts),
+            driver_steps={d.name: n for d, n in zip(self.team.drivers, st.driver_steps, strict=True)},
+            switches=st.switches,
+        )
+        self._record(aborted, "managed", episode=episode_id, events=events, abort_reason=why)
+        terminal = Intervention(
+            sim_id=event.sim_id, episode=episode_id, seed=ep.seed, task=ep.task, seq=event.seq + 1,
+            step=event.step, t=event.t, cues=(), onsets={}, driver=ep.controller, obs=event.obs,
+            terminal=True, outcome="aborted",
+        )
+        try:
+            link.publish(terminal)
+        except Exception:  # noqa: BLE001 - best effort: the abort is already recorded
+            pass
+        raise Aborted(why)
+
+    def _next_id(self) -> int:
+        self._episode_counter += 1
+        return self._episode_counter - 1
