@@ -1,0 +1,1 @@
+"""Experiments: running simulators and managers together as processes, and summarising results."""
