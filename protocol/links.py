@@ -349,27 +349,31 @@ class SimulatorLink(_Link):
         self._event_pub.put(payload)
         acquired = self._aborted is None and self._wake.acquire(timeout=timeout)
         with self._mutex:
-            if self._signalled and not acquired:
-                # Signalled (and released, under this mutex) after the timeout or the abort:
-                # take the lock back so the next request starts with it held.
-                self._wake.acquire(blocking=False)
-            st = self._stats
-            st.requests += 1
-            st.events_published += 1
+            # From here no callback can signal this request any more (_waiting is False).
+            signalled_unconsumed = self._signalled and not acquired
             self._waiting = False
             self._pending = None
             result, aborted = self._result, self._aborted
             self._remember(key, "answered" if result is not None else "timeout")
             st = self._stats
+            st.requests += 1
+            st.events_published += 1
             if result is not None:
                 st.accepted += 1
-                return result
-            if aborted is None:
+            elif aborted is None:
                 st.timeouts += 1
-                return None
-            if aborted == "closed":
-                raise LinkClosedError("the simulator link was closed during a request")
-            st.no_manager += 1
+            elif aborted != "closed":
+                st.no_manager += 1
+        if signalled_unconsumed:
+            # Signalled after the timeout or the abort: the release is done or imminent
+            # (it follows the signal). Take the lock back so the next request finds it held.
+            self._wake.acquire(timeout=5.0)
+        if result is not None:
+            return result
+        if aborted is None:
+            return None
+        if aborted == "closed":
+            raise LinkClosedError("the simulator link was closed during a request")
         raise NoManagerError(f"{self.hello.sim_id}: {aborted} (episode {key[0]}, seq {key[1]})")
 
     def publish(self, event: Intervention) -> None:
@@ -452,6 +456,7 @@ class SimulatorLink(_Link):
             self._reject(ProtocolError(FIELD, why, episode=d.episode, seq=d.seq), d.manager_id)
             return
         key = (d.episode, d.seq)
+        wake = False
         with self._mutex:
             st = self._stats
             if self.accept_from is not None and d.manager_id != self.accept_from:
@@ -463,7 +468,7 @@ class SimulatorLink(_Link):
                 self._result = d
                 if not self._signalled:  # (an abort may have signalled already)
                     self._signalled = True
-                    self._wake.release()
+                    wake = True
             else:
                 state = self._recent.get(key)
                 if state == "answered":
@@ -472,6 +477,10 @@ class SimulatorLink(_Link):
                     st.late += 1
                 else:
                     st.stale += 1
+        if wake:
+            # Last statement on purpose: the waiting thread needs the GIL as soon as it wakes,
+            # so this thread must go back to Zenoh (dropping the GIL) right after the release.
+            self._wake.release()
 
     def _on_hello_query(self, query: zenoh.Query) -> None:
         query.reply(self._hello_key, self._hello_bytes)

@@ -718,13 +718,58 @@ def decode_hello(data: bytes | bytearray | memoryview) -> Hello:
 
 
 def decode_intervention(data: bytes | bytearray | memoryview) -> Intervention:
-    """Decode a message that must be an intervention (another type: ``unknown_type``)."""
+    """Decode a message that must be an intervention (another type: ``unknown_type``).
+
+    The hot path of every manager: the envelope checks are inlined and anything unusual
+    falls back to the general path, which produces the precise error.
+    """
+    if len(data) <= MAX_PAYLOAD_BYTES:
+        try:
+            m = _unpackb(data, **_UNPACK_KW)
+        except Exception:
+            m = None
+        if type(m) is dict:
+            version = m.get("protocol")
+            if type(version) is int and version == PROTOCOL_VERSION and m.get("type") == _IV:
+                try:
+                    fields = _intervention_values(m.get)
+                except ProtocolError as exc:
+                    if exc.episode is None and exc.seq is None:
+                        exc.episode, exc.seq = _context(m)
+                    raise
+                obj = _new(Intervention)
+                obj.__dict__.update(fields)
+                return obj
     return _decode_as(data, Intervention)
 
 
 def decode_delegation(data: bytes | bytearray | memoryview) -> Delegation:
-    """Decode a message that must be a delegation (another type: ``unknown_type``)."""
+    """Decode a message that must be a delegation (another type: ``unknown_type``).
+
+    The hot path of every simulator, inlined like :func:`decode_intervention`.
+    """
+    if len(data) <= MAX_PAYLOAD_BYTES:
+        try:
+            m = _unpackb(data, **_UNPACK_KW)
+        except Exception:
+            m = None
+        if type(m) is dict:
+            version = m.get("protocol")
+            if type(version) is int and version == PROTOCOL_VERSION and m.get("type") == _DG:
+                try:
+                    fields = _delegation_values(m.get)
+                except ProtocolError as exc:
+                    if exc.episode is None and exc.seq is None:
+                        exc.episode, exc.seq = _context(m)
+                    raise
+                obj = _new(Delegation)
+                obj.__dict__.update(fields)
+                return obj
     return _decode_as(data, Delegation)
+
+
+_IV: Final = "intervention"
+_DG: Final = "delegation"
 
 
 def decode_error(data: bytes | bytearray | memoryview) -> ErrorMessage:

@@ -29,7 +29,7 @@ from sim_server.constraints import (
 )
 from sim_server.drivers import Neighbour, RuleBasedPolicy
 from sim_server.episodes.observation import Observer
-from sim_server.episodes.scenario import Scenario
+from sim_server.episodes.scenario import Layout, Scenario
 from sim_server.perception import CarView, make_context
 from sim_server.teams import Team
 
@@ -112,13 +112,15 @@ class Episode:
         seed: int,
         asking_rule: str = "every_step",
         observe_contexts: bool = True,
+        layout: Layout | None = None,
     ) -> None:
+        """``layout`` replaces the scenario's draw (tests build exact situations with it)."""
         self.scenario, self.team, self.task, self.seed = scenario, team, task, int(seed)
         self.params = scenario.params
         highlight = tuple(
             c for d in team.drivers if (c := getattr(d.context, "blind_color", None)) is not None
         )
-        layout = scenario.layout(task, self.seed, highlight)
+        layout = layout or scenario.layout(task, self.seed, highlight)
         self.cars: list[Car] = layout.cars
         self.team_car = self.cars[0]
         self.s_goal, self.max_steps = layout.s_goal, layout.max_steps
@@ -258,6 +260,7 @@ class Episode:
         if start:
             fired.add("start")
             new.add("start")
+            self.tracker.onset_counts["start"] = 1
         for cue in new:
             st.onsets_since[cue] = st.onsets_since.get(cue, 0) + 1
         if outcome is None and not start and not ask:
