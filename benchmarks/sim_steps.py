@@ -59,6 +59,8 @@ def main(argv: list[str]) -> int:
     print(f"episodes: {args.episodes} ({steps} steps), team {args.team}, solo human driver")
     print(f"simulator: {sps:,.0f} steps/s, {eps:,.1f} episodes/s")
     print(f"bare Box2D (3 bodies, same run): {bare:,.0f} steps/s")
-    print(f"ratio simulator / bare Box2D: {sps / bare:.3f}  (target >= 10,000 steps/s: "
-          f"{'met' if sps >= 10_000 else 'NOT met'})")
+    print(
+        f"ratio simulator / bare Box2D: {sps / bare:.3f}  (target >= 10,000 steps/s: "
+        f"{'met' if sps >= 10_000 else 'NOT met'})"
+    )
     return 0

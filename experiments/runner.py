@@ -32,8 +32,9 @@ def _bin(name: str) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="hybrid-run", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        prog="hybrid-run", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     ap.add_argument("--team", default="night1_colorblind1")
     ap.add_argument("--manager", default="random")
     ap.add_argument("--manager-config", default=None)
@@ -53,13 +54,38 @@ def main(argv: list[str] | None = None) -> int:
     from sim_server.cli import parse_seeds, parse_tasks  # only for counting, no Zenoh here
 
     total = len(parse_seeds(args.seeds)) * len(parse_tasks(args.tasks))
-    manager_cmd = [_bin("manager-agent"), "--manager", args.manager, "--seed", str(args.seed),
-                   "--prefix", prefix, "--listen", endpoint, "--manager-id", "runner-manager"]
+    manager_cmd = [
+        _bin("manager-agent"),
+        "--manager",
+        args.manager,
+        "--seed",
+        str(args.seed),
+        "--prefix",
+        prefix,
+        "--listen",
+        endpoint,
+        "--manager-id",
+        "runner-manager",
+    ]
     if args.manager_config:
         manager_cmd += ["--manager-config", args.manager_config]
-    sim_cmd = [_bin("sim-server"), "--team", args.team, "--seeds", args.seeds, "--tasks", args.tasks,
-               "--results", str(results), "--prefix", prefix, "--connect", endpoint,
-               "--sim-id", "runner-sim"]
+    sim_cmd = [
+        _bin("sim-server"),
+        "--team",
+        args.team,
+        "--seeds",
+        args.seeds,
+        "--tasks",
+        args.tasks,
+        "--results",
+        str(results),
+        "--prefix",
+        prefix,
+        "--connect",
+        endpoint,
+        "--sim-id",
+        "runner-sim",
+    ]
     manager = subprocess.Popen(manager_cmd)
     sim = subprocess.Popen(sim_cmd)
     interrupted = False

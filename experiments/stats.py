@@ -56,6 +56,9 @@ def format_summary(summary: dict[str, dict]) -> str:
     for task, s in summary.items():
         lo, hi = s["n_g_ci95"]
         ons = ", ".join(f"{k} {v:.2f}" for k, v in sorted(s["mean_onsets"].items()))
-        lines.append(f"{task:<9} {s['episodes']:>5} {s['n_g']:>6.3f}  [{lo:.3f}, {hi:.3f}]  "
-                     f"{s['mean_decisions']:>12.2f}  {ons}" + (f"  (aborted {s['aborted']})" if s["aborted"] else ""))
+        lines.append(
+            f"{task:<9} {s['episodes']:>5} {s['n_g']:>6.3f}  [{lo:.3f}, {hi:.3f}]  "
+            f"{s['mean_decisions']:>12.2f}  {ons}"
+            + (f"  (aborted {s['aborted']})" if s["aborted"] else "")
+        )
     return "\n".join(lines)

@@ -60,7 +60,9 @@ class Agent:
             driver = self.manager.decide(Decision(hello, event))
         except Exception as exc:  # a user's manager must not take the agent down
             self.stats.manager_errors += 1
-            self._log(f"manager-agent: {self.manager.name} failed to decide ({type(exc).__name__}: {exc})")
+            self._log(
+                f"manager-agent: {self.manager.name} failed to decide ({type(exc).__name__}: {exc})"
+            )
             return None
         ep.tally.decisions += 1
         self.stats.decisions += 1

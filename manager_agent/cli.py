@@ -22,18 +22,32 @@ from protocol import KeySpace, ManagerLink, TransportConfig
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
-    ap = argparse.ArgumentParser(prog="manager-agent", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--manager", default="random",
-                    help="random | always-<driver> | sac | package.module:Class | an entry point")
-    ap.add_argument("--manager-config", default=None, metavar="TOML",
-                    help="keyword arguments for the manager (a TOML table)")
+    ap = argparse.ArgumentParser(
+        prog="manager-agent",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    ap.add_argument(
+        "--manager",
+        default="random",
+        help="random | always-<driver> | sac | package.module:Class | an entry point",
+    )
+    ap.add_argument(
+        "--manager-config",
+        default=None,
+        metavar="TOML",
+        help="keyword arguments for the manager (a TOML table)",
+    )
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--manager-id", default=None, help="key-safe id (default: random)")
     ap.add_argument("--prefix", default="hdt", help="key prefix shared with the simulators")
     ap.add_argument("--sims", default="*", help="serve one simulator id, or * for all")
-    ap.add_argument("--episodes", type=int, default=0,
-                    help="exit after this many terminal events (0: run until stopped)")
+    ap.add_argument(
+        "--episodes",
+        type=int,
+        default=0,
+        help="exit after this many terminal events (0: run until stopped)",
+    )
     TransportConfig.add_arguments(ap)
     return ap.parse_args(argv)
 
@@ -65,12 +79,15 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
     try:
-        link = ManagerLink.open(transport, keys, manager_id, agent.handle, args.sims,
-                                on_sim_lost=agent.sim_lost)
+        link = ManagerLink.open(
+            transport, keys, manager_id, agent.handle, args.sims, on_sim_lost=agent.sim_lost
+        )
     except Exception as exc:
         eprint(f"manager-agent: cannot open the Zenoh link: {exc}")
         return 2
-    eprint(f"manager-agent: {manager_id} serving {args.sims!r} under {args.prefix!r} with {manager.name}")
+    eprint(
+        f"manager-agent: {manager_id} serving {args.sims!r} under {args.prefix!r} with {manager.name}"
+    )
     try:
         while not stop.wait(0.1):
             if args.episodes and agent.stats.episodes_ended >= args.episodes:
@@ -79,8 +96,10 @@ def main(argv: list[str] | None = None) -> int:
         link.close()
         manager.close()
     st = agent.stats
-    eprint(f"manager-agent: {manager_id} done: {st.decisions} decisions, {st.episodes_ended} episodes "
-           f"ended ({st.goals} goals), {st.dropped} dropped, link {link.stats}")
+    eprint(
+        f"manager-agent: {manager_id} done: {st.decisions} decisions, {st.episodes_ended} episodes "
+        f"ended ({st.goals} goals), {st.dropped} dropped, link {link.stats}"
+    )
     return 0
 
 

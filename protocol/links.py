@@ -20,7 +20,7 @@ import contextlib
 import logging
 import threading
 import time
-from collections import OrderedDict, deque
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import Any, Final, Self
@@ -274,7 +274,7 @@ class SimulatorLink(_Link):
         self._signalled = False
         self._result: Delegation | None = None
         self._aborted: str | None = None
-        self._recent: OrderedDict[tuple[int, int], str] = OrderedDict()
+        self._recent: dict[tuple[int, int], str] = {}
         self._managers: set[str] = set()
         self._managers_changed = threading.Condition(self._mutex)
         sim = hello.sim_id
@@ -430,24 +430,26 @@ class SimulatorLink(_Link):
         return bool(self._managers)
 
     def _remember(self, key: tuple[int, int], state: str) -> None:
-        self._recent[key] = state
-        if len(self._recent) > _RECENT:
-            self._recent.popitem(last=False)
+        recent = self._recent
+        recent[key] = state
+        if len(recent) > 2 * _RECENT:  # amortised pruning: keep the newest _RECENT
+            self._recent = dict(list(recent.items())[-_RECENT:])
 
     def _on_delegation(self, sample: zenoh.Sample) -> None:
-        # The hot callback of the simulator: no _guard frame, it catches everything itself.
+        # The simulator's hot callback: one flat function (every frame costs on a cold cache).
         try:
-            self._handle_delegation(sample.payload.to_bytes())
+            data = sample.payload.to_bytes()
+            try:
+                d = decode_delegation(data)
+            except ProtocolError as exc:
+                self._reject(exc, _peek_manager_id(data))
+                return
+            self._match(d)
         except Exception:
             if not self._closed:
                 log.exception("%s: unexpected error handling a delegation", self._own_id)
 
-    def _handle_delegation(self, data: bytes) -> None:
-        try:
-            d = decode_delegation(data)
-        except ProtocolError as exc:
-            self._reject(exc, _peek_manager_id(data))
-            return
+    def _match(self, d: Delegation) -> None:
         if d.sim_id != self._own_id or d.driver not in self._drivers:
             if d.sim_id != self._own_id:
                 why = f"delegation.sim_id: {d.sim_id!r} sent to simulator {self._own_id!r}"

@@ -32,7 +32,9 @@ def parse_seeds(text: str) -> list[int]:
             return list(range(int(a), int(b)))
         return [int(x) for x in text.split(",") if x.strip()]
     except ValueError:
-        raise argparse.ArgumentTypeError(f"seeds must be A:B or a comma list, got {text!r}") from None
+        raise argparse.ArgumentTypeError(
+            f"seeds must be A:B or a comma list, got {text!r}"
+        ) from None
 
 
 def parse_tasks(text: str) -> list[str]:
@@ -44,21 +46,33 @@ def parse_tasks(text: str) -> list[str]:
 
 
 def run_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="sim-server", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--team", default="night1_colorblind1", help="built-in team name or a .toml file")
+    ap = argparse.ArgumentParser(
+        prog="sim-server", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    ap.add_argument(
+        "--team", default="night1_colorblind1", help="built-in team name or a .toml file"
+    )
     ap.add_argument("--tasks", type=parse_tasks, default=list(TASKS))
     ap.add_argument("--seeds", type=parse_seeds, default=list(range(10)))
     ap.add_argument("--results", default=None, help="JSON Lines results file (appended)")
-    ap.add_argument("--solo", default=None, metavar="DRIVER", help="no manager: this driver throughout")
+    ap.add_argument(
+        "--solo", default=None, metavar="DRIVER", help="no manager: this driver throughout"
+    )
     ap.add_argument("--asking-rule", choices=("every_step", "on_onset"), default="every_step")
-    ap.add_argument("--no-context-estimate", action="store_true",
-                    help="zero the drivers' context features in the observation (ablation)")
+    ap.add_argument(
+        "--no-context-estimate",
+        action="store_true",
+        help="zero the drivers' context features in the observation (ablation)",
+    )
     ap.add_argument("--sim-id", default=None, help="key-safe id (default: random)")
     ap.add_argument("--prefix", default="hdt")
     ap.add_argument("--reply-timeout", type=float, default=2.0, help="s to wait for a delegation")
-    ap.add_argument("--manager-wait", type=float, default=15.0,
-                    help="s to wait for a manager to (re)appear before giving up")
+    ap.add_argument(
+        "--manager-wait",
+        type=float,
+        default=15.0,
+        help="s to wait for a manager to (re)appear before giving up",
+    )
     ap.add_argument("--accept-from", default=None, help="only this manager id may answer")
     TransportConfig.add_arguments(ap)
     return ap
@@ -77,15 +91,28 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     episodes = [(task, seed) for seed in args.seeds for task in args.tasks]
     sim_id = args.sim_id or f"sim-{uuid.uuid4().hex[:8]}"
-    header = {"sim_id": sim_id, "team": team.name, "team_spec": team.spec,
-              "mode": "solo" if args.solo else "managed", "solo_driver": args.solo,
-              "asking_rule": args.asking_rule, "observe_contexts": not args.no_context_estimate,
-              "tasks": args.tasks, "seeds": args.seeds}
+    header = {
+        "sim_id": sim_id,
+        "team": team.name,
+        "team_spec": team.spec,
+        "mode": "solo" if args.solo else "managed",
+        "solo_driver": args.solo,
+        "asking_rule": args.asking_rule,
+        "observe_contexts": not args.no_context_estimate,
+        "tasks": args.tasks,
+        "seeds": args.seeds,
+    }
     from sim_server.results import ResultsWriter
 
     writer = ResultsWriter(args.results, header) if args.results else None
-    runner = Runner(scenario, team, writer, asking_rule=args.asking_rule,
-                    observe_contexts=not args.no_context_estimate, log=eprint)
+    runner = Runner(
+        scenario,
+        team,
+        writer,
+        asking_rule=args.asking_rule,
+        observe_contexts=not args.no_context_estimate,
+        log=eprint,
+    )
 
     def on_term(signum, _frame):
         raise KeyboardInterrupt
@@ -98,11 +125,22 @@ def main(argv: list[str] | None = None) -> int:
             runner.run_solo(episodes, args.solo)
         else:
             observer = Episode(scenario, team, TASKS[0], 0).observer
-            hello = make_hello(sim_id, team=team.name, drivers=team.driver_names, tasks=TASKS,
-                               obs_names=observer.names, obs_units=observer.units,
-                               asking_rule=args.asking_rule, reply_timeout_s=args.reply_timeout)
-            link = SimulatorLink.open(TransportConfig.from_namespace(args), KeySpace(args.prefix),
-                                      hello, accept_from=args.accept_from)
+            hello = make_hello(
+                sim_id,
+                team=team.name,
+                drivers=team.driver_names,
+                tasks=TASKS,
+                obs_names=observer.names,
+                obs_units=observer.units,
+                asking_rule=args.asking_rule,
+                reply_timeout_s=args.reply_timeout,
+            )
+            link = SimulatorLink.open(
+                TransportConfig.from_namespace(args),
+                KeySpace(args.prefix),
+                hello,
+                accept_from=args.accept_from,
+            )
             eprint(f"sim-server: {sim_id} running {len(episodes)} episodes of team {team.name!r}")
             runner.run_managed(episodes, link, args.manager_wait)
     except ManagerUnavailable as exc:
@@ -120,8 +158,10 @@ def main(argv: list[str] | None = None) -> int:
         if writer is not None:
             writer.close()
     st = runner.stats
-    eprint(f"sim-server: {st.finished} episodes finished, {st.goals} reached the goal, "
-           f"{st.aborted} attempts aborted" + (f"; link {link.stats}" if link is not None else ""))
+    eprint(
+        f"sim-server: {st.finished} episodes finished, {st.goals} reached the goal, "
+        f"{st.aborted} attempts aborted" + (f"; link {link.stats}" if link is not None else "")
+    )
     return code
 
 
@@ -138,14 +178,24 @@ def render_main(argv: list[str]) -> int:
 
     runs, episodes = read_results(args.results)
     if not 0 <= args.index < len(episodes):
-        eprint(f"sim-server render: {args.results} has {len(episodes)} episodes; no index {args.index}")
+        eprint(
+            f"sim-server render: {args.results} has {len(episodes)} episodes; no index {args.index}"
+        )
         return 2
     rec = episodes[args.index]
     run = runs[-1]
     team = build_team(run["team_spec"])
     decisions = rec["decisions"] or [rec.get("solo_driver") or team.driver_names[0]]
-    n = render_episode(Scenario(), team, rec["task"], rec["seed"], decisions, args.out, fps=args.fps,
-                       asking_rule=run.get("asking_rule", "every_step"))
+    n = render_episode(
+        Scenario(),
+        team,
+        rec["task"],
+        rec["seed"],
+        decisions,
+        args.out,
+        fps=args.fps,
+        asking_rule=run.get("asking_rule", "every_step"),
+    )
     eprint(f"sim-server render: wrote {n} frames to {args.out}")
     return 0
 

@@ -22,9 +22,13 @@ class DrivingParams:
     decel: float = -1.8  # m/s^2, the "decelerate" action
     # --- ours, where the paper is silent (docs/simulator.md) ---
     speed_tolerance: float = 0.05  # m/s above the limit before the speed cue fires
-    brake_plan_decel: float = 1.5  # m/s^2 a driver plans with when braking ahead of a turn (< |decel|: margin)
+    brake_plan_decel: float = (
+        1.5  # m/s^2 a driver plans with when braking ahead of a turn (< |decel|: margin)
+    )
     horizon: float = 5.0  # s of constant-speed interaction prediction
-    clear_distance: float = 4.5  # m past a conflict point after which a car has cleared it (one car length)
+    clear_distance: float = (
+        4.5  # m past a conflict point after which a car has cleared it (one car length)
+    )
     car_length: float = 4.5  # m
     car_width: float = 1.8  # m
 

@@ -24,9 +24,15 @@ def provenance() -> dict[str, Any]:
     """What produced a result: commit, package versions, interpreter."""
     here = Path(__file__).resolve().parent
     try:
-        commit = subprocess.run(
-            ["git", "-C", str(here), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5
-        ).stdout.strip() or None
+        commit = (
+            subprocess.run(
+                ["git", "-C", str(here), "rev-parse", "HEAD"],
+                capture_output=True,
+                text=True,
+                timeout=5,
+            ).stdout.strip()
+            or None
+        )
     except (OSError, subprocess.SubprocessError):
         commit = None
     versions = {}
@@ -35,8 +41,12 @@ def provenance() -> dict[str, Any]:
             versions[pkg] = metadata.version(pkg)
         except metadata.PackageNotFoundError:
             versions[pkg] = None
-    return {"commit": commit, "versions": versions, "python": sys.version.split()[0],
-            "platform": platform.platform()}
+    return {
+        "commit": commit,
+        "versions": versions,
+        "python": sys.version.split()[0],
+        "platform": platform.platform(),
+    }
 
 
 class ResultsWriter:

@@ -41,9 +41,19 @@ class RunStats:
 
 def to_event(sim_id: str, episode: int, ep: Episode, point: DecisionPoint) -> Intervention:
     return Intervention(
-        sim_id=sim_id, episode=episode, seed=ep.seed, task=ep.task, seq=point.seq,
-        step=point.step, t=point.t, cues=point.cues, onsets=point.onsets,
-        driver=point.driver, obs=point.obs, terminal=point.terminal, outcome=point.outcome,
+        sim_id=sim_id,
+        episode=episode,
+        seed=ep.seed,
+        task=ep.task,
+        seq=point.seq,
+        step=point.step,
+        t=point.t,
+        cues=point.cues,
+        onsets=point.onsets,
+        driver=point.driver,
+        obs=point.obs,
+        terminal=point.terminal,
+        outcome=point.outcome,
     )
 
 
@@ -65,7 +75,9 @@ class Runner:
         self._episode_counter = 0
 
     def _episode(self, task: str, seed: int) -> Episode:
-        return Episode(self.scenario, self.team, task, seed, self.asking_rule, self.observe_contexts)
+        return Episode(
+            self.scenario, self.team, task, seed, self.asking_rule, self.observe_contexts
+        )
 
     def _record(self, result: EpisodeResult, mode: str, **extra) -> None:
         st = self.stats
@@ -103,8 +115,10 @@ class Runner:
                 try:
                     result, events = self._managed_episode(task, seed, episode_id, link)
                 except Aborted as exc:
-                    self.log(f"sim-server: episode {episode_id} (seed {seed}, {task}) aborted: {exc}; "
-                             "it runs again from its start when a manager is back")
+                    self.log(
+                        f"sim-server: episode {episode_id} (seed {seed}, {task}) aborted: {exc}; "
+                        "it runs again from its start when a manager is back"
+                    )
                     continue
                 self._record(result, "managed", episode=episode_id, events=events)
                 break
@@ -121,8 +135,14 @@ class Runner:
             except NoManagerError as exc:
                 self._abort(ep, link, event, episode_id, events, str(exc))
             if reply is None:
-                self._abort(ep, link, event, episode_id, events,
-                            f"no delegation within {link.hello.reply_timeout_s:g} s")
+                self._abort(
+                    ep,
+                    link,
+                    event,
+                    episode_id,
+                    events,
+                    f"no delegation within {link.hello.reply_timeout_s:g} s",
+                )
             ep.delegate(reply.driver)
             events.append([point.seq, point.step, list(point.cues), reply.driver])
             point = ep.next_point()
@@ -133,21 +153,38 @@ class Runner:
     def _abort(self, ep: Episode, link, event: Intervention, episode_id: int, events, why: str):
         st = ep._state
         aborted = EpisodeResult(
-            seed=ep.seed, task=ep.task, team=self.team.name, outcome="aborted", steps=st.step,
-            decisions=list(st.decisions), points=st.seq,
+            seed=ep.seed,
+            task=ep.task,
+            team=self.team.name,
+            outcome="aborted",
+            steps=st.step,
+            decisions=list(st.decisions),
+            points=st.seq,
             onset_counts=dict(ep.tracker.onset_counts),
-            driver_steps={d.name: n for d, n in zip(self.team.drivers, st.driver_steps, strict=True)},
+            driver_steps={
+                d.name: n for d, n in zip(self.team.drivers, st.driver_steps, strict=True)
+            },
             switches=st.switches,
         )
         self._record(aborted, "managed", episode=episode_id, events=events, abort_reason=why)
         terminal = Intervention(
-            sim_id=event.sim_id, episode=episode_id, seed=ep.seed, task=ep.task, seq=event.seq + 1,
-            step=event.step, t=event.t, cues=(), onsets={}, driver=ep.controller, obs=event.obs,
-            terminal=True, outcome="aborted",
+            sim_id=event.sim_id,
+            episode=episode_id,
+            seed=ep.seed,
+            task=ep.task,
+            seq=event.seq + 1,
+            step=event.step,
+            t=event.t,
+            cues=(),
+            onsets={},
+            driver=ep.controller,
+            obs=event.obs,
+            terminal=True,
+            outcome="aborted",
         )
         try:
             link.publish(terminal)
-        except Exception:  # noqa: BLE001 - best effort: the abort is already recorded
+        except Exception:
             pass
         raise Aborted(why)
 

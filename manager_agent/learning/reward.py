@@ -22,7 +22,9 @@ class RewardConfig:
     delta: float = 300.0
 
 
-def episodic_reward(goal: bool, onsets: Mapping[str, int], cfg: RewardConfig | None = None) -> float:
+def episodic_reward(
+    goal: bool, onsets: Mapping[str, int], cfg: RewardConfig | None = None
+) -> float:
     cfg = cfg or RewardConfig()
     penalty = sum(n * cfg.costs.get(cue, 0.0) for cue, n in onsets.items())
     return (1.0 if goal else 0.0) - math.tanh(penalty / cfg.delta)

@@ -9,4 +9,11 @@ from manager_agent.managers.base import Decision, Manager
 from manager_agent.managers.builtin import AlwaysManager, RandomManager
 from manager_agent.managers.loading import load_manager, register_manager
 
-__all__ = ["AlwaysManager", "Decision", "Manager", "RandomManager", "load_manager", "register_manager"]
+__all__ = [
+    "AlwaysManager",
+    "Decision",
+    "Manager",
+    "RandomManager",
+    "load_manager",
+    "register_manager",
+]

@@ -1,9 +1,9 @@
 """Finding a manager by name: built-ins, registered names, import paths and entry points.
 
-    load_manager("random", seed=3)
-    load_manager("always-ai")
-    load_manager("my_pkg.my_module:MyManager", seed=3)   # any importable class
-    load_manager("mine")   # an entry point in group "hybrid_delegation.managers"
+load_manager("random", seed=3)
+load_manager("always-ai")
+load_manager("my_pkg.my_module:MyManager", seed=3)   # any importable class
+load_manager("mine")   # an entry point in group "hybrid_delegation.managers"
 """
 
 from __future__ import annotations
@@ -62,5 +62,5 @@ def load_manager(spec: str, **kwargs: Any) -> Manager:
     for ep in entry_points(group=ENTRY_POINT_GROUP):
         if ep.name == spec:
             return _construct(ep.load(), spec, **kwargs)
-    known = sorted(_REGISTRY) + ["sac", "always-<driver>", "package.module:Class"]
+    known = [*sorted(_REGISTRY), "sac", "always-<driver>", "package.module:Class"]
     raise ValueError(f"unknown manager {spec!r}; known: {known}")

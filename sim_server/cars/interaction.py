@@ -102,7 +102,9 @@ def closest_contact(
     return best
 
 
-def first_time_within(ai: float, aj: float, vi: float, vj: float, d: float, horizon: float) -> float:
+def first_time_within(
+    ai: float, aj: float, vi: float, vj: float, d: float, horizon: float
+) -> float:
     """Earliest t in [0, horizon] at which hypot(ai - vi t, aj - vj t) < d, at constant speeds;
     INF if never. Closed form: a quadratic in t, so the prediction costs no loop."""
     c = ai * ai + aj * aj - d * d
@@ -119,7 +121,9 @@ def first_time_within(ai: float, aj: float, vi: float, vj: float, d: float, hori
     return t if 0.0 <= t <= horizon else INF
 
 
-def gap_closing_time(gap: float, v_follower: float, v_leader: float, d: float, horizon: float) -> float:
+def gap_closing_time(
+    gap: float, v_follower: float, v_leader: float, d: float, horizon: float
+) -> float:
     """Earliest t in [0, horizon] at which a following gap falls below d at constant speeds."""
     if gap < d:
         return 0.0

@@ -8,4 +8,11 @@ from sim_server.drivers.driver import Driver, Neighbour
 from sim_server.drivers.registry import make_policy, policy_names, register_policy
 from sim_server.drivers.rule_based import RuleBasedPolicy
 
-__all__ = ["Driver", "Neighbour", "RuleBasedPolicy", "make_policy", "policy_names", "register_policy"]
+__all__ = [
+    "Driver",
+    "Neighbour",
+    "RuleBasedPolicy",
+    "make_policy",
+    "policy_names",
+    "register_policy",
+]

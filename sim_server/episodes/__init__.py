@@ -4,4 +4,12 @@ the manager's observation at those points."""
 from sim_server.episodes.episode import DecisionPoint, Episode, EpisodeResult, Snapshot
 from sim_server.episodes.scenario import TASKS, Scenario, ScenarioConfig
 
-__all__ = ["TASKS", "DecisionPoint", "Episode", "EpisodeResult", "Scenario", "ScenarioConfig", "Snapshot"]
+__all__ = [
+    "TASKS",
+    "DecisionPoint",
+    "Episode",
+    "EpisodeResult",
+    "Scenario",
+    "ScenarioConfig",
+    "Snapshot",
+]

@@ -90,9 +90,21 @@ class _State:
 
     def copy(self) -> _State:
         return _State(
-            list(self.s), list(self.v), list(self.active), self.step, self.ctrl, self.seq,
-            self.awaiting, self.done, self.outcome, self.contacts, dict(self.onsets_since),
-            list(self.decisions), list(self.driver_steps), self.switches, self.bg_collisions,
+            list(self.s),
+            list(self.v),
+            list(self.active),
+            self.step,
+            self.ctrl,
+            self.seq,
+            self.awaiting,
+            self.done,
+            self.outcome,
+            self.contacts,
+            dict(self.onsets_since),
+            list(self.decisions),
+            list(self.driver_steps),
+            self.switches,
+            self.bg_collisions,
             dict(self.cue_steps),
         )
 
@@ -129,7 +141,9 @@ class Episode:
         self.tracker = CueTracker(asking_rule)
         self.observer = Observer(scenario, team, observe_contexts)
         self._state = _State(
-            [c.s for c in self.cars], [c.v for c in self.cars], [True] * len(self.cars),
+            [c.s for c in self.cars],
+            [c.v for c in self.cars],
+            [True] * len(self.cars),
             driver_steps=[0] * len(team.drivers),
         )
         self._background_sight = make_context({"kind": "none"})
@@ -209,7 +223,9 @@ class Episode:
             decisions=list(st.decisions),
             points=st.seq,
             onset_counts=dict(self.tracker.onset_counts),
-            driver_steps={d.name: n for d, n in zip(self.team.drivers, st.driver_steps, strict=True)},
+            driver_steps={
+                d.name: n for d, n in zip(self.team.drivers, st.driver_steps, strict=True)
+            },
             switches=st.switches,
             background_collisions=st.bg_collisions,
             cue_steps=dict(st.cue_steps),

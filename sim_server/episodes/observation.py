@@ -74,7 +74,9 @@ class Observer:
         for k in range(1, self.n_others + 1):
             names += [(f"car{k}.{f}", u) for f, u in _CAR_FIELDS]
         for d in team.drivers:
-            names += [(f"context.{d.name}.{f}", "see perception docs") for f in CONTEXT_FEATURE_NAMES]
+            names += [
+                (f"context.{d.name}.{f}", "see perception docs") for f in CONTEXT_FEATURE_NAMES
+            ]
         names += [(f"cue.{c}", "bool") for c in CUES]
         names += [(f"driver.{d.name}", "bool (all 0 at the start)") for d in team.drivers]
         self.names = tuple(n for n, _ in names)

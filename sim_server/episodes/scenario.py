@@ -125,7 +125,9 @@ class Scenario:
                     options.append((arm, path, first.a0, first.b0))
             self.candidates[task] = options
 
-    def layout(self, task: str, seed: int, highlight: tuple[tuple[int, int, int], ...] = ()) -> Layout:
+    def layout(
+        self, task: str, seed: int, highlight: tuple[tuple[int, int, int], ...] = ()
+    ) -> Layout:
         if task not in TASKS:
             raise ValueError(f"unknown task {task!r}; tasks: {list(TASKS)}")
         c, p = self.config, self.params
@@ -155,10 +157,14 @@ class Scenario:
             chosen.append(options[k])
             if len(chosen) == n:
                 break
-        colors = [PALETTE[int(i)] for i in rng.choice(len(PALETTE), size=len(chosen), replace=False)]
+        colors = [
+            PALETTE[int(i)] for i in rng.choice(len(PALETTE), size=len(chosen), replace=False)
+        ]
         for hl, slot in zip(highlight, rng.permutation(len(chosen)), strict=False):
             jitter = rng.integers(-c.color_jitter, c.color_jitter + 1, size=3)
-            colors[int(slot)] = tuple(int(min(255, max(0, ch + j))) for ch, j in zip(hl, jitter, strict=True))
+            colors[int(slot)] = tuple(
+                int(min(255, max(0, ch + j))) for ch, j in zip(hl, jitter, strict=True)
+            )
         cars = [team]
         for i, (_arm, path, s_team_conf, s_bg_conf) in enumerate(chosen, start=1):
             v0 = float(rng.uniform(*c.background_speed))
@@ -167,7 +173,7 @@ class Scenario:
             s0 = _start_for_arrival(path, s_bg_conf, v0, target, p)
             cars.append(Car(i, path, s0, v0, colors[i - 1], False, p.car_length, p.car_width))
         t_free = free_flow_time(team_path, team.s, team.v, s_goal, p)
-        max_steps = int(math.ceil(c.time_limit_factor * t_free / p.dt))
+        max_steps = math.ceil(c.time_limit_factor * t_free / p.dt)
         links = {
             (a.id, b.id): links_between(a.path, b.path) for a in cars for b in cars if a.id != b.id
         }

@@ -32,7 +32,9 @@ class Frame:
     cues: tuple[str, ...]
 
 
-def record(scenario: Scenario, team: Team, task: str, seed: int, decisions: Sequence[str], **kw) -> tuple[Episode, list[Frame]]:
+def record(
+    scenario: Scenario, team: Team, task: str, seed: int, decisions: Sequence[str], **kw
+) -> tuple[Episode, list[Frame]]:
     """Replay an episode from its seed and decisions, keeping a frame per step. A decision list
     shorter than the episode's points repeats its last entry (a solo run is one entry)."""
     ep = Episode(scenario, team, task, seed, **kw)
@@ -83,7 +85,9 @@ class _View:
         return ((x - self.x0) * self.k, (self.y1 - y) * self.k)
 
 
-def draw_frame(scenario: Scenario, team: Team, ep: Episode, frame: Frame, size: int = 600) -> Image.Image:
+def draw_frame(
+    scenario: Scenario, team: Team, ep: Episode, frame: Frame, size: int = 600
+) -> Image.Image:
     view = _View(scenario, size)
     img = Image.new("RGB", (size, size), GROUND)
     d = ImageDraw.Draw(img, "RGBA")
@@ -103,7 +107,9 @@ def draw_frame(scenario: Scenario, team: Team, ep: Episode, frame: Frame, size: 
     for car, pose, active in zip(ep.cars, frame.poses, frame.active, strict=True):
         if active:
             _draw_car(d, view, pose, car.length, car.width, car.color, outline=car.is_team)
-    caption = f"step {frame.step}  t={frame.step * ep.params.dt:.1f}s  driver: {frame.driver or '-'}"
+    caption = (
+        f"step {frame.step}  t={frame.step * ep.params.dt:.1f}s  driver: {frame.driver or '-'}"
+    )
     if frame.cues:
         caption += "  cues: " + ",".join(frame.cues)
     d.rectangle((0, 0, size, 18), fill=(0, 0, 0, 160))
@@ -115,7 +121,12 @@ def _draw_car(d, view, pose, length, width, color, outline) -> None:
     x, y, h = pose
     c, s = math.cos(h), math.sin(h)
     corners = []
-    for lx, ly in ((length / 2, width / 2), (length / 2, -width / 2), (-length / 2, -width / 2), (-length / 2, width / 2)):
+    for lx, ly in (
+        (length / 2, width / 2),
+        (length / 2, -width / 2),
+        (-length / 2, -width / 2),
+        (-length / 2, width / 2),
+    ):
         corners.append(view.px(x + lx * c - ly * s, y + lx * s + ly * c))
     d.polygon(corners, fill=tuple(color), outline=(255, 255, 255) if outline else (0, 0, 0))
 
@@ -165,7 +176,9 @@ def render_episode(
     if out.suffix == ".png":
         images[-1].save(out)
     elif out.suffix == ".gif":
-        images[0].save(out, save_all=True, append_images=images[1:], duration=int(1000 / fps), loop=0)
+        images[0].save(
+            out, save_all=True, append_images=images[1:], duration=int(1000 / fps), loop=0
+        )
     else:
         import numpy as np
 

@@ -67,7 +67,9 @@ def build_team(spec: dict[str, Any], default_glance: int = 1) -> Team:
             )
         try:
             context = make_context(dict(dspec.get("context", {"kind": "none"})))
-            policy = make_policy(dspec.get("policy", "rule_based"), **dspec.get("policy_params", {}))
+            policy = make_policy(
+                dspec.get("policy", "rule_based"), **dspec.get("policy_params", {})
+            )
         except ValueError as exc:
             raise ValueError(f"team {name!r}, driver {dname!r}: {exc}") from None
         glance = int(dspec.get("glance_steps", default_glance))
@@ -111,4 +113,6 @@ def load_team(name_or_path: str, default_glance: int = 1) -> Team:
         return build_team(read_team_file(files[name_or_path]), default_glance)
     if name_or_path.endswith(".toml") or Path(name_or_path).is_file():
         return build_team(read_team_file(name_or_path), default_glance)
-    raise ValueError(f"unknown team {name_or_path!r}; built-in teams: {team_names()} (or pass a .toml path)")
+    raise ValueError(
+        f"unknown team {name_or_path!r}; built-in teams: {team_names()} (or pass a .toml path)"
+    )

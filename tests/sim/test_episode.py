@@ -57,7 +57,7 @@ def test_a_driver_that_sees_the_crossing_car_gives_way_and_a_blind_one_hits_it()
 
 
 def test_giving_way_keeps_out_of_the_safe_distance():
-    ep, res = run_solo(SEEING, layout=crossing_layout())
+    _, res = run_solo(SEEING, layout=crossing_layout())
     assert res.outcome == "goal"
     assert res.onset_counts.get("proximity", 0) == 0  # gave way far enough back
 
@@ -161,17 +161,33 @@ def test_delegation_errors_are_clear():
 def test_error_free_solo_reaches_the_goal_and_a_distracted_one_collides(task):
     n = 60
     seeds = range(500_000, 500_000 + n)  # not calibration (900_000+) nor test seeds
-    free = Counter(Episode(SCENARIO, SEEING, task, s).run(lambda _p: "human").outcome for s in seeds)
-    blind = Counter(Episode(SCENARIO, BLIND, task, s).run(lambda _p: "human").outcome for s in seeds)
+    free = Counter(
+        Episode(SCENARIO, SEEING, task, s).run(lambda _p: "human").outcome for s in seeds
+    )
+    blind = Counter(
+        Episode(SCENARIO, BLIND, task, s).run(lambda _p: "human").outcome for s in seeds
+    )
     assert free["goal"] >= 0.9 * n, free
     assert free["collision"] <= 0.05 * n, free
     assert blind["collision"] >= 0.6 * n, blind
 
 
 def test_team_config_errors_name_the_driver_and_key():
-    with pytest.raises(ValueError, match="driver 'human'.*unknown key"):
+    with pytest.raises(ValueError, match=r"driver 'human'.*unknown key"):
         build_team({"name": "x", "drivers": {"human": {"contex": {}}}})
-    with pytest.raises(ValueError, match="driver 'ai'.*unknown perception context kind"):
+    with pytest.raises(ValueError, match=r"driver 'ai'.*unknown perception context kind"):
         build_team({"name": "x", "drivers": {"ai": {"context": {"kind": "smoke"}}}})
     with pytest.raises(ValueError, match="unknown team"):
         load_team("no_such_team")
+
+
+def test_a_blindness_colour_changes_colours_only_not_the_layout():
+    plain = Episode(SCENARIO, load_team("night1_none"), "left", 21)
+    painted = Episode(SCENARIO, load_team("night1_colorblind1"), "left", 21)
+    assert [(c.path.name, c.s, c.v) for c in plain.cars] == [
+        (c.path.name, c.s, c.v) for c in painted.cars
+    ]
+    blind = painted.team.drivers[1].context
+    from sim_server.perception import redmean_distance
+
+    assert min(redmean_distance(c.color, blind.blind_color) for c in painted.cars[1:]) < 40

@@ -69,7 +69,9 @@ def test_closest_contact_takes_the_nearest_link():
 def test_first_time_within_matches_a_fine_time_scan():
     ai, aj, vi, vj, d, h = 30.0, 25.0, 8.0, 6.0, 10.0, 5.0
     t = first_time_within(ai, aj, vi, vj, d, h)
-    scan = next(k * 1e-4 for k in range(50001) if math.hypot(ai - vi * k * 1e-4, aj - vj * k * 1e-4) < d)
+    scan = next(
+        k * 1e-4 for k in range(50001) if math.hypot(ai - vi * k * 1e-4, aj - vj * k * 1e-4) < d
+    )
     assert t == pytest.approx(scan, abs=2e-4)
 
 
@@ -79,9 +81,7 @@ def test_first_time_within_never_and_already():
     assert first_time_within(100.0, 100.0, 1.0, 1.0, 10.0, 5.0) == INF  # beyond the horizon
 
 
-@given(
-    st.floats(-50, 80), st.floats(-50, 80), st.floats(0, 12), st.floats(0, 12), st.floats(1, 20)
-)
+@given(st.floats(-50, 80), st.floats(-50, 80), st.floats(0, 12), st.floats(0, 12), st.floats(1, 20))
 def test_first_time_within_is_a_true_first_entry(ai, aj, vi, vj, d):
     t = first_time_within(ai, aj, vi, vj, d, 5.0)
     if t != INF:

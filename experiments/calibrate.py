@@ -1,0 +1,84 @@
+"""Solo success rates of every built-in team's drivers, on calibration seeds only.
+
+    python -m experiments.calibrate [--episodes 200] [--out docs/calibration.md]
+
+Calibration seeds start at 900,000 and are never test seeds (the suite's test seeds are below
+100,000). For mixed teams it also reports how often each driver fails where the other succeeds
+on the same seed: delegation can only beat both drivers where those sets are not empty.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+from experiments.stats import wilson
+from sim_server.episodes import TASKS, Episode, Scenario
+from sim_server.teams import load_team, team_names
+
+CALIBRATION_SEED0 = 900_000
+
+
+def solo_outcomes(scenario, team, driver: str, task: str, seeds) -> list[bool]:
+    return [
+        Episode(scenario, team, task, s).run(lambda _p: driver).outcome == "goal" for s in seeds
+    ]
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--episodes", type=int, default=200, help="per team, driver and task")
+    ap.add_argument("--teams", default=",".join(team_names()))
+    ap.add_argument("--out", default=None)
+    args = ap.parse_args(argv)
+    scenario = Scenario()
+    seeds = range(CALIBRATION_SEED0, CALIBRATION_SEED0 + args.episodes)
+    t0 = time.perf_counter()
+    lines = [
+        f"Solo n_g per task on {args.episodes} calibration seeds per cell "
+        f"({CALIBRATION_SEED0}..{CALIBRATION_SEED0 + args.episodes - 1}); 95 % Wilson intervals. "
+        "'only' = share of seeds where this driver reaches the goal and the other does not.",
+        "",
+        "| team | driver | context | " + " | ".join(TASKS) + " | only (L/R/S) |",
+        "|---|---|---|" + "---|" * len(TASKS) + "---|",
+    ]
+    for name in args.teams.split(","):
+        team = load_team(name)
+        res = {
+            d: {t: solo_outcomes(scenario, team, d, t, seeds) for t in TASKS}
+            for d in team.driver_names
+        }
+        for d in team.driver_names:
+            other = next(o for o in team.driver_names if o != d)
+            cells, only = [], []
+            for t in TASKS:
+                k, n = sum(res[d][t]), len(res[d][t])
+                lo, hi = wilson(k, n)
+                cells.append(f"{k / n:.2f} [{lo:.2f}, {hi:.2f}]")
+                only.append(
+                    sum(a and not b for a, b in zip(res[d][t], res[other][t], strict=True)) / n
+                )
+            ctx = team.drivers[team.index(d)].context
+            params = ", ".join(f"{k}={v}" for k, v in ctx.to_spec().items() if k != "kind")
+            lines.append(
+                f"| {name} | {d} | {ctx.kind} ({params}) | "
+                + " | ".join(cells)
+                + " | "
+                + "/".join(f"{x:.2f}" for x in only)
+                + " |"
+            )
+    lines.append("")
+    lines.append(
+        f"Measured in {time.perf_counter() - t0:.0f} s with `python -m experiments.calibrate "
+        f"--episodes {args.episodes}`."
+    )
+    text = "\n".join(lines)
+    print(text)
+    if args.out:
+        with open(args.out, "w", encoding="utf-8") as f:
+            f.write(text + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
