@@ -157,11 +157,14 @@ class Scenario:
             chosen.append(options[k])
             if len(chosen) == n:
                 break
+        # Colours from a stream of their own, so that a team with a blindness colour meets the
+        # same layout (positions, speeds, routes) as any other team on the same seed.
+        paint = np.random.default_rng([seed, 1])
         colors = [
-            PALETTE[int(i)] for i in rng.choice(len(PALETTE), size=len(chosen), replace=False)
+            PALETTE[int(i)] for i in paint.choice(len(PALETTE), size=len(chosen), replace=False)
         ]
-        for hl, slot in zip(highlight, rng.permutation(len(chosen)), strict=False):
-            jitter = rng.integers(-c.color_jitter, c.color_jitter + 1, size=3)
+        for hl, slot in zip(highlight, paint.permutation(len(chosen)), strict=False):
+            jitter = paint.integers(-c.color_jitter, c.color_jitter + 1, size=3)
             colors[int(slot)] = tuple(
                 int(min(255, max(0, ch + j))) for ch, j in zip(hl, jitter, strict=True)
             )
