@@ -1,0 +1,1 @@
+"""Learned delegation policies (torch is imported only by these modules)."""

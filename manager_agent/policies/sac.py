@@ -1,0 +1,246 @@
+"""Discrete-action Soft Actor-Critic (Christodoulou 2019), CleanRL style: read top to bottom.
+
+Networks: a categorical actor pi(a|s) and twin critics Q1, Q2 (s -> one value per action), each
+with a target copy updated softly. All hyperparameters are in :class:`SACConfig`.
+
+The three losses on a batch (s, a, r, s', d) with importance weights w (prioritized replay):
+
+* critic: y = r + gamma (1 - d) sum_a' pi(a'|s') [min_k Qk_targ(s', a') - alpha log pi(a'|s')];
+  L_Q = mean_i w_i [ (Q1(s_i, a_i) - y_i)^2 + (Q2(s_i, a_i) - y_i)^2 ] / 2
+  (the 1/2 makes each critic's loss a weighted mean squared error; the new priorities are the
+  mean of the two absolute TD errors);
+* actor: L_pi = mean_i sum_a pi(a|s_i) [alpha log pi(a|s_i) - min_k Qk(s_i, a)]
+  (exact expectation over the actions: no reparameterisation is needed in the discrete case;
+  unweighted, as in the PER paper, which corrects only the critic's regression);
+* temperature: L_alpha = mean_i sum_a pi(a|s_i) [-log_alpha (log pi(a|s_i) + H_target)]
+  with H_target = target_entropy_scale * log|A|. The common 0.98 log|A| makes a two-action policy
+  nearly uniform, so the default scale is 0.3 (a policy of about 95/5 for two actions).
+
+Everything reads batches as torch tensors; :func:`update` does one gradient step on all three.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+from typing import Any
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+
+@dataclass
+class SACConfig:
+    """Every hyperparameter of the SAC manager, with its default (override from a dict/TOML)."""
+
+    # schedule (episodes): the paper's solo, then random, then learning phases
+    solo_episodes: int = 20  # per driver; the manager observes, always that driver
+    random_episodes: int = 20  # uniformly random driver at each decision
+    # credit of the episodic reward R to the decisions of its episode:
+    #   "every": every decision's transition has reward R and done=True (Monte Carlo, no
+    #            bootstrapping: Q(s, a) regresses on the episode's R);
+    #   "last":  only the last decision gets R, earlier ones get 0 and bootstrap with gamma.
+    credit: str = "every"
+    gamma: float = 0.99  # used only by bootstrapped transitions ("last")
+    # networks and optimisation
+    hidden: int = 64
+    actor_lr: float = 1e-3
+    critic_lr: float = 1e-3
+    alpha_lr: float = 1e-3
+    batch_size: int = 64
+    updates_per_episode: int = 16  # gradient steps after each episode of the learning phase
+    tau: float = 0.05  # soft target update after each episode (per episode, so larger than usual)
+    # temperature: learned towards target_entropy_scale * log|A|, or fixed at init_alpha
+    autotune: bool = True
+    init_alpha: float = 0.2
+    target_entropy_scale: float = 0.3
+    # prioritized replay
+    buffer_size: int = 100_000
+    per_alpha: float = 0.6
+    per_beta0: float = 0.4
+    per_beta_steps: int = 5_000  # sample() calls over which beta rises linearly to 1
+    per_eps: float = 1e-3
+    grad_clip: float = 10.0  # max gradient norm per network (0: no clipping)
+
+    def __post_init__(self) -> None:
+        if self.credit not in ("every", "last"):
+            raise ValueError(f"credit must be 'every' or 'last', got {self.credit!r}")
+
+    @classmethod
+    def from_dict(cls, values: Mapping[str, Any]) -> SACConfig:
+        """A config from a mapping; an unknown key is an error that lists the known ones."""
+        known = {f.name: f for f in fields(cls)}
+        unknown = sorted(set(values) - set(known))
+        if unknown:
+            raise ValueError(f"unknown SAC setting(s) {unknown}; known: {sorted(known)}")
+        out: dict[str, Any] = {}
+        for k, v in values.items():
+            default = getattr(cls(), k)
+            out[k] = type(default)(v) if isinstance(default, int | float) else v
+        return cls(**out)
+
+    @classmethod
+    def from_toml(cls, path: str | Path) -> SACConfig:
+        """Reads a TOML file; its ``[sac]`` table if it has one, else the top level."""
+        data = tomllib.loads(Path(path).read_text())
+        return cls.from_dict(data.get("sac", data))
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    def with_overrides(self, **values: Any) -> SACConfig:
+        return SACConfig.from_dict({**self.to_dict(), **values})
+
+
+def mlp(inputs: int, hidden: int, outputs: int) -> nn.Sequential:
+    """Two hidden ReLU layers: small enough for ~20 us inference on one thread."""
+    return nn.Sequential(
+        nn.Linear(inputs, hidden),
+        nn.ReLU(),
+        nn.Linear(hidden, hidden),
+        nn.ReLU(),
+        nn.Linear(hidden, outputs),
+    )
+
+
+class Actor(nn.Module):
+    """pi(.|s) as logits over the drivers."""
+
+    def __init__(self, obs_dim: int, n_actions: int, hidden: int) -> None:
+        super().__init__()
+        self.net = mlp(obs_dim, hidden, n_actions)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.net(obs)
+
+    def dist(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(probabilities, log-probabilities), both [batch, actions]."""
+        logits = self.net(obs)
+        return F.softmax(logits, dim=-1), F.log_softmax(logits, dim=-1)
+
+
+class SACNets(nn.Module):
+    """The actor, the twin critics, their targets and log(alpha), with their optimizers."""
+
+    def __init__(self, obs_dim: int, n_actions: int, cfg: SACConfig) -> None:
+        super().__init__()
+        self.obs_dim, self.n_actions, self.cfg = obs_dim, n_actions, cfg
+        self.actor = Actor(obs_dim, n_actions, cfg.hidden)
+        self.q1 = mlp(obs_dim, cfg.hidden, n_actions)
+        self.q2 = mlp(obs_dim, cfg.hidden, n_actions)
+        self.q1_targ = mlp(obs_dim, cfg.hidden, n_actions)
+        self.q2_targ = mlp(obs_dim, cfg.hidden, n_actions)
+        self.q1_targ.load_state_dict(self.q1.state_dict())
+        self.q2_targ.load_state_dict(self.q2.state_dict())
+        for p in [*self.q1_targ.parameters(), *self.q2_targ.parameters()]:
+            p.requires_grad_(False)
+        self.log_alpha = nn.Parameter(torch.tensor(math.log(cfg.init_alpha)))
+        self.target_entropy = cfg.target_entropy_scale * math.log(n_actions)
+        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=cfg.actor_lr)
+        self.critic_opt = torch.optim.Adam(
+            [*self.q1.parameters(), *self.q2.parameters()], lr=cfg.critic_lr
+        )
+        self.alpha_opt = torch.optim.Adam([self.log_alpha], lr=cfg.alpha_lr)
+
+    @property
+    def alpha(self) -> float:
+        return float(self.log_alpha.detach().exp())
+
+
+# --- the three losses ---------------------------------------------------------------------------
+
+
+def critic_loss(
+    nets: SACNets,
+    obs: torch.Tensor,
+    actions: torch.Tensor,
+    rewards: torch.Tensor,
+    next_obs: torch.Tensor,
+    dones: torch.Tensor,
+    weights: torch.Tensor,
+    gamma: float,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """(L_Q, per-sample |TD error| for the new priorities)."""
+    alpha = nets.log_alpha.detach().exp()
+    with torch.no_grad():
+        next_probs, next_logp = nets.actor.dist(next_obs)
+        next_q = torch.min(nets.q1_targ(next_obs), nets.q2_targ(next_obs))
+        next_v = (next_probs * (next_q - alpha * next_logp)).sum(dim=-1)
+        target = rewards + gamma * (1.0 - dones) * next_v
+    a = actions.long().unsqueeze(-1)
+    q1_a = nets.q1(obs).gather(-1, a).squeeze(-1)
+    q2_a = nets.q2(obs).gather(-1, a).squeeze(-1)
+    td1, td2 = q1_a - target, q2_a - target
+    loss = 0.5 * (weights * (td1.pow(2) + td2.pow(2))).mean()
+    td = 0.5 * (td1.abs() + td2.abs()).detach()
+    return loss, td
+
+
+def actor_loss(nets: SACNets, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """(L_pi, probabilities, log-probabilities); the critics are not trained by this loss."""
+    alpha = nets.log_alpha.detach().exp()
+    probs, logp = nets.actor.dist(obs)
+    with torch.no_grad():
+        q = torch.min(nets.q1(obs), nets.q2(obs))
+    loss = (probs * (alpha * logp - q)).sum(dim=-1).mean()
+    return loss, probs, logp
+
+
+def temperature_loss(
+    log_alpha: torch.Tensor, probs: torch.Tensor, logp: torch.Tensor, target_entropy: float
+) -> torch.Tensor:
+    """L_alpha: raises alpha when the policy's entropy is below the target, lowers it above."""
+    return (probs.detach() * (-log_alpha * (logp.detach() + target_entropy))).sum(dim=-1).mean()
+
+
+# --- one update ---------------------------------------------------------------------------------
+
+
+def _step(opt: torch.optim.Optimizer, loss: torch.Tensor, params, clip: float) -> None:
+    opt.zero_grad(set_to_none=True)
+    loss.backward()
+    if clip > 0:
+        nn.utils.clip_grad_norm_(params, clip)
+    opt.step()
+
+
+def update(nets: SACNets, batch: Mapping[str, Any]) -> dict[str, Any]:
+    """One gradient step on critics, actor and (if autotuned) temperature, in that order.
+
+    ``batch`` holds numpy arrays or tensors: obs, actions, rewards, next_obs, dones, weights.
+    Returns the losses, alpha, the mean policy entropy and the new |TD| errors (numpy)."""
+    cfg = nets.cfg
+    t = {k: torch.as_tensor(batch[k]) for k in ("obs", "actions", "rewards", "next_obs", "dones")}
+    w = torch.as_tensor(batch["weights"]) if "weights" in batch else torch.ones_like(t["rewards"])
+    q_loss, td = critic_loss(
+        nets, t["obs"], t["actions"], t["rewards"], t["next_obs"], t["dones"], w, cfg.gamma
+    )
+    _step(
+        nets.critic_opt, q_loss, [*nets.q1.parameters(), *nets.q2.parameters()], cfg.grad_clip
+    )
+    pi_loss, probs, logp = actor_loss(nets, t["obs"])
+    _step(nets.actor_opt, pi_loss, list(nets.actor.parameters()), cfg.grad_clip)
+    a_loss = temperature_loss(nets.log_alpha, probs, logp, nets.target_entropy)
+    if cfg.autotune:
+        _step(nets.alpha_opt, a_loss, [nets.log_alpha], 0.0)
+    entropy = float(-(probs * logp).sum(dim=-1).mean().detach())
+    return {
+        "critic_loss": float(q_loss.detach()),
+        "actor_loss": float(pi_loss.detach()),
+        "alpha_loss": float(a_loss.detach()),
+        "alpha": nets.alpha,
+        "entropy": entropy,
+        "td": td.numpy(),
+    }
+
+
+@torch.no_grad()
+def soft_update(nets: SACNets, tau: float) -> None:
+    """theta_targ <- tau theta + (1 - tau) theta_targ, for both critics."""
+    for net, targ in ((nets.q1, nets.q1_targ), (nets.q2, nets.q2_targ)):
+        for p, pt in zip(net.parameters(), targ.parameters(), strict=True):
+            pt.mul_(1.0 - tau).add_(p, alpha=tau)
