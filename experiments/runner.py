@@ -86,6 +86,19 @@ def main(argv: list[str] | None = None) -> int:
         "--sim-id",
         "runner-sim",
     ]
+    # Ctrl-C / SIGTERM stop the run through KeyboardInterrupt, once: installed explicitly (a
+    # SIGINT inherited as ignored would otherwise leave nothing able to stop the run), and
+    # ignored once the cleanup below has started, so that it always reaps both children.
+    stopping = False
+
+    def on_stop(_signum, _frame):
+        nonlocal stopping
+        if not stopping:
+            stopping = True
+            raise KeyboardInterrupt
+
+    signal.signal(signal.SIGINT, on_stop)
+    signal.signal(signal.SIGTERM, on_stop)
     manager = subprocess.Popen(manager_cmd)
     sim = subprocess.Popen(sim_cmd)
     interrupted = False
@@ -100,14 +113,12 @@ def main(argv: list[str] | None = None) -> int:
             bar.update(_count_episodes(results) - done)
     except KeyboardInterrupt:
         interrupted = True
-        sim.send_signal(signal.SIGINT)
+        if sim.poll() is None:  # a Ctrl-C at the terminal has reached it too: harmless
+            sim.send_signal(signal.SIGINT)
     finally:
-        sim_code = sim.wait()
-        manager.send_signal(signal.SIGINT)
-        try:
-            manager.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            manager.kill()
+        stopping = True
+        sim_code = _stop(sim, None)  # it ends by itself, or on the SIGINT above
+        _stop(manager, signal.SIGINT)
     if not results.exists():
         print(f"hybrid-run: no results (sim-server exit code {sim_code})", file=sys.stderr)
         return 1
@@ -119,11 +130,27 @@ def main(argv: list[str] | None = None) -> int:
     return 130 if interrupted else sim_code
 
 
+def _stop(proc: subprocess.Popen, sig: int | None, timeout_s: float = 15.0) -> int:
+    """Send ``sig`` (if any), wait up to ``timeout_s``, then kill: never wait for ever."""
+    if sig is not None and proc.poll() is None:
+        proc.send_signal(sig)
+    try:
+        return proc.wait(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        return proc.wait()
+
+
 def _count_episodes(path: Path) -> int:
+    """Finished episodes so far; aborted attempts are re-run, so they are not progress."""
     if not path.exists():
         return 0
     with open(path, encoding="utf-8") as f:
-        return sum(1 for line in f if line.startswith('{"type":"episode"'))
+        return sum(
+            1
+            for line in f
+            if line.startswith('{"type":"episode"') and '"outcome":"aborted"' not in line
+        )
 
 
 if __name__ == "__main__":

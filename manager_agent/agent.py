@@ -77,8 +77,7 @@ class Agent:
         st.outcomes[event.outcome] = st.outcomes.get(event.outcome, 0) + 1
         if event.outcome == "aborted" or not ep.complete:
             why = "aborted by the simulator" if event.outcome == "aborted" else "joined mid-episode"
-            st.dropped += 1
-            self.manager.episode_dropped(event.sim_id, event.episode, why)
+            self._dropped(event.sim_id, event.episode, why)
         else:
             reward = episodic_reward(event.outcome == "goal", ep.tally.onsets, self.reward)
             self.manager.episode_end(hello, event, reward)
@@ -89,8 +88,14 @@ class Agent:
 
     def _drop(self, key: tuple[str, int], reason: str) -> None:
         del self._open[key]
+        self._dropped(key[0], key[1], reason)
+
+    def _dropped(self, sim_id: str, episode: int, reason: str) -> None:
+        """Count, log (one line: an operator must see that learning skipped it) and tell the
+        manager that an episode will not be learned from."""
         self.stats.dropped += 1
-        self.manager.episode_dropped(key[0], key[1], reason)
+        self._log(f"manager-agent: dropped episode {episode} of {sim_id} ({reason})")
+        self.manager.episode_dropped(sim_id, episode, reason)
 
 
 def eprint(*args: object) -> None:

@@ -236,14 +236,13 @@ def _onsets(where: str, value: object) -> dict[str, int]:
 
 
 # --- field validation, one flat function per message type ----------------------------------
-# Each takes a getter (``dict.get`` of a received map, or of a new object's ``__dict__``) and
-# returns the validated, normalised field values. The fast checks are inlined; on any doubt
-# the helper above re-checks the field and raises with a precise message.
-
-_Getter: TypeAlias = Any
+# Each takes a dict (a received map, or a new object's ``__dict__``) and returns the
+# validated, normalised field values. The fast checks are inlined; on any doubt the helper
+# above re-checks the field and raises with a precise message.
 
 
-def _hello_values(g: _Getter) -> dict[str, Any]:
+def _hello_values(m: dict[str, Any]) -> dict[str, Any]:
+    g = m.get
     sim_id = _key_id("hello.sim_id", g("sim_id", _MISSING))
     team = _str("hello.team", g("team", _MISSING))
     drivers = _str_tuple("hello.drivers", g("drivers", _MISSING), min_len=1, unique=True)
@@ -281,21 +280,24 @@ def _hello_values(g: _Getter) -> dict[str, Any]:
     }
 
 
-def _intervention_values(g: _Getter) -> dict[str, Any]:
+def _intervention_values(m: dict[str, Any]) -> dict[str, Any]:
     # Hot path: every event is validated here once. Keep it flat (no calls on success).
-    sim_id = g("sim_id", _MISSING)
-    episode = g("episode", _MISSING)
-    seed = g("seed", _MISSING)
-    task = g("task", _MISSING)
-    seq = g("seq", _MISSING)
-    step = g("step", _MISSING)
-    t = g("t", _MISSING)
-    cues = g("cues", _MISSING)
-    onsets = g("onsets", _MISSING)
-    driver = g("driver", _MISSING)
-    obs = g("obs", _MISSING)
-    terminal = g("terminal", _MISSING)
-    outcome = g("outcome", _MISSING)
+    try:
+        sim_id = m["sim_id"]
+        episode = m["episode"]
+        seed = m["seed"]
+        task = m["task"]
+        seq = m["seq"]
+        step = m["step"]
+        t = m["t"]
+        cues = m["cues"]
+        onsets = m["onsets"]
+        driver = m["driver"]
+        obs = m["obs"]
+        terminal = m["terminal"]
+        outcome = m["outcome"]
+    except KeyError as exc:
+        raise _bad(f"intervention.{exc.args[0]}", "", _MISSING) from None
     if type(sim_id) is not str or sim_id not in _SAFE_IDS:
         sim_id = _key_id("intervention.sim_id", sim_id)
     if type(episode) is not int or episode < 0 or episode > INT64_MAX:
@@ -326,7 +328,6 @@ def _intervention_values(g: _Getter) -> dict[str, Any]:
         for cue, n in onsets.items():
             if cue not in _CUE_SET or type(n) is not int or n < 0 or n > INT64_MAX:
                 _onsets("intervention.onsets", onsets)  # raises, naming the entry
-        onsets = dict(onsets)
     if driver is not None and (type(driver) is not str or not driver):
         raise _bad("intervention.driver", "non-empty str or nil", driver)
     if type(obs) is not tuple or (
@@ -372,13 +373,16 @@ def _intervention_values(g: _Getter) -> dict[str, Any]:
     }
 
 
-def _delegation_values(g: _Getter) -> dict[str, Any]:
+def _delegation_values(m: dict[str, Any]) -> dict[str, Any]:
     # Hot path, like _intervention_values.
-    sim_id = g("sim_id", _MISSING)
-    episode = g("episode", _MISSING)
-    seq = g("seq", _MISSING)
-    driver = g("driver", _MISSING)
-    manager_id = g("manager_id", _MISSING)
+    try:
+        sim_id = m["sim_id"]
+        episode = m["episode"]
+        seq = m["seq"]
+        driver = m["driver"]
+        manager_id = m["manager_id"]
+    except KeyError as exc:
+        raise _bad(f"delegation.{exc.args[0]}", "", _MISSING) from None
     if type(sim_id) is not str or sim_id not in _SAFE_IDS:
         sim_id = _key_id("delegation.sim_id", sim_id)
     if type(episode) is not int or episode < 0 or episode > INT64_MAX:
@@ -398,7 +402,8 @@ def _delegation_values(g: _Getter) -> dict[str, Any]:
     }
 
 
-def _error_values(g: _Getter) -> dict[str, Any]:
+def _error_values(m: dict[str, Any]) -> dict[str, Any]:
+    g = m.get
     # episode, seq and target may be absent: error messages are read across versions.
     return {
         "sender": _str("error.sender", g("sender", _MISSING)),
@@ -410,13 +415,13 @@ def _error_values(g: _Getter) -> dict[str, Any]:
     }
 
 
-def _from_wire(cls: Any, values: Any, m: Mapping[str, Any]) -> Any:
+def _from_wire(cls: Any, values: Any, m: dict[str, Any]) -> Any:
     """Build a message from a received map without running ``__init__`` twice over.
 
     The dataclasses are frozen but not slotted precisely so that this is one ``dict.update``.
     """
     try:
-        fields = values(m.get)
+        fields = values(m)
     except ProtocolError as exc:
         if exc.episode is None and exc.seq is None:
             exc.episode, exc.seq = _context(m)
@@ -451,7 +456,7 @@ class Hello:
     reply_timeout_s: float
 
     def __post_init__(self) -> None:
-        self.__dict__.update(_hello_values(self.__dict__.get))
+        self.__dict__.update(_hello_values(self.__dict__))
 
     def to_wire(self) -> dict[str, Any]:
         return {
@@ -469,7 +474,7 @@ class Hello:
         }
 
     @classmethod
-    def from_wire(cls, m: Mapping[str, Any]) -> Hello:
+    def from_wire(cls, m: dict[str, Any]) -> Hello:
         return _from_wire(cls, _hello_values, m)
 
     def encode(self) -> bytes:
@@ -503,7 +508,10 @@ class Intervention:
     __hash__ = None  # type: ignore[assignment]
 
     def __post_init__(self) -> None:
-        self.__dict__.update(_intervention_values(self.__dict__.get))
+        fields = self.__dict__
+        if type(fields["onsets"]) is dict:  # the object must not share the caller's dict
+            fields["onsets"] = dict(fields["onsets"])
+        fields.update(_intervention_values(fields))
 
     def to_wire(self) -> dict[str, Any]:
         return {
@@ -525,7 +533,7 @@ class Intervention:
         }
 
     @classmethod
-    def from_wire(cls, m: Mapping[str, Any]) -> Intervention:
+    def from_wire(cls, m: dict[str, Any]) -> Intervention:
         return _from_wire(cls, _intervention_values, m)
 
     def encode(self) -> bytes:
@@ -545,7 +553,7 @@ class Delegation:
     manager_id: str
 
     def __post_init__(self) -> None:
-        self.__dict__.update(_delegation_values(self.__dict__.get))
+        self.__dict__.update(_delegation_values(self.__dict__))
 
     def to_wire(self) -> dict[str, Any]:
         return {
@@ -559,7 +567,7 @@ class Delegation:
         }
 
     @classmethod
-    def from_wire(cls, m: Mapping[str, Any]) -> Delegation:
+    def from_wire(cls, m: dict[str, Any]) -> Delegation:
         return _from_wire(cls, _delegation_values, m)
 
     def encode(self) -> bytes:
@@ -591,7 +599,7 @@ class ErrorMessage:
     target: str | None = None
 
     def __post_init__(self) -> None:
-        self.__dict__.update(_error_values(self.__dict__.get))
+        self.__dict__.update(_error_values(self.__dict__))
 
     def to_wire(self) -> dict[str, Any]:
         return {
@@ -606,7 +614,7 @@ class ErrorMessage:
         }
 
     @classmethod
-    def from_wire(cls, m: Mapping[str, Any]) -> ErrorMessage:
+    def from_wire(cls, m: dict[str, Any]) -> ErrorMessage:
         return _from_wire(cls, _error_values, m)
 
     def encode(self) -> bytes:
@@ -632,7 +640,7 @@ _BY_TYPE: Final[dict[str, Any]] = {
 MESSAGE_TYPES: Final = tuple(_BY_TYPE)
 
 
-def _context(m: Mapping[str, Any]) -> tuple[int | None, int | None]:
+def _context(m: dict[str, Any]) -> tuple[int | None, int | None]:
     """Best-effort (episode, seq) of a rejected message, for the error report."""
     ep, seq = m.get("episode"), m.get("seq")
     ok_ep = type(ep) is int and 0 <= ep <= INT64_MAX
@@ -732,7 +740,7 @@ def decode_intervention(data: bytes | bytearray | memoryview) -> Intervention:
             version = m.get("protocol")
             if type(version) is int and version == PROTOCOL_VERSION and m.get("type") == _IV:
                 try:
-                    fields = _intervention_values(m.get)
+                    fields = _intervention_values(m)
                 except ProtocolError as exc:
                     if exc.episode is None and exc.seq is None:
                         exc.episode, exc.seq = _context(m)
@@ -757,7 +765,7 @@ def decode_delegation(data: bytes | bytearray | memoryview) -> Delegation:
             version = m.get("protocol")
             if type(version) is int and version == PROTOCOL_VERSION and m.get("type") == _DG:
                 try:
-                    fields = _delegation_values(m.get)
+                    fields = _delegation_values(m)
                 except ProtocolError as exc:
                     if exc.episode is None and exc.seq is None:
                         exc.episode, exc.seq = _context(m)

@@ -13,12 +13,16 @@ from __future__ import annotations
 import argparse
 import signal
 import sys
+import time
 import uuid
 
 from protocol import KeySpace, SimulatorLink, TransportConfig, make_hello
 from sim_server.episodes import TASKS, Episode, Scenario, ScenarioConfig
 from sim_server.server import ManagerUnavailable, Runner
 from sim_server.teams import load_team
+
+#: Seconds between the last event of a finished run and closing the link (see main).
+_LINGER_S = 0.2
 
 
 def eprint(msg: str) -> None:
@@ -74,6 +78,12 @@ def run_parser() -> argparse.ArgumentParser:
         help="s to wait for a manager to (re)appear before giving up",
     )
     ap.add_argument("--accept-from", default=None, help="only this manager id may answer")
+    ap.add_argument(
+        "--max-attempts",
+        type=int,
+        default=5,
+        help="stop (exit 3) after this many aborted attempts in a row of one episode",
+    )
     TransportConfig.add_arguments(ap)
     return ap
 
@@ -114,10 +124,20 @@ def main(argv: list[str] | None = None) -> int:
         log=eprint,
     )
 
-    def on_term(signum, _frame):
-        raise KeyboardInterrupt
+    # Ctrl-C and SIGTERM end the run through KeyboardInterrupt, once. Installed explicitly so
+    # that a SIGINT inherited as ignored (a background job of a script) still stops the run;
+    # one-shot so that a second signal (the terminal and hybrid-run both send one) cannot
+    # break the cleanup below: an unclosed Zenoh session hangs the process at exit.
+    stopping = False
 
-    signal.signal(signal.SIGTERM, on_term)
+    def on_stop(_signum, _frame):
+        nonlocal stopping
+        if not stopping:
+            stopping = True
+            raise KeyboardInterrupt
+
+    signal.signal(signal.SIGINT, on_stop)
+    signal.signal(signal.SIGTERM, on_stop)
     link = None
     code = 0
     try:
@@ -142,7 +162,7 @@ def main(argv: list[str] | None = None) -> int:
                 accept_from=args.accept_from,
             )
             eprint(f"sim-server: {sim_id} running {len(episodes)} episodes of team {team.name!r}")
-            runner.run_managed(episodes, link, args.manager_wait)
+            runner.run_managed(episodes, link, args.manager_wait, args.max_attempts)
     except ManagerUnavailable as exc:
         eprint(f"sim-server: {exc}; stopping ({runner.stats.finished} episodes finished)")
         code = 3
@@ -153,7 +173,16 @@ def main(argv: list[str] | None = None) -> int:
         eprint("sim-server: interrupted; the results file holds every finished episode")
         code = 130
     finally:
+        # From here on signals are ignored, at the OS level so that they cannot kill the
+        # interpreter's finalization either: the link and the results file must close.
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
         if link is not None:
+            if code == 0:
+                # Let the last terminal event be handled before the liveliness token goes: a
+                # ManagerLink that sees the token vanish first forgets this simulator's hello
+                # and drops that event, so the manager would lose the run's last episode.
+                time.sleep(_LINGER_S)
             link.close()
         if writer is not None:
             writer.close()

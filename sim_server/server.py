@@ -6,12 +6,19 @@ delegation; the terminal one is published with its outcome and needs no reply. F
   is recorded as a success;
 - the manager vanishes or does not answer in time mid-episode: the attempt is recorded as
   ``aborted`` (and an ``aborted`` terminal event is published); when a manager is back within
-  ``manager_wait_s`` the same seed runs again from its start, so the set of seeds stays complete.
+  ``manager_wait_s`` the same seed runs again from its start, so the set of seeds stays complete;
+- a manager that stays alive but never answers (abstains, hangs without losing its lease):
+  after ``max_attempts`` aborted attempts in a row of one episode the run stops (exit code 3)
+  instead of recording aborted attempts for ever.
+A finished episode is written to the results file *before* its terminal event is published, so
+an interruption between the two can only leave the manager without an episode the file has,
+never the file without one the manager learned from.
 Solo: one driver throughout; β is still computed, so the would-be interventions are counted.
 """
 
 from __future__ import annotations
 
+import contextlib
 import sys
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
@@ -100,10 +107,21 @@ class Runner:
 
     # ------------------------------------------------------------------ managed
     def run_managed(
-        self, episodes: Iterable[tuple[str, int]], link: SimulatorLink, manager_wait_s: float
+        self,
+        episodes: Iterable[tuple[str, int]],
+        link: SimulatorLink,
+        manager_wait_s: float,
+        max_attempts: int = 5,
     ) -> None:
         for task, seed in episodes:
+            attempts = 0
             while True:
+                if attempts >= max_attempts:
+                    raise ManagerUnavailable(
+                        f"episode (seed {seed}, {task}) aborted {attempts} times in a row; "
+                        "a manager is alive but does not answer"
+                    )
+                attempts += 1
                 if not link.managers_alive():
                     self.log(f"sim-server: no manager alive; waiting up to {manager_wait_s:g} s")
                     if not link.wait_for_manager(manager_wait_s):
@@ -113,7 +131,7 @@ class Runner:
                         )
                 episode_id = self._next_id()
                 try:
-                    result, events = self._managed_episode(task, seed, episode_id, link)
+                    result, events, terminal = self._managed_episode(task, seed, episode_id, link)
                 except Aborted as exc:
                     self.log(
                         f"sim-server: episode {episode_id} (seed {seed}, {task}) aborted: {exc}; "
@@ -121,6 +139,7 @@ class Runner:
                     )
                     continue
                 self._record(result, "managed", episode=episode_id, events=events)
+                link.publish(terminal)  # after the record: see the module docstring
                 break
 
     def _managed_episode(self, task: str, seed: int, episode_id: int, link: SimulatorLink):
@@ -146,9 +165,8 @@ class Runner:
             ep.delegate(reply.driver)
             events.append([point.seq, point.step, list(point.cues), reply.driver])
             point = ep.next_point()
-        link.publish(to_event(sim_id, episode_id, ep, point))
         events.append([point.seq, point.step, list(point.cues), None])
-        return ep.result(), events
+        return ep.result(), events, to_event(sim_id, episode_id, ep, point)
 
     def _abort(self, ep: Episode, link, event: Intervention, episode_id: int, events, why: str):
         st = ep._state
@@ -182,10 +200,8 @@ class Runner:
             terminal=True,
             outcome="aborted",
         )
-        try:
+        with contextlib.suppress(Exception):  # best effort: the abort is already recorded
             link.publish(terminal)
-        except Exception:
-            pass
         raise Aborted(why)
 
     def _next_id(self) -> int:

@@ -219,9 +219,7 @@ def update(nets: SACNets, batch: Mapping[str, Any]) -> dict[str, Any]:
     q_loss, td = critic_loss(
         nets, t["obs"], t["actions"], t["rewards"], t["next_obs"], t["dones"], w, cfg.gamma
     )
-    _step(
-        nets.critic_opt, q_loss, [*nets.q1.parameters(), *nets.q2.parameters()], cfg.grad_clip
-    )
+    _step(nets.critic_opt, q_loss, [*nets.q1.parameters(), *nets.q2.parameters()], cfg.grad_clip)
     pi_loss, probs, logp = actor_loss(nets, t["obs"])
     _step(nets.actor_opt, pi_loss, list(nets.actor.parameters()), cfg.grad_clip)
     a_loss = temperature_loss(nets.log_alpha, probs, logp, nets.target_entropy)

@@ -1,0 +1,221 @@
+"""Train and evaluate a SAC manager against the simulator in-process (no Zenoh, no processes).
+
+    python -m experiments.train_inprocess --team distracted_none --learn 150 --log run.jsonl
+
+The harness plays the agent's part exactly: it builds the protocol Hello and Intervention
+messages from the episode's DecisionPoints, calls the Manager hooks in the agent's order, and
+computes the episodic reward from the cue onsets with the manager's own reward function. So what
+trains here trains the same way over Zenoh, only faster and reproducibly (one simulator, fixed
+seeds: the same seed gives the same manager).
+
+Training seeds are 0, 1, 2, ...; test seeds start at ``TEST_SEED0``, disjoint by construction.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+from manager_agent.learning.reward import EpisodeTally, episodic_reward
+from manager_agent.managers.base import Decision, Manager
+from manager_agent.policies.sac_manager import SACManager
+from protocol import Hello, Intervention, make_hello
+from sim_server.episodes import TASKS, DecisionPoint, Episode, Scenario
+from sim_server.teams import Team, load_team
+
+TEST_SEED0 = 1_000_000
+SIM_ID = "inprocess"
+
+
+def hello_for(team: Team, scenario: Scenario) -> Hello:
+    observer = Episode(scenario, team, TASKS[0], 0).observer
+    return make_hello(
+        SIM_ID,
+        team=team.name,
+        drivers=team.driver_names,
+        tasks=TASKS,
+        obs_names=observer.names,
+        obs_units=observer.units,
+    )
+
+
+def to_event(index: int, ep: Episode, point: DecisionPoint) -> Intervention:
+    return Intervention(
+        sim_id=SIM_ID,
+        episode=index,
+        seed=ep.seed,
+        task=ep.task,
+        seq=point.seq,
+        step=point.step,
+        t=point.t,
+        cues=point.cues,
+        onsets=point.onsets,
+        driver=point.driver,
+        obs=point.obs,
+        terminal=point.terminal,
+        outcome=point.outcome,
+    )
+
+
+def play(
+    manager: Manager, hello: Hello, team: Team, scenario: Scenario, task: str, seed: int, index: int
+) -> tuple[bool, float, int]:
+    """One episode through the Manager interface, as the agent drives it: (goal, R, decisions)."""
+    ep = Episode(scenario, team, task, seed)
+    tally = EpisodeTally()
+    point = ep.next_point()
+    event = to_event(index, ep, point)
+    manager.episode_start(hello, event)
+    while True:
+        tally.add(event.onsets)
+        if event.terminal:
+            break
+        ep.delegate(manager.decide(Decision(hello, event)))
+        tally.decisions += 1
+        point = ep.next_point()
+        event = to_event(index, ep, point)
+    goal = event.outcome == "goal"
+    reward = episodic_reward(goal, tally.onsets)
+    manager.episode_end(hello, event, reward)
+    return goal, reward, tally.decisions
+
+
+def heldout_seeds(n_per_task: int) -> list[tuple[str, int]]:
+    return [(task, TEST_SEED0 + k) for k in range(n_per_task) for task in TASKS]
+
+
+def solo_goals(team: Team, scenario: Scenario, driver: str, seeds: Sequence[tuple[str, int]]):
+    """1/0 per test seed for a solo driver (the baseline the manager is paired against)."""
+    return [
+        int(Episode(scenario, team, task, seed).run(lambda _p: driver).outcome == "goal")
+        for task, seed in seeds
+    ]
+
+
+def manager_goals(
+    manager: Manager, hello: Hello, team: Team, scenario: Scenario, seeds: Sequence
+) -> list[int]:
+    return [
+        int(play(manager, hello, team, scenario, task, seed, 10_000_000 + i)[0])
+        for i, (task, seed) in enumerate(seeds)
+    ]
+
+
+@dataclass
+class Paired:
+    """n_g of two control cases on the same seeds and their paired difference a - b."""
+
+    n: int
+    a: float
+    b: float
+    diff: float
+    diff_lo: float  # one-sided 95 % lower bound of the mean paired difference
+    diff_hi: float
+
+
+def paired(a: Sequence[int], b: Sequence[int], z: float = 1.644854) -> Paired:
+    """Normal approximation on the per-seed differences (the paired t-test's large-n form);
+    with no discordant seeds the difference is exactly 0 and so is its spread."""
+    n = len(a)
+    d = [x - y for x, y in zip(a, b, strict=True)]
+    mean = sum(d) / n
+    var = sum((x - mean) ** 2 for x in d) / max(1, n - 1)
+    half = z * math.sqrt(var / n)
+    return Paired(n, sum(a) / n, sum(b) / n, mean, mean - half, mean + half)
+
+
+def train(
+    manager: SACManager,
+    team: Team,
+    scenario: Scenario,
+    episodes: int,
+    *,
+    eval_every: int = 0,
+    eval_seeds: Sequence[tuple[str, int]] = (),
+    progress: bool = False,
+    until: Callable[[SACManager], bool] | None = None,
+) -> int:
+    """Run ``episodes`` training episodes on seeds 0.., tasks in rotation; every ``eval_every``
+    episodes a greedy evaluation on ``eval_seeds`` goes into the manager's log. Returns the
+    number of episodes played (fewer if ``until`` says stop after an evaluation)."""
+    hello = hello_for(team, scenario)
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=episodes, desc=f"sac {team.name}", file=sys.stderr)
+    for k in range(episodes):
+        _, reward, _ = play(manager, hello, team, scenario, TASKS[k % 3], k, k)
+        if bar is not None:
+            bar.update(1)
+            bar.set_postfix(phase=manager.phase(), R=f"{reward:+.2f}")
+        if eval_every and eval_seeds and (k + 1) % eval_every == 0:
+            n_g = evaluate(manager, team, scenario, eval_seeds)
+            manager.log({"eval_after": k + 1, "n_g": n_g, "n": len(eval_seeds)})
+            if until is not None and until(manager):
+                return k + 1
+    if bar is not None:
+        bar.close()
+    return episodes
+
+
+def evaluate(
+    manager: SACManager, team: Team, scenario: Scenario, seeds: Sequence[tuple[str, int]]
+) -> float:
+    """Greedy n_g on ``seeds``, without learning (the manager's flag is restored after)."""
+    was = manager.greedy
+    manager.greedy = True
+    try:
+        goals = manager_goals(manager, hello_for(team, scenario), team, scenario, seeds)
+    finally:
+        manager.greedy = was
+    return sum(goals) / len(goals)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="train_inprocess", description=__doc__)
+    ap.add_argument("--team", default="distracted_none")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--solo", type=int, default=20)
+    ap.add_argument("--random", type=int, default=20)
+    ap.add_argument("--learn", type=int, default=150)
+    ap.add_argument("--test-per-task", type=int, default=50)
+    ap.add_argument("--eval-every", type=int, default=0)
+    ap.add_argument("--log", default=None, help="JSONL training log")
+    ap.add_argument("--save", default=None, help="checkpoint path")
+    args = ap.parse_args(argv)
+    team, scenario = load_team(args.team), Scenario()
+    manager = SACManager(
+        seed=args.seed,
+        solo_episodes=args.solo,
+        random_episodes=args.random,
+        log_path=args.log,
+        save_path=args.save,
+    )
+    total = args.solo * len(team.driver_names) + args.random + args.learn
+    seeds = heldout_seeds(args.test_per_task)
+    t0 = time.perf_counter()
+    train(
+        manager, team, scenario, total, eval_every=args.eval_every, eval_seeds=seeds, progress=True
+    )
+    wall = time.perf_counter() - t0
+    hello = hello_for(team, scenario)
+    manager.greedy = True
+    mine = manager_goals(manager, hello, team, scenario, seeds)
+    for driver in team.driver_names:
+        p = paired(mine, solo_goals(team, scenario, driver, seeds))
+        print(
+            f"manager n_g {p.a:.3f} vs {driver} solo {p.b:.3f}: diff {p.diff:+.3f} "
+            f"[{p.diff_lo:+.3f}, {p.diff_hi:+.3f}] on {p.n} paired seeds"
+        )
+    print(f"training: {total} episodes in {wall:.1f} s")
+    manager.close()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,143 @@
+"""The three discrete-SAC losses against values computed by hand (scalar math, no torch) on a
+two-sample batch, with networks whose weights are fixed so each is an affine map of the input."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+
+from manager_agent.policies.sac import (
+    SACConfig,
+    SACNets,
+    actor_loss,
+    critic_loss,
+    soft_update,
+    temperature_loss,
+)
+
+# obs are non-negative, so with identity hidden layers ReLU(ReLU(x)) = x and net(x) = W x + b
+OBS = [[1.0, 0.0], [0.0, 2.0]]
+NEXT = [[0.0, 1.0], [1.0, 1.0]]
+ACTIONS = [0, 1]
+REWARDS = [1.0, -0.5]
+DONES = [0.0, 1.0]
+WEIGHTS = [1.0, 0.5]
+GAMMA, ALPHA = 0.9, 0.5
+
+PI = ([[1.0, -1.0], [0.5, 0.0]], [0.0, 0.2])
+Q1 = ([[1.0, 0.0], [0.0, 1.0]], [0.0, 0.1])
+Q2 = ([[0.5, 0.5], [1.0, -0.5]], [0.2, 0.0])
+Q1T = ([[0.8, 0.1], [0.2, 0.9]], [0.0, 0.0])
+Q2T = ([[0.6, 0.3], [0.4, 0.4]], [0.1, -0.1])
+
+
+def affine(W, b, x):
+    return [
+        sum(w * xi for w, xi in zip(row, x, strict=True)) + bi for row, bi in zip(W, b, strict=True)
+    ]
+
+
+def softmax(z):
+    m = max(z)
+    e = [math.exp(v - m) for v in z]
+    return [v / sum(e) for v in e]
+
+
+def set_affine(net: torch.nn.Sequential, W, b) -> None:
+    with torch.no_grad():
+        for layer in (net[0], net[2]):
+            layer.weight.copy_(torch.eye(2))
+            layer.bias.zero_()
+        net[4].weight.copy_(torch.tensor(W))
+        net[4].bias.copy_(torch.tensor(b))
+
+
+@pytest.fixture
+def nets() -> SACNets:
+    cfg = SACConfig(hidden=2, init_alpha=ALPHA, gamma=GAMMA, target_entropy_scale=0.3)
+    n = SACNets(2, 2, cfg)
+    set_affine(n.actor.net, *PI)
+    for net, wb in ((n.q1, Q1), (n.q2, Q2), (n.q1_targ, Q1T), (n.q2_targ, Q2T)):
+        set_affine(net, *wb)
+    return n
+
+
+def t(x, dtype=torch.float32):
+    return torch.tensor(x, dtype=dtype)
+
+
+def test_critic_loss_by_hand(nets: SACNets) -> None:
+    expected, tds = 0.0, []
+    for s, a, r, s2, d, w in zip(OBS, ACTIONS, REWARDS, NEXT, DONES, WEIGHTS, strict=True):
+        p = softmax(affine(*PI, s2))
+        qmin = [min(x, y) for x, y in zip(affine(*Q1T, s2), affine(*Q2T, s2), strict=True)]
+        v = sum(pi * (q - ALPHA * math.log(pi)) for pi, q in zip(p, qmin, strict=True))
+        y = r + GAMMA * (1 - d) * v
+        e1, e2 = affine(*Q1, s)[a] - y, affine(*Q2, s)[a] - y
+        expected += 0.5 * w * (e1**2 + e2**2) / len(OBS)
+        tds.append(0.5 * (abs(e1) + abs(e2)))
+    loss, td = critic_loss(
+        nets, t(OBS), t(ACTIONS, torch.int64), t(REWARDS), t(NEXT), t(DONES), t(WEIGHTS), GAMMA
+    )
+    assert float(loss.detach()) == pytest.approx(expected, rel=1e-5)
+    assert td.tolist() == pytest.approx(tds, rel=1e-5)
+
+
+def test_critic_target_with_done_is_the_reward_alone(nets: SACNets) -> None:
+    """The "every" credit scheme: done=True, so Q regresses on R and nothing else."""
+    loss, _ = critic_loss(
+        nets,
+        t(OBS),
+        t(ACTIONS, torch.int64),
+        t(REWARDS),
+        t(NEXT),
+        t([1.0, 1.0]),
+        t([1.0, 1.0]),
+        GAMMA,
+    )
+    q = [affine(*Q1, s)[a] for s, a in zip(OBS, ACTIONS, strict=True)]
+    q2 = [affine(*Q2, s)[a] for s, a in zip(OBS, ACTIONS, strict=True)]
+    want = (
+        sum(0.5 * ((x - r) ** 2 + (y - r) ** 2) for x, y, r in zip(q, q2, REWARDS, strict=True)) / 2
+    )
+    assert float(loss.detach()) == pytest.approx(want, rel=1e-5)
+
+
+def test_actor_loss_by_hand(nets: SACNets) -> None:
+    expected = 0.0
+    for s in OBS:
+        p = softmax(affine(*PI, s))
+        qmin = [min(x, y) for x, y in zip(affine(*Q1, s), affine(*Q2, s), strict=True)]
+        expected += sum(pi * (ALPHA * math.log(pi) - q) for pi, q in zip(p, qmin, strict=True))
+    expected /= len(OBS)
+    loss, probs, _ = actor_loss(nets, t(OBS))
+    assert float(loss.detach()) == pytest.approx(expected, rel=1e-5)
+    assert probs[0].tolist() == pytest.approx(softmax(affine(*PI, OBS[0])), rel=1e-6)
+    loss.backward()
+    assert all(p.grad is None for p in nets.q1.parameters())  # the actor does not move critics
+
+
+def test_temperature_loss_by_hand(nets: SACNets) -> None:
+    h_target = 0.3 * math.log(2)
+    assert nets.target_entropy == pytest.approx(h_target)
+    expected = 0.0
+    for s in OBS:
+        p = softmax(affine(*PI, s))
+        expected += sum(pi * (-math.log(ALPHA) * (math.log(pi) + h_target)) for pi in p)
+    expected /= len(OBS)
+    _, probs, logp = actor_loss(nets, t(OBS))
+    loss = temperature_loss(nets.log_alpha, probs, logp, nets.target_entropy)
+    assert float(loss.detach()) == pytest.approx(expected, rel=1e-5)
+    loss.backward()
+    # d/dlog_alpha = mean entropy - target: here the policy is above the target, so alpha falls
+    entropy = sum(-sum(pi * math.log(pi) for pi in softmax(affine(*PI, s))) for s in OBS) / 2
+    assert float(nets.log_alpha.grad) == pytest.approx(entropy - h_target, rel=1e-5)
+
+
+def test_soft_update_moves_targets_by_tau(nets: SACNets) -> None:
+    before = nets.q1_targ[4].weight.clone()
+    soft_update(nets, 0.25)
+    want = 0.75 * before + 0.25 * nets.q1[4].weight
+    assert torch.allclose(nets.q1_targ[4].weight, want)

@@ -1,0 +1,182 @@
+"""The SAC manager through the Manager interface: schedule, credit scheme, greedy evaluation,
+configuration and checkpoints (synthetic hellos and events: no simulator needed)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from manager_agent.managers.base import Decision
+from manager_agent.managers.loading import load_manager
+from manager_agent.policies.sac import SACConfig
+from manager_agent.policies.sac_manager import SACManager
+from protocol import Hello, Intervention, make_hello
+
+OBS_DIM = 4
+HELLO = make_hello(
+    "sim0",
+    team="t",
+    drivers=("human", "ai"),
+    tasks=("left", "right", "straight"),
+    obs_names=tuple(f"o{i}" for i in range(OBS_DIM)),
+    obs_units=("1",) * OBS_DIM,
+)
+
+
+def event(episode: int, seq: int, terminal: bool = False, value: float = 0.0) -> Intervention:
+    return Intervention(
+        sim_id="sim0",
+        episode=episode,
+        seed=episode,
+        task="left",
+        seq=seq,
+        step=seq * 10,
+        t=float(seq),
+        cues=("goal",) if terminal else (("start",) if seq == 0 else ("speed",)),
+        onsets={},
+        driver=None if seq == 0 else "ai",
+        obs=(value, float(seq) / 10, 0.5, -0.5),
+        terminal=terminal,
+        outcome="goal" if terminal else None,
+    )
+
+
+def play(
+    m: SACManager, episode: int, decisions: int = 3, reward: float = 1.0, hello: Hello = HELLO
+):
+    """An episode of ``decisions`` decisions then the terminal event; the drivers chosen."""
+    chosen = []
+    m.episode_start(hello, event(episode, 0))
+    for k in range(decisions):
+        chosen.append(m.decide(Decision(hello, event(episode, k, value=0.1 * episode))))
+    m.episode_end(hello, event(episode, decisions, terminal=True), reward)
+    return chosen
+
+
+def small(**kw) -> SACManager:
+    base = {"solo_episodes": 2, "random_episodes": 2, "hidden": 8, "batch_size": 4}
+    return SACManager(seed=3, **{**base, **kw})
+
+
+def test_schedule_solo_then_random_then_learning(tmp_path: Path) -> None:
+    log = tmp_path / "log.jsonl"
+    m = small(log_path=log, updates_per_episode=2)
+    assert m.phase() == "solo"  # before any hello the drivers are unknown
+    for ep in range(8):
+        chosen = play(m, ep)
+        if ep < 2:
+            assert chosen == ["human"] * 3
+        elif ep < 4:
+            assert chosen == ["ai"] * 3
+    assert m.phase() == "learn" and m.updates == 4
+    m.close()
+    records = [json.loads(line) for line in log.read_text().splitlines()]
+    phases = ["solo:human"] * 2 + ["solo:ai"] * 2 + ["random"] * 2 + ["learn"] * 2
+    assert [r["phase"] for r in records] == phases
+    learn = records[-1]
+    for key in ("return", "critic_loss", "actor_loss", "alpha", "entropy", "shares"):
+        assert key in learn
+    assert sum(learn["shares"].values()) == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize("credit", ["every", "last"])
+def test_credit_scheme_transitions(credit: str) -> None:
+    m = small(credit=credit)
+    play(m, 0, decisions=3, reward=0.75)
+    rp = m.replay
+    assert rp is not None and len(rp) == 3
+    if credit == "every":
+        assert rp.rewards[:3].tolist() == [0.75] * 3
+        assert rp.dones[:3].tolist() == [1.0] * 3
+    else:
+        assert rp.rewards[:3].tolist() == [0.0, 0.0, 0.75]
+        assert rp.dones[:3].tolist() == [0.0, 0.0, 1.0]
+    # s_{k+1} is the next decision's observation, the last one the terminal event's
+    assert np.allclose(rp.next_obs[0], rp.obs[1])
+    assert rp.next_obs[2][1] == pytest.approx(0.3)
+
+
+def test_greedy_does_not_learn_or_store() -> None:
+    m = small(greedy=True)
+    play(m, 0)
+    assert m.episodes_done == 0 and m.replay is not None and len(m.replay) == 0
+
+
+def test_dropped_and_partial_episodes_are_not_learned() -> None:
+    m = small()
+    m.episode_start(HELLO, event(0, 0))
+    m.decide(Decision(HELLO, event(0, 0)))
+    m.episode_dropped("sim0", 0, "gone")
+    m.decide(Decision(HELLO, event(1, 2)))  # joined mid-episode
+    m.episode_end(HELLO, event(1, 3, terminal=True), 1.0)
+    assert m.episodes_done == 0 and len(m.replay) == 0
+
+
+def test_config_from_toml_and_unknown_keys(tmp_path: Path) -> None:
+    path = tmp_path / "sac.toml"
+    path.write_text('[sac]\nhidden = 16\ncredit = "last"\ntau = 0.1\n')
+    cfg = SACConfig.from_toml(path)
+    assert (cfg.hidden, cfg.credit, cfg.tau) == (16, "last", 0.1)
+    assert SACManager(config=path, tau=0.2).cfg.tau == 0.2
+    with pytest.raises(ValueError, match="unknown SAC setting"):
+        SACConfig.from_dict({"hiden": 3})
+    with pytest.raises(ValueError, match="credit"):
+        SACConfig(credit="both")
+
+
+def test_load_manager_builds_it() -> None:
+    m = load_manager("sac", seed=5, solo_episodes=1)
+    assert isinstance(m, SACManager) and m.seed == 5 and m.cfg.solo_episodes == 1
+
+
+def test_checkpoint_round_trip(tmp_path: Path) -> None:
+    m = small(updates_per_episode=3)
+    for ep in range(6):
+        play(m, ep, reward=1.0 if ep % 2 else -0.5)
+    path = tmp_path / "ckpt" / "sac.pt"
+    m.save(path)
+    m2 = SACManager(checkpoint=path)
+    assert m2.cfg == m.cfg and m2.drivers == m.drivers
+    assert (m2.episodes_done, m2.updates) == (m.episodes_done, m.updates)
+    for name in ("actor", "q1", "q2", "q1_targ", "q2_targ"):
+        a, b = getattr(m.nets, name).state_dict(), getattr(m2.nets, name).state_dict()
+        assert all(torch.equal(a[k], b[k]) for k in a)
+    assert m2.nets.alpha == m.nets.alpha
+    s1, s2 = m.nets.critic_opt.state_dict(), m2.nets.critic_opt.state_dict()
+    assert all(
+        torch.equal(s1["state"][k]["exp_avg"], s2["state"][k]["exp_avg"]) for k in s1["state"]
+    )
+    assert m2.replay.config() == m.replay.config()
+    obs = (0.1, 0.2, 0.3, 0.4)
+    assert m2.act(obs, greedy=True) == m.act(obs, greedy=True)
+    # resuming continues the schedule and training
+    play(m2, 100)
+    assert m2.updates == m.updates + 3
+
+
+def test_close_saves_when_asked(tmp_path: Path) -> None:
+    path = tmp_path / "final.pt"
+    m = small(save_path=path)
+    play(m, 0)
+    m.close()
+    assert path.exists()
+    torch.load(path, weights_only=True)
+
+
+def test_mismatched_hello_is_refused() -> None:
+    m = small()
+    play(m, 0)
+    other = make_hello(
+        "sim1",
+        team="t",
+        drivers=("a", "b"),
+        tasks=("left",),
+        obs_names=("x",) * OBS_DIM,
+        obs_units=("1",) * OBS_DIM,
+    )
+    with pytest.raises(ValueError, match="built for"):
+        m.episode_start(other, event(1, 0))
