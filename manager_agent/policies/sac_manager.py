@@ -66,10 +66,12 @@ class SACManager(Manager):
         checkpoint: str | Path | None = None,
         save_path: str | Path | None = None,
         log_path: str | Path | None = None,
+        sac: Mapping[str, Any] | None = None,
         **overrides: Any,
     ) -> None:
         """``config``: a SACConfig, a mapping or a TOML path; ``overrides``: SACConfig fields
-        (so ``--manager-config`` keys work directly). ``checkpoint``: load it (and continue its
+        (so ``--manager-config`` keys work directly, at its top level or in its ``[sac]`` table,
+        which arrives here as ``sac``). ``checkpoint``: load it (and continue its
         schedule); ``save_path``: where close() saves; ``log_path``: the JSONL training log."""
         torch.set_num_threads(1)  # decide() latency: one thread beats a pool for tiny nets
         if isinstance(config, SACConfig):
@@ -80,6 +82,7 @@ class SACManager(Manager):
             cfg = SACConfig.from_toml(config)
         else:
             cfg = SACConfig()
+        overrides = {**(sac or {}), **overrides}
         self.cfg = cfg.with_overrides(**overrides) if overrides else cfg
         self.seed, self.greedy = int(seed), bool(greedy)
         self.save_path = Path(save_path) if save_path else None

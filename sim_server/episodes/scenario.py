@@ -47,6 +47,7 @@ class ScenarioConfig:
     goal_before_end: float = 5.0  # m: the goal lies this far before the end of the team's path
     time_limit_factor: float = 2.0  # x the team's free-flow time from start to goal
     color_jitter: int = 12  # per channel, for cars given a highlighted colour
+    highlighted_cars: int = 2  # background cars painted each highlighted (blindness) colour
 
     @classmethod
     def from_mapping(cls, values: dict) -> ScenarioConfig:
@@ -163,11 +164,13 @@ class Scenario:
         colors = [
             PALETTE[int(i)] for i in paint.choice(len(PALETTE), size=len(chosen), replace=False)
         ]
-        for hl, slot in zip(highlight, paint.permutation(len(chosen)), strict=False):
-            jitter = paint.integers(-c.color_jitter, c.color_jitter + 1, size=3)
-            colors[int(slot)] = tuple(
-                int(min(255, max(0, ch + j))) for ch, j in zip(hl, jitter, strict=True)
-            )
+        slots = paint.permutation(len(chosen))
+        for k, hl in enumerate(highlight):
+            for slot in slots[k * c.highlighted_cars : (k + 1) * c.highlighted_cars]:
+                jitter = paint.integers(-c.color_jitter, c.color_jitter + 1, size=3)
+                colors[int(slot)] = tuple(
+                    int(min(255, max(0, ch + j))) for ch, j in zip(hl, jitter, strict=True)
+                )
         cars = [team]
         for i, (_arm, path, s_team_conf, s_bg_conf) in enumerate(chosen, start=1):
             v0 = float(rng.uniform(*c.background_speed))

@@ -4,6 +4,7 @@ configuration and checkpoints (synthetic hellos and events: no simulator needed)
 from __future__ import annotations
 
 import json
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -128,9 +129,15 @@ def test_config_from_toml_and_unknown_keys(tmp_path: Path) -> None:
         SACConfig(credit="both")
 
 
-def test_load_manager_builds_it() -> None:
+def test_load_manager_builds_it_from_a_manager_config(tmp_path: Path) -> None:
+    """What ``manager-agent --manager sac --manager-config f.toml`` does: top-level keys (and
+    the ``[sac]`` table) become keyword arguments."""
     m = load_manager("sac", seed=5, solo_episodes=1)
     assert isinstance(m, SACManager) and m.seed == 5 and m.cfg.solo_episodes == 1
+    text = f'log_path = "{tmp_path / "log.jsonl"}"\ngreedy = true\n[sac]\nhidden = 12\n'
+    m = load_manager("sac", seed=1, **tomllib.loads(text))
+    assert isinstance(m, SACManager) and m.greedy and m.cfg.hidden == 12
+    m.close()
 
 
 def test_checkpoint_round_trip(tmp_path: Path) -> None:
