@@ -62,3 +62,33 @@ def format_summary(summary: dict[str, dict]) -> str:
             + (f"  (aborted {s['aborted']})" if s["aborted"] else "")
         )
     return "\n".join(lines)
+
+
+def mcnemar(a: list[bool], b: list[bool]) -> dict[str, float]:
+    """Exact McNemar test of two control cases on the same seeds (paired outcomes).
+
+    Returns the discordant counts (a only, b only), the difference of success rates with a
+    95 % interval (Wald on paired differences, Agresti-Min adjusted), and the two-sided p-value
+    of the exact binomial test on the discordant pairs."""
+    if len(a) != len(b):
+        raise ValueError(f"paired outcomes differ in length: {len(a)} vs {len(b)}")
+    n = len(a)
+    a_only = sum(x and not y for x, y in zip(a, b, strict=True))
+    b_only = sum(y and not x for x, y in zip(a, b, strict=True))
+    m = a_only + b_only
+    k = min(a_only, b_only)
+    p = 1.0 if m == 0 else min(1.0, 2.0 * sum(math.comb(m, i) for i in range(k + 1)) / 2.0**m)
+    # Agresti-Min: add 0.5 to every cell of the 2x2 table before the Wald interval.
+    n_adj = n + 2.0
+    pa, pb = (a_only + 0.5) / n_adj, (b_only + 0.5) / n_adj
+    diff = (a_only - b_only) / n if n else 0.0
+    d_adj = pa - pb
+    se = math.sqrt(max(0.0, (pa + pb - d_adj * d_adj) / n_adj))
+    return {
+        "n": n,
+        "a_only": a_only,
+        "b_only": b_only,
+        "diff": diff,
+        "diff_ci95": (d_adj - 1.959964 * se, d_adj + 1.959964 * se),
+        "p_value": p,
+    }
