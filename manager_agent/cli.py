@@ -93,6 +93,11 @@ def main(argv: list[str] | None = None) -> int:
             if args.episodes and agent.stats.episodes_ended >= args.episodes:
                 break
     finally:
+        # Stopping: ignore further signals at the OS level. Python restores the default
+        # SIGINT action while it finalizes, so a second Ctrl-C (a terminal sends one to the
+        # whole group, hybrid-run another) would otherwise kill the exit with status -2.
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
         link.close()
         manager.close()
     st = agent.stats

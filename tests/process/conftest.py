@@ -152,13 +152,13 @@ class FakeManager:
             if not event.terminal:
                 for payload in self.respond(event):
                     self._pub.put(payload)
-        except BaseException as exc:  # noqa: BLE001 - reported by check()
+        except BaseException as exc:  # reported by check()
             self.failures.append(exc)
 
     def _on_error(self, sample: zenoh.Sample) -> None:
         try:
             self.errors.append(decode_error(sample.payload.to_bytes()))
-        except BaseException as exc:  # noqa: BLE001 - reported by check()
+        except BaseException as exc:  # reported by check()
             self.failures.append(exc)
 
     def check(self) -> None:
