@@ -38,6 +38,17 @@ def _state_key(ep: Episode) -> tuple:
     return (st.step, tuple(st.s), tuple(st.v), tuple(st.active), ep.tracker._active)
 
 
+def _solo(ep: Episode, driver: str) -> tuple[str, ...] | None:
+    """The delegations of a run of ``driver`` throughout, if it reaches the goal."""
+    n = 0
+    while True:
+        ep.delegate(driver)
+        n += 1
+        point = ep.next_point()
+        if point.terminal:
+            return (driver,) * n if point.outcome == "goal" else None
+
+
 def oracle(ep: Episode, budget: int = DEFAULT_BUDGET) -> OracleResult:
     """Search a fresh episode (call before its first ``next_point``)."""
     drivers = ep.team.driver_names
@@ -50,7 +61,10 @@ def oracle(ep: Episode, budget: int = DEFAULT_BUDGET) -> OracleResult:
         if key in failed:
             return None
         snap = ep.snapshot()
-        for d in drivers:
+        # Staying with the last choice first: a run of the same driver reaches an outcome in
+        # few expansions, so solo successes are found at once and failures are memoised early.
+        order = drivers if not path else (path[-1], *(d for d in drivers if d != path[-1]))
+        for d in order:
             if expansions >= budget:
                 raise _OutOfBudget
             expansions += 1
@@ -71,6 +85,17 @@ def oracle(ep: Episode, budget: int = DEFAULT_BUDGET) -> OracleResult:
     if first.terminal:
         return OracleResult("success" if first.outcome == "goal" else "failure", 0, ())
     try:
+        found = None
+        start = ep.snapshot()
+        for d in drivers:  # each solo run first: the cheapest certificates of success
+            if expansions >= budget:
+                raise _OutOfBudget
+            ep.restore(start)
+            found = _solo(ep, d)
+            expansions += 1
+            if found is not None:
+                return OracleResult("success", expansions, found)
+        ep.restore(start)
         found = search(())
     except _OutOfBudget:
         return OracleResult("unknown", expansions, ())
