@@ -32,5 +32,10 @@ class CueTracker:
         ask = bool(fired) if self.rule == "every_step" else bool(onsets)
         return onsets, ask
 
+    @property
+    def active(self) -> frozenset[str]:
+        """The violation cues active at the last update."""
+        return self._active
+
     def copy(self) -> CueTracker:
         return CueTracker(self.rule, self._active, dict(self.onset_counts))

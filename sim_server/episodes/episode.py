@@ -125,8 +125,11 @@ class Episode:
         asking_rule: str = "every_step",
         observe_contexts: bool = True,
         layout: Layout | None = None,
+        on_step: Callable[[Episode, tuple[str, ...]], None] | None = None,
     ) -> None:
-        """``layout`` replaces the scenario's draw (tests build exact situations with it)."""
+        """``layout`` replaces the scenario's draw (tests build exact situations with it);
+        ``on_step(episode, cues)`` is called at every step (rendering records frames with it)."""
+        self.on_step = on_step
         self.scenario, self.team, self.task, self.seed = scenario, team, task, int(seed)
         self.params = scenario.params
         highlight = tuple(
@@ -175,6 +178,21 @@ class Episode:
         st = self._state
         return None if st.ctrl is None else self.team.drivers[st.ctrl].name
 
+    @property
+    def controller_index(self) -> int | None:
+        return self._state.ctrl
+
+    def is_active(self, car_id: int) -> bool:
+        """False once a background car has left the map at the end of its path."""
+        return self._state.active[car_id]
+
+    def state_key(self) -> tuple:
+        """What decides the future from a decision point: the physical state, the step and the
+        cues active (for onsets and asking); not who drove before. Equal keys, equal futures
+        under equal delegations (the oracle merges branches with it)."""
+        st = self._state
+        return (st.step, tuple(st.s), tuple(st.v), tuple(st.active), self.tracker.active)
+
     def next_point(self) -> DecisionPoint:
         """Run the world until β = 1 (the start, a violated constraint, or the end)."""
         st = self._state
@@ -210,15 +228,17 @@ class Episode:
             point = self.next_point()
         return self.result()
 
-    def result(self) -> EpisodeResult:
+    def result(self, aborted: bool = False) -> EpisodeResult:
+        """The record of a finished episode; ``aborted=True`` records an unfinished one as
+        ``aborted`` (never a success: the simulator lost its manager)."""
         st = self._state
-        if not st.done:
+        if not st.done and not aborted:
             raise RuntimeError("the episode is not over")
         return EpisodeResult(
             seed=self.seed,
             task=self.task,
             team=self.team.name,
-            outcome=st.outcome or "",
+            outcome="aborted" if aborted else (st.outcome or ""),
             steps=st.step,
             decisions=list(st.decisions),
             points=st.seq,
@@ -279,6 +299,8 @@ class Episode:
             self.tracker.onset_counts["start"] = 1
         for cue in new:
             st.onsets_since[cue] = st.onsets_since.get(cue, 0) + 1
+        if self.on_step is not None:
+            self.on_step(self, tuple(c for c in _CUE_ORDER if c in fired))
         if outcome is None and not start and not ask:
             return None
         if outcome is not None:

@@ -106,9 +106,8 @@ class Observer:
         ]
         out += [1.0 if section == i else 0.0 for i in range(len(SECTIONS))]
         out += [1.0 if ep.task == t else 0.0 for t in TASKS]
-        st = ep._state
         for car in ep.cars[1 : 1 + self.n_others]:
-            if not st.active[car.id]:
+            if not ep.is_active(car.id):
                 out += [0.0] * len(_CAR_FIELDS)
                 continue
             x, y, h = car.path.pose(car.s)
@@ -140,6 +139,6 @@ class Observer:
         out += [0.0] * (len(_CAR_FIELDS) * (self.n_others - (len(ep.cars) - 1)))
         out += self._context
         out += [1.0 if c in fired else 0.0 for c in CUES]
-        ctrl = st.ctrl
+        ctrl = ep.controller_index
         out += [1.0 if ctrl == i else 0.0 for i in range(len(ep.team.drivers))]
         return tuple(out)

@@ -31,13 +31,6 @@ class _OutOfBudget(Exception):
     pass
 
 
-def _state_key(ep: Episode) -> tuple:
-    """What decides the future from a decision point: the physical state, the step, the cues
-    active (for onsets and asking) and who has just been asked. Not who drove before."""
-    st = ep._state
-    return (st.step, tuple(st.s), tuple(st.v), tuple(st.active), ep.tracker._active)
-
-
 def _solo(ep: Episode, driver: str) -> tuple[str, ...] | None:
     """The delegations of a run of ``driver`` throughout, if it reaches the goal."""
     n = 0
@@ -57,7 +50,7 @@ def oracle(ep: Episode, budget: int = DEFAULT_BUDGET) -> OracleResult:
 
     def search(path: tuple[str, ...]) -> tuple[str, ...] | None:
         nonlocal expansions
-        key = _state_key(ep)
+        key = ep.state_key()
         if key in failed:
             return None
         snap = ep.snapshot()

@@ -37,35 +37,24 @@ def record(
 ) -> tuple[Episode, list[Frame]]:
     """Replay an episode from its seed and decisions, keeping a frame per step. A decision list
     shorter than the episode's points repeats its last entry (a solo run is one entry)."""
-    ep = Episode(scenario, team, task, seed, **kw)
     frames: list[Frame] = []
-    point = ep.next_point()
-    k = 0
-    while True:
-        frames.append(_frame(ep, point.cues))
-        if point.terminal:
-            break
-        ep.delegate(decisions[min(k, len(decisions) - 1)])
-        k += 1
-        while True:  # step by step so that every step gets a frame
-            ep._advance()
-            p = ep._evaluate()
-            if p is not None:
-                point = p
-                break
-            frames.append(_frame(ep, tuple(sorted(ep._violations()))))
+
+    def keep(ep: Episode, cues: tuple[str, ...]) -> None:
+        frames.append(
+            Frame(
+                ep.step_count,
+                ep.controller,
+                tuple(c.path.pose(c.s) for c in ep.cars),
+                tuple(ep.is_active(c.id) for c in ep.cars),
+                cues,
+            )
+        )
+
+    ep = Episode(scenario, team, task, seed, on_step=keep, **kw)
+    it = iter(decisions)
+    last = decisions[-1]
+    ep.run(lambda _p: next(it, last))
     return ep, frames
-
-
-def _frame(ep: Episode, cues: tuple[str, ...]) -> Frame:
-    st = ep._state
-    return Frame(
-        st.step,
-        ep.controller,
-        tuple(c.path.pose(c.s) for c in ep.cars),
-        tuple(st.active),
-        tuple(cues),
-    )
 
 
 class _View:
