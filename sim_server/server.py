@@ -169,21 +169,7 @@ class Runner:
         return ep.result(), events, to_event(sim_id, episode_id, ep, point)
 
     def _abort(self, ep: Episode, link, event: Intervention, episode_id: int, events, why: str):
-        st = ep._state
-        aborted = EpisodeResult(
-            seed=ep.seed,
-            task=ep.task,
-            team=self.team.name,
-            outcome="aborted",
-            steps=st.step,
-            decisions=list(st.decisions),
-            points=st.seq,
-            onset_counts=dict(ep.tracker.onset_counts),
-            driver_steps={
-                d.name: n for d, n in zip(self.team.drivers, st.driver_steps, strict=True)
-            },
-            switches=st.switches,
-        )
+        aborted = ep.result(aborted=True)
         self._record(aborted, "managed", episode=episode_id, events=events, abort_reason=why)
         terminal = Intervention(
             sim_id=event.sim_id,
