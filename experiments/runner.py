@@ -117,6 +117,10 @@ def main(argv: list[str] | None = None) -> int:
             sim.send_signal(signal.SIGINT)
     finally:
         stopping = True
+        # Ignored at the OS level from here, through the interpreter's exit: Python restores
+        # the default SIGINT action while it finalizes, and a late Ctrl-C would kill it there.
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
         sim_code = _stop(sim, None)  # it ends by itself, or on the SIGINT above
         _stop(manager, signal.SIGINT)
     if not results.exists():

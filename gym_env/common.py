@@ -136,7 +136,9 @@ def event_info(
 
 def terminal_info(info: dict[str, Any], tracker: RewardTracker, outcome: str) -> dict[str, Any]:
     """Add the episode's summary to the info of its last step."""
-    info["episode_reward"] = 0.0 if outcome == "aborted" else tracker.episode_reward(outcome == "goal")
+    info["episode_reward"] = (
+        0.0 if outcome == "aborted" else tracker.episode_reward(outcome == "goal")
+    )
     info["onset_counts"] = dict(tracker.tally.onsets)
     info["decisions"] = tracker.tally.decisions
     info["goal"] = outcome == "goal"
@@ -152,4 +154,3 @@ def episode_flags(outcome: str | None) -> tuple[bool, bool]:
     if outcome in TRUNCATING:
         return False, True
     raise ValueError(f"unknown outcome {outcome!r}")
-

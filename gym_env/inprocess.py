@@ -45,6 +45,7 @@ from gym_env.common import (
     to_obs,
 )
 from manager_agent.learning.reward import RewardConfig
+from protocol import ASKING_RULES
 from sim_server.episodes import TASKS, DecisionPoint, Episode, EpisodeResult, Scenario
 from sim_server.episodes.scenario import ScenarioConfig
 from sim_server.teams import Team, load_team
@@ -53,7 +54,6 @@ from sim_server.teams import Team, load_team
 #: (1_000_000), so nothing trained through the env has seen a test seed.
 TRAIN_SEEDS: Final = range(0, 1_000_000)
 ORDERS: Final = ("random", "cycle")
-ASKING_RULES: Final = ("every_step", "on_onset")
 #: How many draws ``reset`` tries when an episode would end at its very start (a layout that
 #: collides at step 0: never seen in practice, but Gymnasium's reset cannot return a terminal).
 _MAX_REDRAWS: Final = 100
@@ -94,7 +94,9 @@ class ManagerEnv(gym.Env[np.ndarray, np.int64]):
         self.team = team if isinstance(team, Team) else load_team(team)
         self.tasks = parse_tasks(tasks)
         if asking_rule not in ASKING_RULES:
-            raise ValueError(f"asking_rule must be one of {list(ASKING_RULES)}, got {asking_rule!r}")
+            raise ValueError(
+                f"asking_rule must be one of {list(ASKING_RULES)}, got {asking_rule!r}"
+            )
         if order not in ORDERS:
             raise ValueError(f"order must be one of {list(ORDERS)}, got {order!r}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -112,7 +114,9 @@ class ManagerEnv(gym.Env[np.ndarray, np.int64]):
         self._init_seed = seed
         self._cycle = 0
         self.driver_names: tuple[str, ...] = self.team.driver_names
-        observer = Episode(self.scenario, self.team, self.tasks[0], 0, asking_rule, observe_contexts).observer
+        observer = Episode(
+            self.scenario, self.team, self.tasks[0], 0, asking_rule, observe_contexts
+        ).observer
         self.obs_names: tuple[str, ...] = observer.names
         self.obs_units: tuple[str, ...] = observer.units
         self.action_space = action_space(self.driver_names)
@@ -186,7 +190,7 @@ class ManagerEnv(gym.Env[np.ndarray, np.int64]):
             ep.step_count,
             ep.controller,
             tuple(c.path.pose(c.s) for c in ep.cars),
-            tuple(ep._state.active),
+            tuple(ep.is_active(c.id) for c in ep.cars),
             self._point.cues if self._point is not None else (),
         )
         return np.asarray(draw_frame(self.scenario, self.team, ep, frame), dtype=np.uint8)

@@ -439,8 +439,9 @@ def _from_wire(cls: Any, values: Any, m: dict[str, Any]) -> Any:
 class Hello:
     """What a simulator is: the manager needs it to read events without the simulator's code.
 
-    ``drivers[0]`` is the simulator's default driver (used when the start event gets no reply).
-    ``obs_names``/``obs_units`` describe every entry of an event's ``obs`` vector, in order.
+    ``drivers`` are the names a delegation may carry; ``obs_names``/``obs_units`` describe
+    every entry of an event's ``obs`` vector, in order; ``cues`` is the subset of CUES this
+    simulator can raise.
     """
 
     TYPE: ClassVar[str] = "hello"

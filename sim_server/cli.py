@@ -178,11 +178,10 @@ def main(argv: list[str] | None = None) -> int:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
         if link is not None:
-            if code == 0:
-                # Let the last terminal event be handled before the liveliness token goes: a
-                # ManagerLink that sees the token vanish first forgets this simulator's hello
-                # and drops that event, so the manager would lose the run's last episode.
-                time.sleep(_LINGER_S)
+            # Let the last terminal event be handled before the liveliness token goes (also
+            # after a Ctrl-C): a ManagerLink that sees the token vanish first forgets this
+            # simulator's hello and drops that event, so the manager would lose the episode.
+            time.sleep(_LINGER_S)
             link.close()
         if writer is not None:
             writer.close()

@@ -23,8 +23,7 @@ import threading
 import zlib
 from dataclasses import asdict
 
-# Submodule imports (not ``from protocol import ...``) keep this runnable even where the
-# package is installed as a namespace package by a stale editable install.
+# Submodule imports: each names where its piece of the contract lives.
 from protocol.keys import KeySpace
 from protocol.links import ManagerLink
 from protocol.messages import Hello, Intervention

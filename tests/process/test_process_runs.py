@@ -59,6 +59,9 @@ def test_hybrid_run_end_to_end(lab):
     line = re.search(r"^all\s+(\d+)\s+([0-9.]+)\s", out, re.M)
     assert line, out
     assert (int(line[1]), float(line[2])) == (9, round(goals / 9, 3))
+    # The manager (its stderr is the runner's) learned from all 9, dropped none, and stopped.
+    summary = lab.manager_summary(run)
+    assert (summary["ended"], summary["goals"], summary["dropped"]) == (9, goals, 0)
 
 
 @pytest.mark.parametrize(

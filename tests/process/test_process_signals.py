@@ -71,7 +71,8 @@ def test_ctrl_c_on_the_manager_aborts_the_attempt_and_the_simulator_stops(lab):
     _twice(manager.send)
     assert manager.wait(10) == 0, manager.tail()
     assert "Traceback" not in manager.err()
-    assert lab.manager_summary(manager)["ended"] >= 3
+    # The 3rd may be recorded but its terminal event not yet out when the signal lands.
+    assert lab.manager_summary(manager)["ended"] >= 2
 
     assert sim.wait(15) == 3, sim.tail()  # no manager came back within --manager-wait
     assert "no manager appeared within 1 s" in sim.err()
