@@ -52,15 +52,35 @@ def run_cell(
     endpoint = f"tcp/127.0.0.1:{port}"
     prefix = f"cell{os.getpid()}p{port}"
     out = subprocess.DEVNULL if quiet else None
-    sim_cmd = [program("sim-server"), "--team", team, "--seeds", seeds, "--tasks", tasks,
-               "--results", str(results), *extra_sim_args]
+    sim_cmd = [
+        program("sim-server"),
+        "--team",
+        team,
+        "--seeds",
+        seeds,
+        "--tasks",
+        tasks,
+        "--results",
+        str(results),
+        *extra_sim_args,
+    ]
     mgr = None
     if solo:
         sim_cmd += ["--solo", solo]
     else:
-        mgr_cmd = [program("manager-agent"), "--manager", manager or "random",
-                   "--seed", str(manager_seed), "--prefix", prefix, "--listen", endpoint,
-                   "--manager-id", "cell-manager"]
+        mgr_cmd = [
+            program("manager-agent"),
+            "--manager",
+            manager or "random",
+            "--seed",
+            str(manager_seed),
+            "--prefix",
+            prefix,
+            "--listen",
+            endpoint,
+            "--manager-id",
+            "cell-manager",
+        ]
         if manager_config:
             mgr_cmd += ["--manager-config", str(manager_config)]
         mgr = subprocess.Popen(mgr_cmd, stdout=out, stderr=out)

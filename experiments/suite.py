@@ -24,7 +24,7 @@ from typing import Any
 
 from tqdm import tqdm
 
-from experiments.processes import count_episodes, run_cell
+from experiments.processes import run_cell
 from experiments.stats import mcnemar, wilson
 from sim_server.results import provenance, read_results
 from sim_server.teams import load_team
@@ -97,8 +97,9 @@ def run_team(suite: Suite, team_name: str, out: Path, bar: tqdm) -> None:
             return
         path.unlink(missing_ok=True)
         bar.set_postfix_str(f"{team_name}: {name}")
-        code = run_cell(team=team_name, tasks=tasks, results=path, on_progress=bar.update,
-                        quiet=True, **kw)
+        code = run_cell(
+            team=team_name, tasks=tasks, results=path, on_progress=bar.update, quiet=True, **kw
+        )
         if code != 0 or not cell_complete(path, expected):
             raise RuntimeError(f"cell {team_name}/{name} failed (sim-server exit code {code})")
 
@@ -114,17 +115,36 @@ def run_team(suite: Suite, team_name: str, out: Path, bar: tqdm) -> None:
             first = suite.train_seed0 + 10_000 * k
             if not ckpt.exists():
                 cfg = cells / f"sac-s{k}.train.toml"
-                cfg.write_text(_toml({"save_path": str(ckpt), "log_path": str(cells / f"sac-s{k}.train.log.jsonl")}, suite.sac))
+                cfg.write_text(
+                    _toml(
+                        {
+                            "save_path": str(ckpt),
+                            "log_path": str(cells / f"sac-s{k}.train.log.jsonl"),
+                        },
+                        suite.sac,
+                    )
+                )
                 (cells / f"sac-s{k}.train.jsonl").unlink(missing_ok=True)
-                cell(f"sac-s{k}.train", n_train_seeds * len(suite.tasks),
-                     seeds=f"{first}:{first + n_train_seeds}", manager="sac",
-                     manager_config=cfg, manager_seed=k)
+                cell(
+                    f"sac-s{k}.train",
+                    n_train_seeds * len(suite.tasks),
+                    seeds=f"{first}:{first + n_train_seeds}",
+                    manager="sac",
+                    manager_config=cfg,
+                    manager_seed=k,
+                )
             else:
                 bar.update(n_train_seeds * len(suite.tasks))
             cfg = cells / f"sac-s{k}.eval.toml"
             cfg.write_text(_toml({"checkpoint": str(ckpt), "greedy": True}, {}))
-            cell(f"sac-s{k}", suite.n_test, seeds=suite.seeds_arg, manager="sac",
-                 manager_config=cfg, manager_seed=k)
+            cell(
+                f"sac-s{k}",
+                suite.n_test,
+                seeds=suite.seeds_arg,
+                manager="sac",
+                manager_config=cfg,
+                manager_seed=k,
+            )
     if "oracle" in suite.controls:
         path = cells / "oracle.jsonl"
         if cell_complete(path, suite.n_test):
@@ -152,13 +172,27 @@ def run_oracle(team_name: str, suite: Suite, path: Path, bar: tqdm) -> None:
     team, scenario = load_team(team_name), Scenario()
     path.unlink(missing_ok=True)
     with open(path, "w", encoding="utf-8") as f:
-        f.write(json.dumps({"type": "run", "team": team_name, "mode": "oracle",
-                            "budget": suite.oracle_budget}) + "\n")
+        f.write(
+            json.dumps(
+                {"type": "run", "team": team_name, "mode": "oracle", "budget": suite.oracle_budget}
+            )
+            + "\n"
+        )
         for seed in range(*suite.test_seeds):
             for task in suite.tasks:
                 res = oracle(Episode(scenario, team, task, seed), suite.oracle_budget)
-                f.write(json.dumps({"type": "episode", "seed": seed, "task": task,
-                                    "outcome": res.verdict, "expansions": res.expansions}) + "\n")
+                f.write(
+                    json.dumps(
+                        {
+                            "type": "episode",
+                            "seed": seed,
+                            "task": task,
+                            "outcome": res.verdict,
+                            "expansions": res.expansions,
+                        }
+                    )
+                    + "\n"
+                )
                 bar.update(1)
 
 
@@ -186,10 +220,17 @@ def analyse_team(suite: Suite, team_name: str, out: Path) -> dict[str, Any]:
             goals = [recs[k]["outcome"] == "goal" for k in ks]
             n, g = len(goals), sum(goals)
             lo, hi = wilson(g, n)
-            on = {c: sum(recs[k]["onset_counts"].get(c, 0) for k in ks) / n for c in ("proximity", "collision", "speed")}
-            by_task[name][task] = {"n": n, "n_g": g / n, "ci95": [lo, hi],
-                                   "decisions": sum(len(recs[k]["decisions"]) for k in ks) / n,
-                                   "onsets": on}
+            on = {
+                c: sum(recs[k]["onset_counts"].get(c, 0) for k in ks) / n
+                for c in ("proximity", "collision", "speed")
+            }
+            by_task[name][task] = {
+                "n": n,
+                "n_g": g / n,
+                "ci95": [lo, hi],
+                "decisions": sum(len(recs[k]["decisions"]) for k in ks) / n,
+                "onsets": on,
+            }
     oracle_path = cells / "oracle.jsonl"
     oracle: dict[str, Any] = {}
     if oracle_path.exists():
@@ -199,8 +240,12 @@ def analyse_team(suite: Suite, team_name: str, out: Path) -> dict[str, Any]:
             ks = [k for k in keys if task in ("all", k[0])]
             known = sum(recs[k] == "success" for k in ks)
             unknown = sum(recs[k] == "unknown" for k in ks)
-            oracle[task] = {"n": len(ks), "lower": known / len(ks), "upper": (known + unknown) / len(ks),
-                            "unknown": unknown}
+            oracle[task] = {
+                "n": len(ks),
+                "lower": known / len(ks),
+                "upper": (known + unknown) / len(ks),
+                "unknown": unknown,
+            }
     # Paired comparisons on the same seeds: every SAC run against each solo driver and random.
     paired: dict[str, Any] = {}
     solos = [f"solo-{d}" for d in team.driver_names if f"solo-{d}" in controls]
@@ -213,9 +258,15 @@ def analyse_team(suite: Suite, team_name: str, out: Path) -> dict[str, Any]:
                 a = [controls[sac][k]["outcome"] == "goal" for k in ks]
                 b = [controls[other][k]["outcome"] == "goal" for k in ks]
                 paired[f"{sac} vs {other} / {task}"] = mcnemar(a, b)
-    return {"team": team_name, "kind": team_kind(team), "drivers": list(team.driver_names),
-            "controls": by_task, "oracle": oracle, "paired": paired,
-            "targets": targets(team, by_task, paired, suite)}
+    return {
+        "team": team_name,
+        "kind": team_kind(team),
+        "drivers": list(team.driver_names),
+        "controls": by_task,
+        "oracle": oracle,
+        "paired": paired,
+        "targets": targets(team, by_task, paired, suite),
+    }
 
 
 def team_kind(team) -> str:
@@ -233,58 +284,90 @@ def targets(team, by_task, paired, suite: Suite) -> dict[str, Any]:
         if team_kind(team) == "biased":
             free = next(f"solo-{d.name}" for d in team.drivers if d.context.kind == "none")
             worst = min(paired[f"{sac} vs {free} / {t}"]["diff_ci95"][0] for t in suite.tasks)
-            ok = all(paired[f"{sac} vs {free} / {t}"]["diff_ci95"][0] >= -NON_INFERIORITY
-                     for t in suite.tasks)
-            out[sac] = {"rule": f"not worse than {free} by more than {NON_INFERIORITY:.0%} on any task "
-                                "(lower 95 % bound of the paired difference)",
-                        "met": ok, "worst_lower_bound": worst}
+            ok = all(
+                paired[f"{sac} vs {free} / {t}"]["diff_ci95"][0] >= -NON_INFERIORITY
+                for t in suite.tasks
+            )
+            out[sac] = {
+                "rule": f"not worse than {free} by more than {NON_INFERIORITY:.0%} on any task "
+                "(lower 95 % bound of the paired difference)",
+                "met": ok,
+                "worst_lower_bound": worst,
+            }
         else:
             solos = [c for c in by_task if c.startswith("solo-")]
             best = max(solos, key=lambda c: by_task[c]["all"]["n_g"])
             beats = by_task[sac]["all"]["n_g"] > by_task[best]["all"]["n_g"]
-            sig_worse = [t for t in suite.tasks
-                         if paired[f"{sac} vs {best} / {t}"]["p_value"] < 0.05
-                         and paired[f"{sac} vs {best} / {t}"]["diff"] < 0]
-            out[sac] = {"rule": f"beats the best solo ({best}) over all tasks and is not "
-                                "significantly worse (McNemar p < 0.05) on any task",
-                        "met": beats and not sig_worse, "best_solo": best,
-                        "significantly_worse_on": sig_worse}
+            sig_worse = [
+                t
+                for t in suite.tasks
+                if paired[f"{sac} vs {best} / {t}"]["p_value"] < 0.05
+                and paired[f"{sac} vs {best} / {t}"]["diff"] < 0
+            ]
+            out[sac] = {
+                "rule": f"beats the best solo ({best}) over all tasks and is not "
+                "significantly worse (McNemar p < 0.05) on any task",
+                "met": beats and not sig_worse,
+                "best_solo": best,
+                "significantly_worse_on": sig_worse,
+            }
     return out
 
 
 # ---------------------------------------------------------------------- reports
 def markdown(report: dict[str, Any]) -> str:
     suite = report["suite"]
-    lines = [f"# Suite `{suite['name']}`", "",
-             f"Test seeds {suite['test_seeds'][0]}..{suite['test_seeds'][1] - 1} per task "
-             f"(the same for every control case); n_g with 95 % Wilson intervals; decisions = "
-             "the manager's decisions per episode (solo: the would-be interventions); onsets per "
-             "episode. Oracle: bounds [known / N, (known + unknown) / N]; `/oracle` = n_g over the "
-             f"oracle's upper and lower bound. Wall time {report['wall_s'] / 60:.1f} min.", ""]
+    lines = [
+        f"# Suite `{suite['name']}`",
+        "",
+        f"Test seeds {suite['test_seeds'][0]}..{suite['test_seeds'][1] - 1} per task "
+        f"(the same for every control case); n_g with 95 % Wilson intervals; decisions = "
+        "the manager's decisions per episode (solo: the would-be interventions); onsets per "
+        "episode. Oracle: bounds [known / N, (known + unknown) / N]; `/oracle` = n_g over the "
+        f"oracle's upper and lower bound. Wall time {report['wall_s'] / 60:.1f} min.",
+        "",
+    ]
     for t in report["teams"]:
         lines += [f"## {t['team']} ({t['kind']}: {', '.join(t['drivers'])})", ""]
         tasks = suite["tasks"]
-        lines.append("| control | " + " | ".join(f"{x} n_g" for x in [*tasks, "all"])
-                     + " | decisions/ep | proximity/ep | collision/ep | /oracle (all) |")
+        lines.append(
+            "| control | "
+            + " | ".join(f"{x} n_g" for x in [*tasks, "all"])
+            + " | decisions/ep | proximity/ep | collision/ep | /oracle (all) |"
+        )
         lines.append("|---|" + "---|" * (len(tasks) + 5))
         orc = t["oracle"].get("all")
         for name, per in t["controls"].items():
-            cells = [f"{per[x]['n_g']:.3f} [{per[x]['ci95'][0]:.2f}, {per[x]['ci95'][1]:.2f}]"
-                     for x in [*tasks, "all"]]
+            cells = [
+                f"{per[x]['n_g']:.3f} [{per[x]['ci95'][0]:.2f}, {per[x]['ci95'][1]:.2f}]"
+                for x in [*tasks, "all"]
+            ]
             a = per["all"]
-            frac = (f"{a['n_g'] / orc['upper']:.2f}–{a['n_g'] / orc['lower']:.2f}"
-                    if orc and orc["lower"] > 0 else "")
-            lines.append(f"| {name} | " + " | ".join(cells) + f" | {a['decisions']:.2f} | "
-                         f"{a['onsets']['proximity']:.2f} | {a['onsets']['collision']:.2f} | {frac} |")
+            frac = (
+                f"{a['n_g'] / orc['upper']:.2f}–{a['n_g'] / orc['lower']:.2f}"
+                if orc and orc["lower"] > 0
+                else ""
+            )
+            lines.append(
+                f"| {name} | " + " | ".join(cells) + f" | {a['decisions']:.2f} | "
+                f"{a['onsets']['proximity']:.2f} | {a['onsets']['collision']:.2f} | {frac} |"
+            )
         if t["oracle"]:
-            cells = [f"[{t['oracle'][x]['lower']:.3f}, {t['oracle'][x]['upper']:.3f}]" for x in [*tasks, "all"]]
+            cells = [
+                f"[{t['oracle'][x]['lower']:.3f}, {t['oracle'][x]['upper']:.3f}]"
+                for x in [*tasks, "all"]
+            ]
             lines.append("| oracle | " + " | ".join(cells) + " | | | | |")
         lines += ["", "Paired (same seeds, exact McNemar): difference in n_g [95 % CI], p", ""]
         for key, r in t["paired"].items():
-            lines.append(f"- {key}: {r['diff']:+.3f} [{r['diff_ci95'][0]:+.3f}, {r['diff_ci95'][1]:+.3f}], "
-                         f"p = {r['p_value']:.3g} ({r['a_only']} vs {r['b_only']} discordant)")
+            lines.append(
+                f"- {key}: {r['diff']:+.3f} [{r['diff_ci95'][0]:+.3f}, {r['diff_ci95'][1]:+.3f}], "
+                f"p = {r['p_value']:.3g} ({r['a_only']} vs {r['b_only']} discordant)"
+            )
         for sac, v in t["targets"].items():
-            lines.append(f"- **target** ({sac}): {v['rule']}: **{'met' if v['met'] else 'NOT met'}**")
+            lines.append(
+                f"- **target** ({sac}): {v['rule']}: **{'met' if v['met'] else 'NOT met'}**"
+            )
         lines.append("")
         lines.append(f"![n_g]({'figures/' + t['team'] + '.png'})")
         lines.append("")
@@ -312,8 +395,10 @@ def figures(report: dict[str, Any], out: Path) -> None:
             per = t["controls"][name]
             xs = [k + i * width for k in range(len(tasks))]
             ys = [per[x]["n_g"] for x in tasks]
-            err = [[y - per[x]["ci95"][0] for x, y in zip(tasks, ys, strict=True)],
-                   [per[x]["ci95"][1] - y for x, y in zip(tasks, ys, strict=True)]]
+            err = [
+                [y - per[x]["ci95"][0] for x, y in zip(tasks, ys, strict=True)],
+                [per[x]["ci95"][1] - y for x, y in zip(tasks, ys, strict=True)],
+            ]
             ax1.bar(xs, ys, width, yerr=err, capsize=2, label=name)
             ax2.bar(xs, [per[x]["decisions"] for x in tasks], width, label=name)
         if t["oracle"]:
@@ -322,8 +407,15 @@ def figures(report: dict[str, Any], out: Path) -> None:
             lo = [t["oracle"][x]["lower"] for x in tasks]
             hi = [t["oracle"][x]["upper"] for x in tasks]
             ax1.bar(xs, lo, width, color="lightgrey", edgecolor="black", label="oracle (lower)")
-            ax1.bar(xs, [h - lo_ for h, lo_ in zip(hi, lo, strict=True)], width, bottom=lo,
-                    color="white", edgecolor="black", hatch="//")
+            ax1.bar(
+                xs,
+                [h - lo_ for h, lo_ in zip(hi, lo, strict=True)],
+                width,
+                bottom=lo,
+                color="white",
+                edgecolor="black",
+                hatch="//",
+            )
         for ax, title in ((ax1, "n_g (95 % Wilson)"), (ax2, "decisions per episode")):
             ax.set_xticks([k + 0.4 - width / 2 for k in range(len(tasks))], tasks)
             ax.set_title(f"{t['team']}: {title}")
@@ -335,8 +427,11 @@ def figures(report: dict[str, Any], out: Path) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="hybrid-suite", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        prog="hybrid-suite",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     ap.add_argument("suite", nargs="?", default=None, help="suite TOML (default: the paper's)")
     ap.add_argument("--quick", action="store_true", help="the smoke suite (suites/quick.toml)")
     ap.add_argument("--out", default=None, help="output folder (default: results/<suite name>)")
@@ -350,21 +445,30 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out or f"results/{suite.name}")
     out.mkdir(parents=True, exist_ok=True)
     per_team = suite.n_test * (
-        (2 if "solo" in suite.controls else 0) + ("random" in suite.controls)
+        (2 if "solo" in suite.controls else 0)
+        + ("random" in suite.controls)
         + ("oracle" in suite.controls)
         + (len(suite.training_seeds) if "sac" in suite.controls else 0)
     ) + ("sac" in suite.controls) * len(suite.training_seeds) * (
-        -(-suite.train_episodes // len(suite.tasks)) * len(suite.tasks))
+        -(-suite.train_episodes // len(suite.tasks)) * len(suite.tasks)
+    )
     t0 = time.perf_counter()
     with tqdm(total=per_team * len(suite.teams), desc=f"suite {suite.name}", unit="ep") as bar:
         for team in suite.teams:
             run_team(suite, team, out, bar)
     report = {
-        "suite": {"name": suite.name, "file": str(path), "sha256": hashlib.sha256(suite.source.encode()).hexdigest(),
-                  "tasks": suite.tasks, "test_seeds": list(suite.test_seeds),
-                  "train_seed0": suite.train_seed0, "train_episodes": suite.train_episodes,
-                  "training_seeds": suite.training_seeds, "oracle_budget": suite.oracle_budget,
-                  "sac": suite.sac},
+        "suite": {
+            "name": suite.name,
+            "file": str(path),
+            "sha256": hashlib.sha256(suite.source.encode()).hexdigest(),
+            "tasks": suite.tasks,
+            "test_seeds": list(suite.test_seeds),
+            "train_seed0": suite.train_seed0,
+            "train_episodes": suite.train_episodes,
+            "training_seeds": suite.training_seeds,
+            "oracle_budget": suite.oracle_budget,
+            "sac": suite.sac,
+        },
         "provenance": provenance(),
         "wall_s": time.perf_counter() - t0,
         "teams": [analyse_team(suite, team, out) for team in suite.teams],
