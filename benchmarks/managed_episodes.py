@@ -14,10 +14,12 @@ round) so that machine noise hits them alike, all in one run:
     random`` process over Zenoh on loopback (two processes). Gives the episodes/s ratio.
 ``paired``
     like ``remote``, and at every decision also one bare Zenoh round trip of the same pattern
-    (this process puts an intervention-sized payload, a bare responder process answers with a
-    delegation-sized one, the wait is the same timed lock wait), before or after the real
-    request in alternation. Both see the same conditions (just after the simulator stepped),
-    so their ratio is the cost of the protocol and manager stack per decision.
+    (this process puts the event's bytes, a responder process answers with a delegation-sized
+    payload, the wait is the same timed lock wait) and, for attribution, one protocol-only
+    round trip (``SimulatorLink.request`` to a ``ManagerLink`` whose handler returns
+    ``drivers[0]``: the protocol without ``manager_agent``), in an order that rotates from one
+    decision to the next. All three see the same conditions (just after the simulator
+    stepped), so remote / bare is the cost of the whole stack per decision.
 
 Every pass starts from a fresh random manager with the same seed (the remote one is a new
 process per pass), so every pass plays *identical* episodes: the benchmark checks it, and a
@@ -28,8 +30,10 @@ difference in speed cannot come from different episodes. Target: p50 of a remote
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
+import shutil
 import signal
 import socket
 import statistics
@@ -38,6 +42,7 @@ import sys
 import tempfile
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -46,7 +51,15 @@ import zenoh
 
 from manager_agent.agent import Agent
 from manager_agent.managers import load_manager
-from protocol import Delegation, Hello, Intervention, KeySpace, SimulatorLink, make_hello
+from protocol import (
+    Delegation,
+    Hello,
+    Intervention,
+    KeySpace,
+    ManagerLink,
+    SimulatorLink,
+    make_hello,
+)
 from protocol.transport import TransportConfig, open_session
 from sim_server.cli import parse_seeds, parse_tasks
 from sim_server.episodes import TASKS, Episode, EpisodeResult, Scenario, ScenarioConfig
@@ -55,6 +68,7 @@ from sim_server.teams import load_team
 
 TARGET_RATIO = 1.5
 SIM_ID = "bench-sim"
+PROTOCOL_ONLY_ID = "bench-protocol-only-sim"
 WARMUP = [("left", 100_000)]  # one episode before each timed pass, outside the timing
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -72,8 +86,10 @@ def _quiet(_msg: str) -> None:
 # --- the bare responder process ------------------------------------------------------------------
 
 
-def _serve_bare(prefix: str, connect: str, reply_size: int) -> int:
-    """Answer every put on ``{prefix}/bare/event`` with ``reply_size`` bytes, until told to stop."""
+def _serve_reference(prefix: str, connect: str, reply_size: int) -> int:
+    """The reference responders, until told to stop: a bare echo (every put on
+    ``{prefix}/bare/event`` answered with ``reply_size`` bytes) and a protocol-only manager
+    (a ``ManagerLink`` answering ``drivers[0]``, no ``manager_agent``) on ``prefix``."""
     stop = threading.Event()
     for signum in (signal.SIGINT, signal.SIGTERM):
         signal.signal(signum, lambda *_: stop.set())
@@ -85,9 +101,11 @@ def _serve_bare(prefix: str, connect: str, reply_size: int) -> int:
         )
         session.declare_subscriber(f"{prefix}/bare/event", lambda _s: pub.put(reply))
         session.declare_subscriber(f"{prefix}/bare/stop", lambda _s: stop.set())
-        print("ready", flush=True)
-        while not stop.wait(0.2):  # timed: a flag set by a signal handler must end it
-            pass
+        handler = lambda hello, _event: hello.drivers[0]  # noqa: E731
+        with ManagerLink(session, KeySpace(prefix), "bench-protocol-only", handler):
+            print("ready", flush=True)
+            while not stop.wait(0.2):  # timed: a flag set by a signal handler must end it
+                pass
     return 0
 
 
@@ -139,36 +157,60 @@ class InProcessLink:
         return True
 
 
-class TimedLink:
-    """A ``SimulatorLink`` whose requests are timed; with ``bare``, each paired with a bare
-    round trip of the same payload sizes, the order alternating from one decision to the next."""
+@dataclass
+class References:
+    """What the paired pass compares each remote decision with (see the module docstring)."""
 
-    def __init__(self, link: SimulatorLink, bare: _BareRequester | None) -> None:
+    bare: _BareRequester
+    protocol_only: SimulatorLink
+
+
+class TimedLink:
+    """A ``SimulatorLink`` whose requests are timed; with ``refs``, each one is paired with a
+    bare and a protocol-only round trip, in an order rotating from one decision to the next."""
+
+    def __init__(self, link: SimulatorLink, refs: References | None) -> None:
         self.link = link
         self.hello = link.hello
         self.keys = link.keys
-        self.bare = bare
+        self.refs = refs
         self.remote_s: list[float] = []
         self.bare_s: list[float] = []
+        self.protocol_s: list[float] = []
 
     def request(self, event: Intervention, timeout_s: float | None = None) -> Delegation | None:
-        bare_first = self.bare is not None and len(self.remote_s) % 2 == 0
-        payload = event.encode() if self.bare is not None else b""  # outside both timings
-        if bare_first:
-            self._bare(payload)
+        if self.refs is None:
+            return self._remote(event, timeout_s)
+        refs = self.refs
+        payload = event.encode()  # built outside every timing
+        twin = dataclasses.replace(event, sim_id=refs.protocol_only.hello.sim_id)
+        arms: list[Callable[[], Any]] = [
+            lambda: self._timed(self.bare_s, lambda: refs.bare.request(payload, 2.0)),
+            lambda: self._timed(self.protocol_s, lambda: refs.protocol_only.request(twin, 2.0)),
+        ]
+        k = len(self.remote_s) % 3
+        reply = None
+        for i in range(3):
+            j = (i + k) % 3
+            if j == 2:
+                reply = self._remote(event, timeout_s)
+            else:
+                arms[j]()
+        return reply
+
+    def _remote(self, event: Intervention, timeout_s: float | None) -> Delegation | None:
         t0 = time.perf_counter()
         reply = self.link.request(event, timeout_s)
         self.remote_s.append(time.perf_counter() - t0)
-        if self.bare is not None and not bare_first:
-            self._bare(payload)
         return reply
 
-    def _bare(self, payload: bytes) -> None:
-        assert self.bare is not None
+    @staticmethod
+    def _timed(sink: list[float], fn: Callable[[], Any]) -> None:
         t0 = time.perf_counter()
-        if not self.bare.request(payload, 2.0):
-            raise RuntimeError("bare round trip timed out")
-        self.bare_s.append(time.perf_counter() - t0)
+        ok = fn()
+        sink.append(time.perf_counter() - t0)
+        if not ok:
+            raise RuntimeError("a reference round trip got no reply")
 
     def publish(self, event: Intervention) -> None:
         self.link.publish(event)
@@ -214,6 +256,7 @@ class Totals:
     steps: int = 0
     remote_s: list[float] = field(default_factory=list)
     bare_s: list[float] = field(default_factory=list)
+    protocol_s: list[float] = field(default_factory=list)
     played: list[list[Played]] = field(default_factory=list)
 
     def add(self, seconds: float, played: list[Played]) -> None:
@@ -246,6 +289,7 @@ class _Bench:
         )
         self.episodes = [(t, s) for s in parse_seeds(args.seeds) for t in parse_tasks(args.tasks)]
         self.prefix = f"benchme{os.getpid()}"
+        self.ref_prefix = f"benchref{os.getpid()}"  # the reference responders: kept apart
         self.endpoint = f"tcp/127.0.0.1:{_free_port()}"
         self.logs = Path(tempfile.mkdtemp(prefix="managed_episodes-"))
         self.n_managers = 0
@@ -257,21 +301,22 @@ class _Bench:
         runner.run_managed(WARMUP, link, 5.0)  # type: ignore[arg-type]
         del collect.played[:]
         if isinstance(link, TimedLink):
-            link.remote_s.clear()
-            link.bare_s.clear()
+            for samples in (link.remote_s, link.bare_s, link.protocol_s):
+                samples.clear()
         t0 = time.perf_counter()
         runner.run_managed(self.episodes, link, 5.0)  # type: ignore[arg-type]
         totals.add(time.perf_counter() - t0, collect.played)
         if isinstance(link, TimedLink):
             totals.remote_s += link.remote_s
             totals.bare_s += link.bare_s
+            totals.protocol_s += link.protocol_s
 
     def inproc(self, totals: Totals) -> None:
         """One pass with a fresh manager (same seed) called in this process."""
         agent = Agent(load_manager(self.args.manager, seed=self.args.seed), log=_quiet)
         self._run(InProcessLink(self.hello, agent), totals)
 
-    def remote(self, link: SimulatorLink, bare: _BareRequester | None, totals: Totals) -> None:
+    def remote(self, link: SimulatorLink, refs: References | None, totals: Totals) -> None:
         """One pass against a fresh manager-agent process (a fresh random stream)."""
         self.n_managers += 1
         manager_id = f"bench-manager-{self.n_managers}"
@@ -299,7 +344,7 @@ class _Bench:
         try:
             if not link.wait_for_manager(30.0, manager_id):
                 raise RuntimeError(f"{manager_id} did not come up (log in {self.logs})")
-            self._run(TimedLink(link, bare), totals)
+            self._run(TimedLink(link, refs), totals)
         finally:
             proc.send_signal(signal.SIGINT)
             try:
@@ -326,8 +371,8 @@ class _Bench:
                 sys.executable,
                 "-m",
                 "benchmarks.managed_episodes",
-                "--serve-bare",
-                self.prefix,
+                "--serve-reference",
+                self.ref_prefix,
                 self.endpoint,
                 str(reply_size),
             ],
@@ -339,13 +384,20 @@ class _Bench:
         try:
             assert echo.stdout is not None
             echo.stdout.readline()  # "ready"
-            bare = _BareRequester(session, self.prefix)
+            bare = _BareRequester(session, self.ref_prefix)
             payload = b"e" * event_size
             deadline = time.monotonic() + 10.0
             while not bare.request(payload, 0.2):  # until the responder's subscriber is matched
                 if time.monotonic() > deadline:
                     raise RuntimeError("the bare responder does not answer")
-            with SimulatorLink(session, KeySpace(self.prefix), self.hello) as link:
+            twin_hello = dataclasses.replace(self.hello, sim_id=PROTOCOL_ONLY_ID)
+            with (
+                SimulatorLink(session, KeySpace(self.prefix), self.hello) as link,
+                SimulatorLink(session, KeySpace(self.ref_prefix), twin_hello) as twin,
+            ):
+                if not twin.wait_for_manager(30.0):
+                    raise RuntimeError("the protocol-only responder did not come up")
+                refs = References(bare, twin)
                 for r in range(args.rounds):
                     order = ["inproc", "remote", "paired"]
                     order = order[r % 3 :] + order[: r % 3]
@@ -353,16 +405,17 @@ class _Bench:
                         if mode == "inproc":
                             self.inproc(modes[mode])
                         else:
-                            self.remote(link, bare if mode == "paired" else None, modes[mode])
+                            self.remote(link, refs if mode == "paired" else None, modes[mode])
                     print(f"  round {r + 1}/{args.rounds} done", file=sys.stderr, flush=True)
                 link_stats = link.stats
-            session.put(f"{self.prefix}/bare/stop", b"")
+            session.put(f"{self.ref_prefix}/bare/stop", b"")
             echo.wait(10)
         finally:
             if echo.poll() is None:
                 echo.kill()
                 echo.wait()
             session.close()
+        shutil.rmtree(self.logs, ignore_errors=True)  # kept only when a pass failed
         return self._report(modes, link_stats, event_size, reply_size)
 
     def _sample_event(self) -> Intervention:
@@ -407,8 +460,13 @@ class _Bench:
         res["paired_bare_p50_us"] = _pct(paired.bare_s, 0.5) * us
         res["paired_bare_p99_us"] = _pct(paired.bare_s, 0.99) * us
         res["paired_bare_mean_us"] = statistics.fmean(paired.bare_s) * us
+        res["paired_protocol_only_p50_us"] = _pct(paired.protocol_s, 0.5) * us
+        res["paired_protocol_only_mean_us"] = statistics.fmean(paired.protocol_s) * us
         res["decision_p50_ratio"] = res["paired_remote_p50_us"] / res["paired_bare_p50_us"]
         res["decision_mean_ratio"] = res["paired_remote_mean_us"] / res["paired_bare_mean_us"]
+        res["protocol_only_p50_ratio"] = (
+            res["paired_protocol_only_p50_us"] / res["paired_bare_p50_us"]
+        )
         res["target_met"] = res["decision_p50_ratio"] <= TARGET_RATIO
         return res
 
@@ -439,6 +497,11 @@ def _print(res: dict[str, Any]) -> None:
         f"(p99 {res['paired_bare_p99_us']:6.1f}, mean {res['paired_bare_mean_us']:6.1f})"
     )
     print(
+        f"               protocol-only   p50 {res['paired_protocol_only_p50_us']:6.1f} us "
+        f"(mean {res['paired_protocol_only_mean_us']:6.1f}; ratio to bare "
+        f"{res['protocol_only_p50_ratio']:.3f}: the links without manager_agent)"
+    )
+    print(
         f"  remote decision / bare round trip: p50 {res['decision_p50_ratio']:.3f}, "
         f"mean {res['decision_mean_ratio']:.3f} (target p50 <= {TARGET_RATIO}: "
         f"{'met' if res['target_met'] else 'MISSED'}); link {res['link']}"
@@ -456,11 +519,15 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--check", action="store_true", help="exit 1 when the target is missed")
     parser.add_argument("--json", action="store_true", help="also print a JSON line")
     parser.add_argument(
-        "--serve-bare", nargs=3, metavar=("PREFIX", "CONNECT", "SIZE"), help=argparse.SUPPRESS
+        "--serve-reference",
+        nargs=3,
+        metavar=("PREFIX", "CONNECT", "SIZE"),
+        help=argparse.SUPPRESS,
     )
     args = parser.parse_args(argv)
-    if args.serve_bare:
-        return _serve_bare(args.serve_bare[0], args.serve_bare[1], int(args.serve_bare[2]))
+    if args.serve_reference:
+        prefix, connect, size = args.serve_reference
+        return _serve_reference(prefix, connect, int(size))
     res = _Bench(args).run()
     _print(res)
     if args.json:

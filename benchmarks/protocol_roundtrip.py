@@ -1,19 +1,22 @@
 """What the protocol layer costs on top of bare Zenoh, for one decision round trip.
 
-    hybrid-bench protocol_roundtrip [--n 2000] [--block 100] [--warmup 300] [--check]
+    hybrid-bench protocol_roundtrip [--n 2000] [--block 100] [--warmup 300] [--check] [--json]
 
 Two processes on loopback (this one, the requester, and a responder it starts with
 ``subprocess``; never a fork of a process with an open session). In the same run, interleaved
-in blocks so that machine noise hits both alike:
+in blocks (the order rotates each block) so that machine noise hits every kind alike:
 
-(a) bare Zenoh: put an intervention-sized payload on an event key; the responder's subscriber
-    callback puts a delegation-sized reply on a reply key; the requester waits for it on a
-    lock with a timeout (the same wait ``SimulatorLink.request`` uses);
-(b) the protocol: ``SimulatorLink.request`` <-> ``ManagerLink`` with a handler that returns
+(a) ``bare``: put an intervention-sized payload on an event key; the responder's subscriber
+    callback puts a delegation-sized reply on a reply key; the requester waits for it on a lock
+    with a timeout (the same wait ``SimulatorLink.request`` uses). Nothing is encoded.
+(b) ``protocol``: ``SimulatorLink.request`` <-> ``ManagerLink`` with a handler that returns
     ``drivers[0]`` (encode, bounded decode, validation and matching on both sides).
+(c) ``msgpack``, for reference: like (a), but each side msgpack-encodes what it sends and
+    decodes what it receives, with no validation and no link logic: the floor of any
+    msgpack-over-Zenoh protocol written in Python.
 
-Prints p50/p99 of both and the ratio of the p50s; the target is a ratio <= 1.25. ``--check``
-makes a missed target the exit status (1).
+Prints p50/p99 of each and the ratio of the p50s to bare; the target is protocol/bare <= 1.25.
+``--check`` makes a missed target the exit status (1).
 """
 
 from __future__ import annotations
@@ -28,8 +31,10 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 
+import msgpack
 import zenoh
 
 from protocol.keys import KeySpace
@@ -39,6 +44,7 @@ from protocol.transport import TransportConfig, open_session
 
 TARGET_RATIO = 1.25
 N_OBS = 48  # an observation vector that makes the event about 600 bytes
+BLOCK = zenoh.CongestionControl.BLOCK
 
 
 def _hello(sim_id: str) -> Hello:
@@ -82,13 +88,33 @@ def _serve(prefix: str, connect: str, reply_size: int) -> int:
     stop = threading.Event()
     reply = b"r" * reply_size
     with open_session(TransportConfig(connect=(connect,))) as session:
-        keys = KeySpace(prefix)
-        pub = session.declare_publisher(
-            f"{prefix}/bare/reply", congestion_control=zenoh.CongestionControl.BLOCK, express=True
+        bare_pub = session.declare_publisher(
+            f"{prefix}/bare/reply", congestion_control=BLOCK, express=True
         )
-        session.declare_subscriber(f"{prefix}/bare/event", lambda _s: pub.put(reply))
+        raw_pub = session.declare_publisher(
+            f"{prefix}/raw/reply", congestion_control=BLOCK, express=True
+        )
+
+        def raw(sample: zenoh.Sample) -> None:
+            m = msgpack.unpackb(sample.payload.to_bytes())
+            raw_pub.put(
+                msgpack.packb(
+                    {
+                        "protocol": 1,
+                        "type": "delegation",
+                        "sim_id": m["sim_id"],
+                        "episode": m["episode"],
+                        "seq": m["seq"],
+                        "driver": "human",
+                        "manager_id": "bench-manager",
+                    }
+                )
+            )
+
+        session.declare_subscriber(f"{prefix}/bare/event", lambda _s: bare_pub.put(reply))
+        session.declare_subscriber(f"{prefix}/raw/event", raw)
         session.declare_subscriber(f"{prefix}/bare/stop", lambda _s: stop.set())
-        with ManagerLink(session, keys, "bench-manager", lambda h, _e: h.drivers[0]):
+        with ManagerLink(session, KeySpace(prefix), "bench-manager", lambda h, _e: h.drivers[0]):
             print("ready", flush=True)
             stop.wait(600)
     return 0
@@ -97,18 +123,21 @@ def _serve(prefix: str, connect: str, reply_size: int) -> int:
 # --- the requester ---------------------------------------------------------------------------
 
 
-class _BareRequester:
+class _Requester:
     """Bare Zenoh with exactly the wait pattern of SimulatorLink.request."""
 
-    def __init__(self, session: zenoh.Session, prefix: str) -> None:
+    def __init__(self, session: zenoh.Session, prefix: str, kind: str, decode: bool) -> None:
         self._wake = threading.Lock()
         self._wake.acquire()
+        self._decode = decode
         self._pub = session.declare_publisher(
-            f"{prefix}/bare/event", congestion_control=zenoh.CongestionControl.BLOCK, express=True
+            f"{prefix}/{kind}/event", congestion_control=BLOCK, express=True
         )
-        self._sub = session.declare_subscriber(f"{prefix}/bare/reply", self._on_reply)
+        self._sub = session.declare_subscriber(f"{prefix}/{kind}/reply", self._on_reply)
 
-    def _on_reply(self, _sample: zenoh.Sample) -> None:
+    def _on_reply(self, sample: zenoh.Sample) -> None:
+        if self._decode:
+            msgpack.unpackb(sample.payload.to_bytes())
         self._wake.release()
 
     def request(self, payload: bytes, timeout_s: float) -> bool:
@@ -139,43 +168,34 @@ def main(argv: list[str]) -> int:
     port = _free_port()
     sim_id = "bench-sim"
     hello = _hello(sim_id)
-    events = [_event(sim_id, seq) for seq in range(2)]
-    event_bytes = events[1].encode()
-    reply_size = len(Delegation.answer(events[1], "human", "bench-manager").encode())
+    template = _event(sim_id, 1)
+    event_bytes = template.encode()
+    event_wire = template.to_wire()
+    reply_size = len(Delegation.answer(template, "human", "bench-manager").encode())
     root = Path(__file__).resolve().parent.parent
     env = {**os.environ, "PYTHONPATH": f"{root}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
+    cmd = [sys.executable, "-m", "benchmarks.protocol_roundtrip", "--serve", prefix]
+    cmd += [f"tcp/127.0.0.1:{port}", str(reply_size)]
+    samples: dict[str, list[float]] = {"bare": [], "msgpack": [], "protocol": []}
     with open_session(TransportConfig(listen=(f"tcp/127.0.0.1:{port}",))) as session:
-        child = subprocess.Popen(
-            [
-                sys.executable,
-                "-m",
-                "benchmarks.protocol_roundtrip",
-                "--serve",
-                prefix,
-                f"tcp/127.0.0.1:{port}",
-                str(reply_size),
-            ],
-            cwd=root,
-            env=env,
-            stdout=subprocess.PIPE,
-            text=True,
-        )
+        child = subprocess.Popen(cmd, cwd=root, env=env, stdout=subprocess.PIPE, text=True)
         try:
             assert child.stdout is not None
             child.stdout.readline()  # "ready"
-            bare = _BareRequester(session, prefix)
+            bare = _Requester(session, prefix, "bare", decode=False)
+            raw = _Requester(session, prefix, "raw", decode=True)
             with SimulatorLink(session, KeySpace(prefix), hello) as link:
                 if not link.wait_for_manager(20.0):
                     print("responder did not come up", file=sys.stderr)
                     return 2
                 seq = 0
 
-                def proto_once() -> float:
+                def protocol_once() -> float:
                     nonlocal seq
                     seq += 1
-                    ev = dataclasses.replace(events[1], seq=seq)
+                    event = dataclasses.replace(template, seq=seq)  # built outside the timing
                     t0 = time.perf_counter()
-                    if link.request(ev, 2.0) is None:
+                    if link.request(event, 2.0) is None:
                         raise RuntimeError("protocol round trip timed out")
                     return time.perf_counter() - t0
 
@@ -185,22 +205,28 @@ def main(argv: list[str]) -> int:
                         raise RuntimeError("bare round trip timed out")
                     return time.perf_counter() - t0
 
-                link.request(events[0], 2.0)  # the start event: the manager fetches the hello
+                def msgpack_once() -> float:
+                    t0 = time.perf_counter()
+                    if not raw.request(msgpack.packb(event_wire), 2.0):
+                        raise RuntimeError("msgpack round trip timed out")
+                    return time.perf_counter() - t0
+
+                kinds: list[tuple[str, Callable[[], float]]] = [
+                    ("bare", bare_once),
+                    ("protocol", protocol_once),
+                    ("msgpack", msgpack_once),
+                ]
+                link.request(_event(sim_id, 0), 2.0)  # the start event: the hello is fetched
                 for _ in range(args.warmup):
-                    bare_once()
-                    proto_once()
-                t_bare: list[float] = []
-                t_proto: list[float] = []
+                    for _name, once in kinds:
+                        once()
                 done = 0
-                turn = 0
                 while done < args.n:
                     k = min(args.block, args.n - done)
-                    order = (bare_once, proto_once) if turn % 2 == 0 else (proto_once, bare_once)
-                    for fn in order:
-                        sink = t_bare if fn is bare_once else t_proto
-                        sink.extend(fn() for _ in range(k))
+                    for name, once in kinds:
+                        samples[name].extend(once() for _ in range(k))
+                    kinds.append(kinds.pop(0))  # rotate: nobody always runs first
                     done += k
-                    turn += 1
                 stats = link.stats
             session.put(f"{prefix}/bare/stop", b"")
             child.wait(10)
@@ -210,29 +236,32 @@ def main(argv: list[str]) -> int:
                 child.wait()
 
     us = 1e6
-    res = {
+    res: dict[str, float | int] = {
         "n": args.n,
         "event_bytes": len(event_bytes),
         "reply_bytes": reply_size,
-        "bare_p50_us": _pct(t_bare, 0.5) * us,
-        "bare_p99_us": _pct(t_bare, 0.99) * us,
-        "protocol_p50_us": _pct(t_proto, 0.5) * us,
-        "protocol_p99_us": _pct(t_proto, 0.99) * us,
-        "bare_mean_us": statistics.fmean(t_bare) * us,
-        "protocol_mean_us": statistics.fmean(t_proto) * us,
     }
-    res["p50_ratio"] = res["protocol_p50_us"] / res["bare_p50_us"]
+    for name, values in samples.items():
+        res[f"{name}_p50_us"] = _pct(values, 0.5) * us
+        res[f"{name}_p99_us"] = _pct(values, 0.99) * us
+        res[f"{name}_mean_us"] = statistics.fmean(values) * us
+    bare_p50 = float(res["bare_p50_us"])
+    res["p50_ratio"] = float(res["protocol_p50_us"]) / bare_p50
+    res["msgpack_p50_ratio"] = float(res["msgpack_p50_us"]) / bare_p50
     ok = res["p50_ratio"] <= TARGET_RATIO
-    print(f"protocol_roundtrip: {args.n} round trips each, interleaved in blocks of {args.block}")
-    print(f"  payloads: event {len(event_bytes)} B, reply {reply_size} B")
-    print(f"  bare zenoh : p50 {res['bare_p50_us']:7.1f} us   p99 {res['bare_p99_us']:7.1f} us")
     print(
-        f"  protocol   : p50 {res['protocol_p50_us']:7.1f} us   "
-        f"p99 {res['protocol_p99_us']:7.1f} us"
+        f"protocol_roundtrip: {args.n} round trips of each kind, interleaved in blocks of {args.block}"
     )
+    print(f"  payloads: event {len(event_bytes)} B, reply {reply_size} B")
+    for name in ("bare", "msgpack", "protocol"):
+        ratio = float(res[f"{name}_p50_us"]) / bare_p50
+        print(
+            f"  {name:9s}: p50 {res[f'{name}_p50_us']:7.1f} us   p99 {res[f'{name}_p99_us']:7.1f} us"
+            f"   p50/bare {ratio:.3f}"
+        )
     print(
-        f"  p50 ratio  : {res['p50_ratio']:.3f} (target <= {TARGET_RATIO}: "
-        f"{'met' if ok else 'MISSED'}); accepted {stats.accepted}, timeouts {stats.timeouts}"
+        f"  target protocol/bare <= {TARGET_RATIO}: {'met' if ok else 'MISSED'} "
+        f"({res['p50_ratio']:.3f}); requests accepted {stats.accepted}, timeouts {stats.timeouts}"
     )
     if args.json:
         print(json.dumps(res))

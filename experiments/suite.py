@@ -396,8 +396,8 @@ def figures(report: dict[str, Any], out: Path) -> None:
             xs = [k + i * width for k in range(len(tasks))]
             ys = [per[x]["n_g"] for x in tasks]
             err = [
-                [y - per[x]["ci95"][0] for x, y in zip(tasks, ys, strict=True)],
-                [per[x]["ci95"][1] - y for x, y in zip(tasks, ys, strict=True)],
+                [max(0.0, y - per[x]["ci95"][0]) for x, y in zip(tasks, ys, strict=True)],
+                [max(0.0, per[x]["ci95"][1] - y) for x, y in zip(tasks, ys, strict=True)],
             ]
             ax1.bar(xs, ys, width, yerr=err, capsize=2, label=name)
             ax2.bar(xs, [per[x]["decisions"] for x in tasks], width, label=name)

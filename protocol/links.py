@@ -333,6 +333,8 @@ class SimulatorLink(_Link):
             raise ValueError("a terminal event gets no reply: use publish()")
         self._check(event)
         timeout = self.hello.reply_timeout_s if timeout_s is None else timeout_s
+        if not 0.0 <= timeout <= threading.TIMEOUT_MAX:  # a negative timeout waits for ever
+            raise ValueError(f"timeout_s must be >= 0 and finite, got {timeout_s!r}")
         payload = event.encode()
         key = (event.episode, event.seq)
         with self._mutex:

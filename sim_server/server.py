@@ -9,7 +9,16 @@ delegation; the terminal one is published with its outcome and needs no reply. F
   ``manager_wait_s`` the same seed runs again from its start, so the set of seeds stays complete;
 - a manager that stays alive but never answers (abstains, hangs without losing its lease):
   after ``max_attempts`` aborted attempts in a row of one episode the run stops (exit code 3)
-  instead of recording aborted attempts for ever.
+  instead of recording aborted attempts for ever;
+- replies the link does not apply (counted in the link stats sim-server prints at the end):
+  for another episode or seq (``stale``, ``late``), a second one for an answered exchange
+  (``duplicates``), malformed or invalid ones (``rejected``, by code, and reported back on the
+  simulator's error key). The run goes on with the valid reply, or times out as above;
+- several managers answering: the first valid delegation for the pending exchange wins and
+  the others are ``duplicates``; with ``--accept-from ID`` only that manager's delegations
+  count (the others: ``foreign``), and the simulator waits for that manager only;
+- Ctrl-C / SIGTERM: the attempt in progress is not recorded, the file holds every finished
+  episode (each line is flushed and fsynced), exit code 130 (sim_server.cli).
 A finished episode is written to the results file *before* its terminal event is published, so
 an interruption between the two can only leave the manager without an episode the file has,
 never the file without one the manager learned from.

@@ -2,7 +2,7 @@
 
 A manager implements :class:`Manager`. Built-ins: ``random`` (seeded) and ``always-<driver>``;
 ``sac`` is the learning manager. Others load by import path (``package.module:Class``) or by
-the entry point group ``hybrid_delegation.managers``. See ``examples/my_manager.py``.
+the entry point group ``hybrid_delegation.managers``. See ``manager_agent/examples/my_manager.py``.
 """
 
 from manager_agent.managers.base import Decision, Manager

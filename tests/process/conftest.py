@@ -38,7 +38,6 @@ ROOT = Path(__file__).resolve().parents[2]
 HERE = Path(__file__).resolve().parent
 BIN = Path(sys.executable).parent
 TEAM = "night1_colorblind1"
-TASKS = ("left", "right", "straight")
 _counter = itertools.count()
 
 
@@ -47,11 +46,6 @@ def free_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
-
-
-def planned(seeds: range, tasks: Sequence[str]) -> list[tuple[int, str]]:
-    """The (seed, task) order in which sim-server runs ``--seeds``/``--tasks``."""
-    return [(seed, task) for seed in seeds for task in tasks]
 
 
 class Proc:
@@ -169,7 +163,7 @@ class FakeManager:
 class Lab:
     """One test's private network and processes."""
 
-    def __init__(self, tmp: Path, request: pytest.FixtureRequest) -> None:
+    def __init__(self, tmp: Path) -> None:
         self.tmp = tmp
         self.prefix = f"proc{os.getpid()}x{next(_counter)}"
         self.keys = KeySpace(self.prefix)
@@ -377,7 +371,7 @@ _FAILED = pytest.StashKey[bool]()
 
 @pytest.fixture
 def lab(tmp_path: Path, request: pytest.FixtureRequest) -> Iterator[Lab]:
-    the_lab = Lab(tmp_path, request)
+    the_lab = Lab(tmp_path)
     try:
         yield the_lab
     finally:

@@ -71,6 +71,9 @@ def test_terminal_and_mismatched_events_are_refused_by_the_sender(net: Net) -> N
             sim.request(make_event(1, n_obs=5))
         with pytest.raises(ProtocolError, match="sim_id"):
             sim.publish(make_event(1, sim_id="sim-b"))
+        for bad in (-1.0, float("nan"), float("inf")):
+            with pytest.raises(ValueError, match="timeout_s"):
+                sim.request(make_event(1), timeout_s=bad)
         assert sim.stats.events_published == 0
 
 

@@ -1,0 +1,101 @@
+"""Access control on real processes (issue 7, item 3): the router of deploy/router.json5.
+
+* a session without credentials, or with a wrong password, cannot connect;
+* a process with valid credentials of another identity (a simulator, an observer) that hears a
+  simulator's events and answers them, claiming to be the manager, never gets a delegation
+  through: the simulator does not even *see* it (no duplicate, no foreign, no stale), while the
+  legitimate manager's delegations are all accepted. The same forger with the manager's
+  credentials does get through: the control that shows the test can fail;
+* only simulator identities may publish intervention events.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import zenoh
+
+from experiments.topology import client_config, parse_stats
+
+TOOL = Path(__file__).with_name("zenoh_tool.py")
+
+
+def client(endpoint: str, identity: str | None, password: str | None = None) -> zenoh.Session:
+    cfg = zenoh.Config.from_file(str(client_config(identity))) if identity else zenoh.Config()
+    if password is not None:
+        cfg.insert_json5("transport/auth/usrpwd/password", json.dumps(password))
+    cfg.insert_json5("mode", '"client"')
+    cfg.insert_json5("connect/endpoints", json.dumps([endpoint]))
+    cfg.insert_json5("scouting/multicast/enabled", "false")
+    return zenoh.open(cfg)
+
+
+def tool(stack, name: str, identity: str, *args: str):
+    argv = [sys.executable, str(TOOL), *args, "--connect", stack.endpoint()]
+    argv += ["--prefix", stack.prefix, "--zenoh-config", str(client_config(identity))]
+    proc = stack.start(name, argv)
+    proc.wait_text("zenoh_tool: ready", 15.0)
+    return proc
+
+
+def test_no_credentials_or_a_wrong_password_cannot_connect(stacks) -> None:
+    stack = stacks()
+    stack.router()
+    with pytest.raises(zenoh.ZError):
+        client(stack.endpoint(), None)
+    with pytest.raises(zenoh.ZError):
+        client(stack.endpoint(), "manager", password="not-the-password")
+    client(stack.endpoint(), "observer").close()  # and valid credentials do connect
+
+
+@pytest.mark.parametrize("identity", ["sim-1", "observer", "manager"])
+def test_only_the_manager_identity_gets_delegations_to_a_simulator(stacks, identity) -> None:
+    stack = stacks()
+    stack.router()
+    mgr = stack.manager("always-human")
+    forger = tool(stack, "forger", identity, "forge", "--sim-id", "sim-0", "--driver", "ai")
+    results = stack.log_dir / "sim-0.jsonl"
+    sim = stack.sim("sim-0", seeds="0:1", tasks="left,right", results=results)
+    assert sim.popen.wait(60) == 0, sim.err()[-2000:]
+    forger.stop()
+    mgr.stop()
+    st = parse_stats(sim.err(), "SimulatorStats")
+    assert "zenoh_tool: sent 0" not in forger.err(), "the forger heard no event to answer"
+    decisions = [
+        d
+        for line in results.read_text().splitlines()
+        if (rec := json.loads(line))["type"] == "episode"
+        for d in rec["decisions"]
+    ]
+    assert st["requests"] == st["accepted"] == len(decisions) > 0
+    if identity == "manager":  # the control: with the manager's credentials it gets through
+        assert st["duplicates"] > 0 or "ai" in decisions, st
+        return
+    assert set(decisions) == {"human"}, decisions
+    assert (st["duplicates"], st["foreign"], st["stale"], st["late"]) == (0, 0, 0, 0), st
+
+
+def test_only_simulators_may_publish_interventions(stacks) -> None:
+    stack = stacks()
+    stack.router()
+    heard: list[str] = []
+    listener = client(stack.endpoint(), "observer")
+    try:
+        listener.declare_subscriber(
+            f"{stack.prefix}/sim/*/event", lambda s: heard.append(str(s.key_expr))
+        )
+        for identity in ("manager", "observer", "sim-2"):
+            key = f"{stack.prefix}/sim/{identity}/event"
+            pub = tool(stack, f"pub-{identity}", identity, "publish", "--key", key, "--count", "5")
+            assert pub.popen.wait(30) == 0
+            assert "zenoh_tool: sent 5" in pub.err()
+        deadline = time.monotonic() + 2.0
+        while len(heard) < 5 and time.monotonic() < deadline:
+            time.sleep(0.02)
+    finally:
+        listener.close()
+    assert heard == [f"{stack.prefix}/sim/sim-2/event"] * 5
