@@ -10,4 +10,8 @@ COPY protocol protocol
 COPY experiments experiments
 COPY benchmarks benchmarks
 RUN pip install --no-cache-dir .
+# Mount points of docker-compose.yml: results (sim-server), checkpoints (SAC manager) and the
+# Zenoh configs with their credentials, which are mounted, never baked into the image.
+RUN mkdir -p /results /checkpoints /deploy
+ENV PYTHONUNBUFFERED=1
 ENTRYPOINT []

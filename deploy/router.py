@@ -47,7 +47,9 @@ def load_config(path: str | None, listen: list[str]) -> zenoh.Config:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="router", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--config", default=None, help="Zenoh JSON5 router config (deploy/router.json5)")
+    ap.add_argument(
+        "--config", default=None, help="Zenoh JSON5 router config (deploy/router.json5)"
+    )
     ap.add_argument(
         "--listen",
         action="append",

@@ -49,9 +49,9 @@ class SoakReport:
         return {name: end - start for name, (start, end) in self.rss_kib.items()}
 
 
-def reconcile(results: list[Path], sim_stats: list[dict[str, Any]], mgr: dict[str, Any]) -> tuple[
-    dict[str, int], list[str]
-]:
+def reconcile(
+    results: list[Path], sim_stats: list[dict[str, Any]], mgr: dict[str, Any]
+) -> tuple[dict[str, int], list[str]]:
     """Compare every count that must be equal; returns (the counts, the mismatches)."""
     episodes = []
     for path in results:
@@ -165,18 +165,24 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--episodes", type=int, default=10_000)
     ap.add_argument("--sims", type=int, default=2)
     ap.add_argument("--no-acl", action="store_true", help="an open router, no credentials")
-    ap.add_argument("--logs", default=None, help="folder for logs and results (default: a temp dir)")
+    ap.add_argument(
+        "--logs", default=None, help="folder for logs and results (default: a temp dir)"
+    )
     args = ap.parse_args(argv)
     with tempfile.TemporaryDirectory(prefix="soak") as tmp:
         log_dir = Path(args.logs or tmp)
         rep = run_soak(args.episodes, args.sims, log_dir, acl=not args.no_acl)
-    print(f"soak: {rep.episodes} episodes, {rep.sims} simulators, {rep.seconds:.1f} s "
-          f"({rep.episodes / rep.seconds:.1f} episodes/s)")
+    print(
+        f"soak: {rep.episodes} episodes, {rep.sims} simulators, {rep.seconds:.1f} s "
+        f"({rep.episodes / rep.seconds:.1f} episodes/s)"
+    )
     for name, value in rep.counts.items():
         print(f"  {name:32s} {value}")
     for name, (start, end) in rep.rss_kib.items():
-        print(f"  RSS {name:10s} {start / 1024:7.1f} MiB -> {end / 1024:7.1f} MiB "
-              f"({(end - start) / 1024:+.1f})")
+        print(
+            f"  RSS {name:10s} {start / 1024:7.1f} MiB -> {end / 1024:7.1f} MiB "
+            f"({(end - start) / 1024:+.1f})"
+        )
     if rep.ok:
         print("soak: every count reconciles exactly")
         return 0

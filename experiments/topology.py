@@ -171,7 +171,14 @@ class Stack:
         return proc
 
     def _client_args(self, identity: str, connect_host: str | None) -> list[str]:
-        args = ["--mode", "client", "--connect", self.endpoint(connect_host), "--prefix", self.prefix]
+        args = [
+            "--mode",
+            "client",
+            "--connect",
+            self.endpoint(connect_host),
+            "--prefix",
+            self.prefix,
+        ]
         if self.acl:
             args += ["--zenoh-config", str(client_config(identity))]
         return args

@@ -91,7 +91,9 @@ def test_program_service_command_and_environment(name: str) -> None:
     config = local_path(service, args.zenoh_config)
     assert config.is_file()
     own_id = args.sim_id if program == "sim-server" else args.manager_id
-    assert zenoh_user(config) == own_id or (program == "manager-agent" and zenoh_user(config) == "manager")
+    assert zenoh_user(config) == own_id or (
+        program == "manager-agent" and zenoh_user(config) == "manager"
+    )
     credentials = (DEPLOY / "credentials.txt").read_text().split()
     assert any(line.startswith(zenoh_user(config) + ":") for line in credentials)
     health = service["healthcheck"]["test"]
@@ -154,7 +156,9 @@ def test_the_compose_topology_runs_as_local_processes(stacks) -> None:
     mgr = stack.start("manager", local_command(svc["manager"], stack, tmp))
     mgr.wait_text(" serving ", 60.0)
     health = svc["manager"]["healthcheck"]["test"][1:]
-    health = [sys.executable] + [str(local_path(svc["manager"], a)) if a.startswith("/deploy/") else a for a in health[1:]]
+    health = [sys.executable] + [
+        str(local_path(svc["manager"], a)) if a.startswith("/deploy/") else a for a in health[1:]
+    ]
     health[health.index("hdt")] = stack.prefix
     check = stack.start("health", [*health, "--connect", stack.endpoint()])
     assert check.popen.wait(30) == 0, check.err()
