@@ -191,24 +191,31 @@ def run_hypothesis(n: int, slow_ms: float = 250.0, seed: int = 0) -> FuzzStats:
     return stats
 
 
-def run_atheris(n: int, slow_ms: float) -> int:
-    """atheris in a child process (libFuzzer takes over the process it runs in); its code."""
+def run_atheris(n: int, slow_ms: float) -> tuple[int, str]:
+    """atheris in a child process (libFuzzer takes over the process it runs in), seeded with
+    the valid messages, coverage on ``protocol`` and ``msgpack`` only; (exit code, summary)."""
     code = (
         "import sys, atheris\n"
-        "with atheris.instrument_imports():\n"
-        "    from experiments import fuzz\n"
+        "with atheris.instrument_imports(include=['protocol', 'msgpack']):\n"
+        "    import protocol.messages\n"
+        "from experiments import fuzz\n"
         "stats = fuzz.FuzzStats()\n"
         "def one(data):\n"
         f"    fuzz.check_input(bytes(data), stats, {slow_ms})\n"
-        "    if stats.crashes:\n"
-        "        raise RuntimeError(stats.crashes[0])\n"
+        "    if stats.crashes or stats.slow:\n"
+        "        raise RuntimeError((stats.crashes + stats.slow)[0])\n"
         "seeds = __import__('tempfile').mkdtemp()\n"
         "for i, v in enumerate(fuzz.VALID):\n"
         "    open(f'{seeds}/{i}', 'wb').write(v)\n"
         f"atheris.Setup([sys.argv[0], '-runs={n}', '-max_len=4096', seeds], one)\n"
         "atheris.Fuzz()\n"
     )
-    return subprocess.run([sys.executable, "-c", code], check=False).returncode
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
+    lines = (proc.stdout + proc.stderr).splitlines()
+    keep = [ln for ln in lines if "DONE" in ln or ln.startswith(("Done ", "==", "Traceback"))]
+    if proc.returncode:
+        keep += lines[-20:]
+    return proc.returncode, "\n".join(keep)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -233,8 +240,9 @@ def main(argv: list[str] | None = None) -> int:
         except ImportError:
             print("fuzz (atheris): not installed, skipped")
         else:
-            rc = run_atheris(args.inputs, args.slow_ms)
+            rc, summary = run_atheris(args.inputs, args.slow_ms)
             print(f"fuzz (atheris): {args.inputs} runs, exit {rc}")
+            print("  " + summary.replace("\n", "\n  "))
             code = code or rc
     return code
 

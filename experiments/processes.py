@@ -25,10 +25,26 @@ def program(name: str) -> str:
 
 
 def count_episodes(path: Path) -> int:
+    """Finished episodes so far; aborted attempts are re-run, so they are not progress."""
     if not path.exists():
         return 0
     with open(path, encoding="utf-8") as f:
-        return sum(1 for line in f if line.startswith('{"type":"episode"'))
+        return sum(
+            1
+            for line in f
+            if line.startswith('{"type":"episode"') and '"outcome":"aborted"' not in line
+        )
+
+
+def stop(proc: subprocess.Popen, sig: int | None, timeout_s: float = 15.0) -> int:
+    """Send ``sig`` (if any), wait up to ``timeout_s``, then kill: never wait for ever."""
+    if sig is not None and proc.poll() is None:
+        proc.send_signal(sig)
+    try:
+        return proc.wait(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        return proc.wait()
 
 
 def run_cell(
@@ -97,15 +113,11 @@ def run_cell(
         if on_progress is not None:
             on_progress(count_episodes(results) - done)
     except KeyboardInterrupt:
-        sim.send_signal(signal.SIGINT)
+        if sim.poll() is None:  # a Ctrl-C at the terminal has reached it too: harmless
+            sim.send_signal(signal.SIGINT)
         raise
     finally:
-        code = sim.wait()
+        code = stop(sim, None)  # it ends by itself, or on the SIGINT above
         if mgr is not None:
-            mgr.send_signal(signal.SIGINT)
-            try:
-                mgr.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                mgr.kill()
-                mgr.wait()
+            stop(mgr, signal.SIGINT)
     return code

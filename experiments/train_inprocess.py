@@ -23,7 +23,8 @@ from dataclasses import dataclass
 from manager_agent.learning.reward import EpisodeTally, episodic_reward
 from manager_agent.managers.base import Decision, Manager
 from manager_agent.policies.sac_manager import SACManager
-from protocol import Hello, Intervention, make_hello
+from protocol import Hello, Intervention
+from sim_server import wire
 from sim_server.episodes import TASKS, DecisionPoint, Episode, Scenario
 from sim_server.teams import Team, load_team
 
@@ -32,33 +33,11 @@ SIM_ID = "inprocess"
 
 
 def hello_for(team: Team, scenario: Scenario) -> Hello:
-    observer = Episode(scenario, team, TASKS[0], 0).observer
-    return make_hello(
-        SIM_ID,
-        team=team.name,
-        drivers=team.driver_names,
-        tasks=TASKS,
-        obs_names=observer.names,
-        obs_units=observer.units,
-    )
+    return wire.hello_for(SIM_ID, team, scenario)
 
 
 def to_event(index: int, ep: Episode, point: DecisionPoint) -> Intervention:
-    return Intervention(
-        sim_id=SIM_ID,
-        episode=index,
-        seed=ep.seed,
-        task=ep.task,
-        seq=point.seq,
-        step=point.step,
-        t=point.t,
-        cues=point.cues,
-        onsets=point.onsets,
-        driver=point.driver,
-        obs=point.obs,
-        terminal=point.terminal,
-        outcome=point.outcome,
-    )
+    return wire.to_event(SIM_ID, index, ep, point)
 
 
 def play(

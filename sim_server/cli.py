@@ -16,10 +16,11 @@ import sys
 import time
 import uuid
 
-from protocol import KeySpace, SimulatorLink, TransportConfig, make_hello
-from sim_server.episodes import TASKS, Episode, Scenario, ScenarioConfig
+from protocol import KeySpace, SimulatorLink, TransportConfig
+from sim_server.episodes import TASKS, Scenario, ScenarioConfig
 from sim_server.server import ManagerUnavailable, Runner
 from sim_server.teams import load_team
+from sim_server.wire import hello_for
 
 #: Seconds between the last event of a finished run and closing the link (see main).
 _LINGER_S = 0.2
@@ -144,17 +145,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.solo:
             runner.run_solo(episodes, args.solo)
         else:
-            observer = Episode(scenario, team, TASKS[0], 0).observer
-            hello = make_hello(
-                sim_id,
-                team=team.name,
-                drivers=team.driver_names,
-                tasks=TASKS,
-                obs_names=observer.names,
-                obs_units=observer.units,
-                asking_rule=args.asking_rule,
-                reply_timeout_s=args.reply_timeout,
-            )
+            hello = hello_for(sim_id, team, scenario, args.asking_rule, args.reply_timeout)
             link = SimulatorLink.open(
                 TransportConfig.from_namespace(args),
                 KeySpace(args.prefix),

@@ -33,9 +33,10 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 
 from protocol import Intervention, NoManagerError, SimulatorLink
-from sim_server.episodes import DecisionPoint, Episode, EpisodeResult, Scenario
+from sim_server.episodes import Episode, EpisodeResult, Scenario
 from sim_server.results import ResultsWriter
 from sim_server.teams import Team
+from sim_server.wire import to_event
 
 
 class ManagerUnavailable(RuntimeError):
@@ -53,24 +54,6 @@ class RunStats:
     aborted: int = 0
     decisions: int = 0
     outcomes: dict[str, int] = field(default_factory=dict)
-
-
-def to_event(sim_id: str, episode: int, ep: Episode, point: DecisionPoint) -> Intervention:
-    return Intervention(
-        sim_id=sim_id,
-        episode=episode,
-        seed=ep.seed,
-        task=ep.task,
-        seq=point.seq,
-        step=point.step,
-        t=point.t,
-        cues=point.cues,
-        onsets=point.onsets,
-        driver=point.driver,
-        obs=point.obs,
-        terminal=point.terminal,
-        outcome=point.outcome,
-    )
 
 
 class Runner:

@@ -78,6 +78,8 @@ def test_router_image_is_pinned_to_the_python_package() -> None:
     dictionary = json.loads(cfg.get_json("transport/auth/usrpwd/dictionary_file"))
     assert (local_path(router, router["working_dir"]) / dictionary).is_file()
     assert json.loads(cfg.get_json("mode")) == "router"
+    assert json.loads(cfg.get_json("listen/endpoints")) == ["tcp/0.0.0.0:7447"]
+    assert router["ports"] == ["7447:7447"]
     assert "healthcheck" in router
 
 
@@ -112,6 +114,14 @@ def test_program_service_command_and_environment(name: str) -> None:
         checkpoint = local_path(service, sac["save_path"])
         assert checkpoint.parent == ROOT / "checkpoints"
         assert service["stop_signal"] == "SIGINT"  # the checkpoint is saved on a clean exit
+
+
+def test_the_image_has_the_mount_points_and_the_pinned_torch() -> None:
+    dockerfile = (ROOT / "Dockerfile").read_text()
+    assert "torch==2.13.0" in dockerfile and "download.pytorch.org/whl/cpu" in dockerfile
+    assert "RUN mkdir -p /results /checkpoints /deploy" in dockerfile
+    for service in program_services().values():
+        assert {"/deploy", "/results"} <= set(mounts(service))
 
 
 def test_sim_ids_and_seeds_do_not_overlap() -> None:
@@ -167,11 +177,13 @@ def test_the_compose_topology_runs_as_local_processes(stacks) -> None:
         assert sim.popen.wait(90) == 0, sim.err()[-2000:]
     assert mgr.stop(60) == 0
     summary = manager_summary(mgr.err())
-    accepted = sum(parse_stats(s.err(), "SimulatorStats")["accepted"] for s in sims)
+    stats = [parse_stats(s.err(), "SimulatorStats") for s in sims]
+    accepted = sum(st["accepted"] for st in stats)
     # Every seed completes; an attempt aborted by a slow first decision is rerun, and then
     # dropped from learning on the manager's side: the two sides still agree.
     assert summary["ended"] - summary["dropped"] == 2 * len(sims)
-    assert summary["link"]["replies"] == accepted > 0
+    # (a reply that arrived after its request timed out is counted "late", not accepted)
+    assert summary["link"]["replies"] == accepted + sum(st["late"] for st in stats) > 0
     for name in svc:
         if name != "manager":
             lines = [json.loads(x) for x in (tmp / f"{name}.jsonl").read_text().splitlines()]

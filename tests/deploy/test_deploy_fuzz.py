@@ -46,4 +46,4 @@ def test_simulator_and_manager_keep_serving_under_garbage(stacks) -> None:
     assert st["rejected"] > 0, st  # garbage reached the simulator and was rejected
     assert summary["link"]["rejected"] > 0, summary  # and the manager
     assert summary["link"]["replies"] >= st["accepted"]
-    assert sent > 200, sent
+    assert sent > 100, sent

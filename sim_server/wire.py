@@ -1,0 +1,49 @@
+"""The simulator's side of the protocol: its hello and its intervention events, built from the
+episode's own types. Everything that puts an episode on the wire (the sim-server program, the
+in-process training harness) goes through these two functions, so they cannot drift apart."""
+
+from __future__ import annotations
+
+from protocol import Hello, Intervention, make_hello
+from sim_server.episodes import TASKS, DecisionPoint, Episode, Scenario
+from sim_server.teams import Team
+
+
+def hello_for(
+    sim_id: str,
+    team: Team,
+    scenario: Scenario,
+    asking_rule: str = "every_step",
+    reply_timeout_s: float = 2.0,
+) -> Hello:
+    """The hello of a simulator running ``team`` in ``scenario`` (the observation's layout)."""
+    observer = Episode(scenario, team, TASKS[0], 0).observer
+    return make_hello(
+        sim_id,
+        team=team.name,
+        drivers=team.driver_names,
+        tasks=TASKS,
+        obs_names=observer.names,
+        obs_units=observer.units,
+        asking_rule=asking_rule,
+        reply_timeout_s=reply_timeout_s,
+    )
+
+
+def to_event(sim_id: str, episode: int, ep: Episode, point: DecisionPoint) -> Intervention:
+    """The intervention event of a decision point of episode number ``episode``."""
+    return Intervention(
+        sim_id=sim_id,
+        episode=episode,
+        seed=ep.seed,
+        task=ep.task,
+        seq=point.seq,
+        step=point.step,
+        t=point.t,
+        cues=point.cues,
+        onsets=point.onsets,
+        driver=point.driver,
+        obs=point.obs,
+        terminal=point.terminal,
+        outcome=point.outcome,
+    )
