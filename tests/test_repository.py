@@ -33,6 +33,10 @@ def test_protocol_imports_neither_the_simulator_nor_torch():
         tree = ast.parse(src, str(path))
         for node in ast.walk(tree):
             if isinstance(node, (ast.Import, ast.ImportFrom)):
-                mods = [a.name for a in node.names] if isinstance(node, ast.Import) else [node.module or ""]
+                mods = (
+                    [a.name for a in node.names]
+                    if isinstance(node, ast.Import)
+                    else [node.module or ""]
+                )
                 for m in mods:
                     assert m.split(".")[0] not in {"sim_server", "manager_agent", "torch"}, path

@@ -29,7 +29,12 @@ def test_summary_never_counts_an_abort_as_a_success():
     recs = [
         {"task": "left", "outcome": "goal", "onset_counts": {"proximity": 1}, "decisions": ["ai"]},
         {"task": "left", "outcome": "aborted", "onset_counts": {}, "decisions": []},
-        {"task": "left", "outcome": "collision", "onset_counts": {"collision": 1}, "decisions": ["ai", "human"]},
+        {
+            "task": "left",
+            "outcome": "collision",
+            "onset_counts": {"collision": 1},
+            "decisions": ["ai", "human"],
+        },
     ]
     s = summarize(recs)["left"]
     assert (s["episodes"], s["goals"], s["aborted"]) == (2, 1, 1)
