@@ -4,33 +4,49 @@ Cars follow their path exactly, so each step their pose is set from the path. Bo
 contacts between two kinematic bodies, so cars are *dynamic* bodies with sensor fixtures: they
 report overlaps without pushing each other. ``SetTransform`` in Box2D 2.3 registers new pairs at
 once and ``Step`` evaluates them, so after ``place`` + ``step`` the contact list depends only on
-the current poses: a restored snapshot gets the right contacts from one placement.
+the current poses: a restored snapshot gets the right contacts from one placement, and a world
+reused from the pool carries nothing over from its previous episode.
 """
 
 from __future__ import annotations
+
+import weakref
 
 from Box2D import b2World
 
 from sim_server.cars.car import Car
 
+# pybox2d leaks about 1 KiB of native memory per world (and per body) created and destroyed, which
+# a long training run notices. Worlds with their bodies are therefore pooled, keyed by the car
+# shapes, and handed back when the CarBodies that held one is collected.
+_POOL: dict[tuple[tuple[float, float], ...], list[tuple[b2World, list]]] = {}
+
+
+def _release(key: tuple, world: b2World, bodies: list) -> None:
+    _POOL.setdefault(key, []).append((world, bodies))
+
+
+def _new_world(shapes: tuple[tuple[float, float], ...]) -> tuple[b2World, list]:
+    world = b2World(gravity=(0.0, 0.0), doSleep=False)
+    bodies = []
+    for length, width in shapes:
+        # allowSleep=False: Box2D does not update contacts between two sleeping bodies, and
+        # bodies moved only by SetTransform have no velocity, so they would fall asleep.
+        body = world.CreateDynamicBody(position=(0.0, 0.0), fixedRotation=True, allowSleep=False)
+        body.CreatePolygonFixture(box=(length / 2.0, width / 2.0), density=1.0, isSensor=True)
+        bodies.append(body)
+    return world, bodies
+
 
 class CarBodies:
     def __init__(self, cars: list[Car]) -> None:
-        self.world = b2World(gravity=(0.0, 0.0), doSleep=False)
-        self._bodies = []
-        for car in cars:
-            x, y, h = car.pose()
-            # allowSleep=False: Box2D does not update contacts between two sleeping bodies, and
-            # bodies moved only by SetTransform have no velocity, so they would fall asleep.
-            body = self.world.CreateDynamicBody(
-                position=(x, y), angle=h, fixedRotation=True, allowSleep=False
-            )
-            body.CreatePolygonFixture(
-                box=(car.length / 2.0, car.width / 2.0), density=1.0, isSensor=True
-            )
+        key = tuple((car.length, car.width) for car in cars)
+        free = _POOL.get(key)
+        self.world, self._bodies = free.pop() if free else _new_world(key)
+        for car, body in zip(cars, self._bodies, strict=True):
             body.userData = car.id
-            self._bodies.append(body)
         self._cars = cars
+        weakref.finalize(self, _release, key, self.world, self._bodies)
 
     def place(self) -> None:
         """Move every body to its car's pose on the path."""
@@ -48,8 +64,3 @@ class CarBodies:
                 touching.append((a, b) if a < b else (b, a))
         touching.sort()
         return touching
-
-    def close(self) -> None:
-        for body in self._bodies:
-            self.world.DestroyBody(body)
-        self._bodies = []
