@@ -16,6 +16,8 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
+import subprocess
+import sys
 import time
 import tomllib
 from dataclasses import dataclass, field
@@ -46,6 +48,8 @@ class Suite:
     training_seeds: list[int]
     oracle_budget: int
     sac: dict[str, Any] = field(default_factory=dict)
+    sb3_algo: str = "dqn"  # the optional "sb3" control: a Stable-Baselines3 manager
+    sb3_timesteps: int = 20_000  # decisions it trains on, in-process through ManagerEnv
     source: str = ""
 
     @classmethod
@@ -144,6 +148,42 @@ def run_team(suite: Suite, team_name: str, out: Path, bar: tqdm) -> None:
                 manager="sac",
                 manager_config=cfg,
                 manager_seed=k,
+            )
+    if "sb3" in suite.controls:  # optional (needs the gym and sb3 extras)
+        for k in suite.training_seeds:
+            model = cells / f"sb3-s{k}.zip"
+            if not model.exists():
+                bar.set_postfix_str(f"{team_name}: sb3-s{k} training")
+                subprocess.run(
+                    [
+                        sys.executable,
+                        "-m",
+                        "experiments.train_sb3",
+                        "--team",
+                        team_name,
+                        "--algo",
+                        suite.sb3_algo,
+                        "--timesteps",
+                        str(suite.sb3_timesteps),
+                        "--seed",
+                        str(k),
+                        "--out",
+                        str(model),
+                        "--eval-per-task",
+                        "0",
+                        "--no-progress",
+                    ],
+                    check=True,
+                    stdout=subprocess.DEVNULL,
+                )
+            cfg = cells / f"sb3-s{k}.eval.toml"
+            cfg.write_text(_toml({"model": str(model)}, {}))
+            cell(
+                f"sb3-s{k}",
+                suite.n_test,
+                seeds=suite.seeds_arg,
+                manager="manager_agent.managers.sb3:SB3Manager",
+                manager_config=cfg,
             )
     if "oracle" in suite.controls:
         path = cells / "oracle.jsonl"
@@ -249,7 +289,7 @@ def analyse_team(suite: Suite, team_name: str, out: Path) -> dict[str, Any]:
     # Paired comparisons on the same seeds: every SAC run against each solo driver and random.
     paired: dict[str, Any] = {}
     solos = [f"solo-{d}" for d in team.driver_names if f"solo-{d}" in controls]
-    for sac in [c for c in controls if c.startswith("sac")]:
+    for sac in [c for c in controls if c.startswith(("sac", "sb3"))]:
         for other in [*solos, "random"]:
             if other not in controls:
                 continue
@@ -449,6 +489,7 @@ def main(argv: list[str] | None = None) -> int:
         + ("random" in suite.controls)
         + ("oracle" in suite.controls)
         + (len(suite.training_seeds) if "sac" in suite.controls else 0)
+        + (len(suite.training_seeds) if "sb3" in suite.controls else 0)
     ) + ("sac" in suite.controls) * len(suite.training_seeds) * (
         -(-suite.train_episodes // len(suite.tasks)) * len(suite.tasks)
     )

@@ -1,0 +1,79 @@
+"""The experiment suite end to end on a tiny suite, through the real processes: every control
+case on the same seeds, the report, and resuming without re-running finished cells."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from experiments.suite import Suite, main
+
+TINY = """
+name = "tiny"
+teams = ["distracted_none"]
+tasks = ["left", "straight"]
+controls = ["solo", "random", "sac", "oracle"{extra}]
+test_seeds = [0, 3]
+train_seed0 = 100_000
+train_episodes = 24
+training_seeds = [0]
+oracle_budget = 300
+sb3_timesteps = 300
+
+[sac]
+solo_episodes = 4
+random_episodes = 4
+"""
+
+
+def write_suite(tmp_path: Path, extra: str = "") -> Path:
+    path = tmp_path / "tiny.toml"
+    path.write_text(TINY.format(extra=extra))
+    return path
+
+
+def test_tiny_suite_runs_every_control_on_the_same_seeds_and_resumes(tmp_path):
+    suite_file = write_suite(tmp_path)
+    out = tmp_path / "out"
+    assert main([str(suite_file), "--out", str(out)]) == 0
+    report = json.loads((out / "results.json").read_text())
+    team = report["teams"][0]
+    assert set(team["controls"]) == {"solo-human", "solo-ai", "random", "sac-s0"}
+    for per in team["controls"].values():
+        assert per["all"]["n"] == 6  # 3 seeds x 2 tasks, the same for every control
+        lo, hi = per["all"]["ci95"]
+        assert lo <= per["all"]["n_g"] <= hi
+    assert team["oracle"]["all"]["n"] == 6
+    assert team["oracle"]["all"]["upper"] >= team["controls"]["solo-ai"]["all"]["n_g"]
+    assert "sac-s0 vs solo-ai / all" in team["paired"]
+    assert report["provenance"]["versions"]["eclipse-zenoh"]
+    md = (out / "results.md").read_text()
+    assert "Wilson" in md and "McNemar" in md and "**target**" in md
+    assert (out / "figures" / "distracted_none.png").stat().st_size > 1000
+    cells = out / "cells" / "distracted_none"
+    before = {p.name: p.stat().st_mtime_ns for p in cells.glob("*.jsonl")}
+    assert main([str(suite_file), "--out", str(out)]) == 0  # resumed: nothing runs again
+    after = {p.name: p.stat().st_mtime_ns for p in cells.glob("*.jsonl")}
+    assert before == after
+
+
+def test_a_bad_suite_file_is_one_clear_error(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text(TINY.format(extra="").replace("oracle_budget", "oracle_budgte"))
+    assert main([str(bad)]) == 2
+    assert "unknown key(s) ['oracle_budgte']" in capsys.readouterr().out
+    with pytest.raises(ValueError, match="unknown team"):
+        p = write_suite(tmp_path)
+        p.write_text(p.read_text().replace("distracted_none", "nobody"))
+        Suite.load(p)
+
+
+def test_sb3_control_case(tmp_path):
+    pytest.importorskip("stable_baselines3")
+    out = tmp_path / "out"
+    assert main([str(write_suite(tmp_path, ', "sb3"')), "--out", str(out)]) == 0
+    team = json.loads((out / "results.json").read_text())["teams"][0]
+    assert team["controls"]["sb3-s0"]["all"]["n"] == 6
+    assert "sb3-s0 vs solo-ai / all" in team["paired"]
