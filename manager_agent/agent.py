@@ -42,6 +42,35 @@ class Agent:
 
     def handle(self, hello: Hello, event: Intervention) -> str | None:
         """The ManagerLink's handler: the driver for a non-terminal event, None otherwise."""
+        return self.handle_batch([(hello, event)])[0]
+
+    def handle_batch(self, items: list[tuple[Hello, Intervention]]) -> list[str | None]:
+        """The batched handler: the bookkeeping of every event in arrival order (an episode's
+        end before the next one's start), then one ``decide_batch`` for all that need a driver."""
+        answers: list[str | None] = [None] * len(items)
+        asked: list[tuple[int, _Open, Decision]] = []
+        for i, (hello, event) in enumerate(items):
+            ep = self._track(hello, event)
+            if ep is not None:
+                asked.append((i, ep, Decision(hello, event)))
+        if not asked:
+            return answers
+        try:
+            drivers = self.manager.decide_batch([d for _, _, d in asked])
+        except Exception as exc:  # a user's manager must not take the agent down
+            self.stats.manager_errors += len(asked)
+            self._log(
+                f"manager-agent: {self.manager.name} failed to decide ({type(exc).__name__}: {exc})"
+            )
+            return answers
+        for (i, ep, _), driver in zip(asked, drivers, strict=True):
+            answers[i] = driver
+            ep.tally.decisions += 1
+            self.stats.decisions += 1
+        return answers
+
+    def _track(self, hello: Hello, event: Intervention) -> _Open | None:
+        """Book one event into its episode; the episode if it needs a decision, else None."""
         key = (event.sim_id, event.episode)
         if event.seq == 0:
             for old in [k for k in self._open if k[0] == event.sim_id]:
@@ -56,17 +85,7 @@ class Agent:
             del self._open[key]
             self._end(hello, event, ep)
             return None
-        try:
-            driver = self.manager.decide(Decision(hello, event))
-        except Exception as exc:  # a user's manager must not take the agent down
-            self.stats.manager_errors += 1
-            self._log(
-                f"manager-agent: {self.manager.name} failed to decide ({type(exc).__name__}: {exc})"
-            )
-            return None
-        ep.tally.decisions += 1
-        self.stats.decisions += 1
-        return driver
+        return ep
 
     def sim_lost(self, sim_id: str) -> None:
         for key in [k for k in self._open if k[0] == sim_id]:

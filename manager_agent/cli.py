@@ -43,6 +43,11 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--prefix", default="hdt", help="key prefix shared with the simulators")
     ap.add_argument("--sims", default="*", help="serve one simulator id, or * for all")
     ap.add_argument(
+        "--batch",
+        action="store_true",
+        help="batched inference: decide for every simulator waiting at once in one call",
+    )
+    ap.add_argument(
         "--episodes",
         type=int,
         default=0,
@@ -79,8 +84,13 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
     try:
+        handlers = (
+            {"handler": None, "batch_handler": agent.handle_batch}
+            if args.batch
+            else {"handler": agent.handle}
+        )
         link = ManagerLink.open(
-            transport, keys, manager_id, agent.handle, args.sims, on_sim_lost=agent.sim_lost
+            transport, keys, manager_id, sims=args.sims, on_sim_lost=agent.sim_lost, **handlers
         )
     except Exception as exc:
         eprint(f"manager-agent: cannot open the Zenoh link: {exc}")

@@ -51,6 +51,10 @@ log = logging.getLogger("protocol")
 #: ``handler(hello, event) -> driver | None`` of a manager.
 Handler = Callable[[Hello, Intervention], "str | None"]
 
+#: ``batch_handler([(hello, event), ...]) -> [driver | None, ...]`` of a manager that decides
+#: for every event waiting at once (one forward pass for several simulators).
+BatchHandler = Callable[[list[tuple[Hello, Intervention]]], "list[str | None]"]
+
 #: How many recently finished (episode, seq) exchanges a simulator remembers, to tell a
 #: duplicate or late reply from a stale one.
 _RECENT: Final = 256
@@ -108,6 +112,8 @@ class ManagerStats:
     errors_suppressed: int = 0
     errors_received: int = 0  # error messages from simulators about this manager
     sims_lost: int = 0  # simulator liveliness tokens that disappeared
+    batches: int = 0  # calls of the batch handler (batched mode only)
+    max_batch: int = 0  # most events handed over in one call
 
 
 class _RateLimit:
@@ -532,6 +538,12 @@ class ManagerLink(_Link):
     called concurrently (one lock), so the manager's own state needs no locking against them;
     they must be quick, since one slow call delays every simulator served (do learning
     elsewhere). ``sims`` is ``"*"`` (every simulator under the prefix) or one sim id.
+
+    Batched mode (``batch_handler`` instead of ``handler``): Zenoh's callback only validates
+    and queues the event; a dispatcher thread hands every event waiting at that moment to one
+    ``batch_handler`` call and sends the answers, in arrival order. While a batch is decided,
+    the events of other simulators accumulate for the next one, so a manager serving many
+    simulators runs one forward pass per batch instead of one per event.
     """
 
     def __init__(
@@ -539,9 +551,10 @@ class ManagerLink(_Link):
         session: zenoh.Session,
         keys: KeySpace,
         manager_id: str,
-        handler: Handler,
+        handler: Handler | None,
         sims: str = "*",
         *,
+        batch_handler: BatchHandler | None = None,
         on_sim_lost: Callable[[str], None] | None = None,
         on_error: Callable[[ErrorMessage], None] | None = None,
         express: bool = True,
@@ -554,7 +567,13 @@ class ManagerLink(_Link):
         self.keys = keys
         self.manager_id = manager_id
         self.sims = sims
+        if (handler is None) == (batch_handler is None):
+            raise ValueError("give exactly one of handler and batch_handler")
         self._handler = handler
+        self._batch_handler = batch_handler
+        self._queue: list[tuple[_Sim, Intervention]] = []
+        self._queued = threading.Condition(threading.Lock())
+        self._dispatcher: threading.Thread | None = None
         self._on_sim_lost = on_sim_lost
         self._on_error = on_error
         self._express = express
@@ -568,6 +587,11 @@ class ManagerLink(_Link):
         self._sims_changed = threading.Condition(self._mutex)
         one = None if sims == "*" else sims
         block = zenoh.CongestionControl.BLOCK
+        if batch_handler is not None:
+            self._dispatcher = threading.Thread(
+                target=self._dispatch_batches, name=f"{manager_id}-batches", daemon=True
+            )
+            self._dispatcher.start()
         try:
             self._error_pub = self._declare(
                 session.declare_publisher(keys.manager_error(manager_id), congestion_control=block)
@@ -598,6 +622,7 @@ class ManagerLink(_Link):
             # Last: a simulator that sees this token knows the event subscriber exists.
             self._declare(session.liveliness().declare_token(keys.alive_manager(manager_id)))
         except BaseException:
+            self._stop_dispatcher()
             self._undeclare_all()
             raise
 
@@ -607,7 +632,7 @@ class ManagerLink(_Link):
         transport: TransportConfig,
         keys: KeySpace,
         manager_id: str,
-        handler: Handler,
+        handler: Handler | None,
         sims: str = "*",
         **kwargs: Any,
     ) -> Self:
@@ -644,6 +669,7 @@ class ManagerLink(_Link):
             if self._closed:
                 return
             self._closed = True
+        self._stop_dispatcher()
         # No lock held while undeclaring: Zenoh may wait for a callback in flight, and that
         # callback may be waiting for the dispatch lock. Callbacks see _closed and return.
         pubs = [sim.publisher for sim in self._known.values() if sim.publisher is not None]
@@ -736,6 +762,11 @@ class ManagerLink(_Link):
             except ProtocolError as exc:
                 self._reject(exc, sim_id)
                 return
+        if self._batch_handler is not None:
+            with self._queued:
+                self._queue.append((sim, event))
+                self._queued.notify()
+            return
         st = self._stats
         with self._dispatch:
             if self._closed:
@@ -747,43 +778,85 @@ class ManagerLink(_Link):
                 log.exception("%s: handler failed on %s", self._own_id, event)
                 st.handler_errors += 1
                 return
-            if event.terminal:
-                st.terminal_events += 1
-                return
-            if driver is None:
-                st.abstained += 1
-                return
-            if driver not in sim.drivers:
-                log.error(
-                    "%s: handler chose %r, not one of %s: no reply sent",
-                    self._own_id,
-                    driver,
-                    list(sim.hello.drivers),
-                )
-                st.handler_errors += 1
-                return
-            pub = sim.publisher
-            if pub is None:
-                pub = sim.publisher = self._session.declare_publisher(
-                    self.keys.delegation(sim_id),
-                    congestion_control=zenoh.CongestionControl.BLOCK,
-                    express=self._express,
-                )
-            # Every field was validated already (event, hello, manager id): pack directly.
-            pub.put(
-                _packb(
-                    {
-                        "protocol": PROTOCOL_VERSION,
-                        "type": "delegation",
-                        "sim_id": sim_id,
-                        "episode": event.episode,
-                        "seq": event.seq,
-                        "driver": driver,
-                        "manager_id": self.manager_id,
-                    }
-                )
+            self._answer(sim, event, driver)
+
+    def _dispatch_batches(self) -> None:
+        """The batched mode's thread: every event waiting now goes to one handler call."""
+        st = self._stats
+        while True:
+            with self._queued:
+                while not self._queue and not self._closed:
+                    self._queued.wait(0.5)
+                if self._closed:
+                    return
+                batch, self._queue = self._queue, []
+            with self._dispatch:
+                if self._closed:
+                    return
+                st.events += len(batch)
+                st.batches += 1
+                st.max_batch = max(st.max_batch, len(batch))
+                try:
+                    drivers = self._batch_handler([(sim.hello, ev) for sim, ev in batch])
+                    if len(drivers) != len(batch):
+                        raise ValueError(f"{len(drivers)} answers for {len(batch)} events")
+                except Exception:
+                    log.exception("%s: batch handler failed on %d events", self._own_id, len(batch))
+                    st.handler_errors += len(batch)
+                    continue
+                for (sim, event), driver in zip(batch, drivers, strict=True):
+                    self._answer(sim, event, driver)
+
+    def _stop_dispatcher(self) -> None:
+        if self._dispatcher is None:
+            return
+        with self._queued:
+            self._closed = True
+            self._queued.notify()
+        if self._dispatcher is not threading.current_thread():
+            self._dispatcher.join(timeout=2.0)
+
+    def _answer(self, sim: _Sim, event: Intervention, driver: str | None) -> None:
+        """Send the handler's answer to a valid event (caller holds the dispatch lock)."""
+        st = self._stats
+        sim_id = event.sim_id
+        if event.terminal:
+            st.terminal_events += 1
+            return
+        if driver is None:
+            st.abstained += 1
+            return
+        if driver not in sim.drivers:
+            log.error(
+                "%s: handler chose %r, not one of %s: no reply sent",
+                self._own_id,
+                driver,
+                list(sim.hello.drivers),
             )
-            st.replies += 1
+            st.handler_errors += 1
+            return
+        pub = sim.publisher
+        if pub is None:
+            pub = sim.publisher = self._session.declare_publisher(
+                self.keys.delegation(sim_id),
+                congestion_control=zenoh.CongestionControl.BLOCK,
+                express=self._express,
+            )
+        # Every field was validated already (event, hello, manager id): pack directly.
+        pub.put(
+            _packb(
+                {
+                    "protocol": PROTOCOL_VERSION,
+                    "type": "delegation",
+                    "sim_id": sim_id,
+                    "episode": event.episode,
+                    "seq": event.seq,
+                    "driver": driver,
+                    "manager_id": self.manager_id,
+                }
+            )
+        )
+        st.replies += 1
 
     def _reject_key(self, event: Intervention, key: str) -> None:
         self._reject(
@@ -821,6 +894,7 @@ class ManagerLink(_Link):
 
 
 __all__ = [
+    "BatchHandler",
     "Handler",
     "LinkClosedError",
     "ManagerLink",

@@ -42,6 +42,11 @@ class Manager:
         """Return the name of the driver that drives from this point on."""
         raise NotImplementedError
 
+    def decide_batch(self, decisions: list[Decision]) -> list[str]:
+        """Decide for several simulators at once (``manager-agent --batch``); override to run
+        one forward pass for all. Decisions of one episode never share a batch."""
+        return [self.decide(d) for d in decisions]
+
     def episode_end(self, hello: Hello, event: Intervention, reward: float) -> None:
         """The terminal event arrived; ``reward`` is the SPEC episodic reward."""
 

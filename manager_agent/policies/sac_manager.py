@@ -142,6 +142,34 @@ class SACManager(Manager):
         self._open[(event.sim_id, event.episode)] = _Trace(self.phase())
 
     def decide(self, decision: Decision) -> str:
+        return self.decide_batch([decision])[0]
+
+    def decide_batch(self, decisions: list[Decision]) -> list[str]:
+        """One actor forward pass for every decision that needs the policy."""
+        actions: list[int | None] = []
+        need: list[tuple[int, tuple[float, ...], bool]] = []
+        traces = []
+        for i, decision in enumerate(decisions):
+            trace, action = self._schedule(decision)
+            traces.append(trace)
+            actions.append(action)
+            if action is None:
+                need.append((i, decision.event.obs, trace.phase == "greedy"))
+        if need:
+            for (i, _, _), a in zip(
+                need, self.act_batch([o for _, o, _ in need], [g for _, _, g in need]), strict=True
+            ):
+                actions[i] = a
+        out = []
+        for decision, trace, action in zip(decisions, traces, actions, strict=True):
+            if trace.phase != "greedy":
+                trace.obs.append(decision.event.obs)
+                trace.actions.append(action)
+            out.append(self.drivers[action])
+        return out
+
+    def _schedule(self, decision: Decision) -> tuple[_Trace, int | None]:
+        """The episode's trace, and the action its schedule phase imposes (None: the policy)."""
         event = decision.event
         key = (event.sim_id, event.episode)
         trace = self._open.get(key)
@@ -150,30 +178,35 @@ class SACManager(Manager):
             trace = self._open[key] = _Trace("partial" if not self.greedy else "greedy")
         phase = trace.phase
         if phase.startswith("solo:"):
-            action = self.drivers.index(phase[5:])
-        elif phase == "random":
-            action = self._rng.randrange(len(self.drivers))
-        else:
-            action = self.act(event.obs, greedy=phase == "greedy")
-        if phase != "greedy":
-            trace.obs.append(event.obs)
-            trace.actions.append(action)
-        return self.drivers[action]
+            return trace, self.drivers.index(phase[5:])
+        if phase == "random":
+            return trace, self._rng.randrange(len(self.drivers))
+        return trace, None
 
     def act(self, obs: tuple[float, ...] | list[float], greedy: bool = False) -> int:
         """The action index: argmax of pi when greedy, else a draw from pi (own RNG)."""
+        return self.act_batch([obs], [greedy])[0]
+
+    def act_batch(self, obs: list, greedy: list[bool]) -> list[int]:
+        """Action indices for a batch of observations, one forward pass."""
         assert self.nets is not None
         with torch.inference_mode():
             logits = self.nets.actor(torch.tensor(obs, dtype=torch.float32))
-            if greedy:
-                return int(logits.argmax())
+            best = logits.argmax(dim=-1).tolist()
             probs = torch.softmax(logits, dim=-1).tolist()
-        u, acc = self._rng.random(), 0.0
-        for i, p in enumerate(probs):
-            acc += p
-            if u < acc:
-                return i
-        return len(probs) - 1
+        out = []
+        for row_best, row, g in zip(best, probs, greedy, strict=True):
+            if g:
+                out.append(int(row_best))
+                continue
+            u, acc, pick = self._rng.random(), 0.0, len(row) - 1
+            for i, p in enumerate(row):
+                acc += p
+                if u < acc:
+                    pick = i
+                    break
+            out.append(pick)
+        return out
 
     def episode_end(self, hello: Hello, event: Intervention, reward: float) -> None:
         trace = self._open.pop((event.sim_id, event.episode), None)

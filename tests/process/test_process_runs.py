@@ -122,3 +122,33 @@ def test_manager_written_with_the_protocol_package_alone_serves_a_real_simulator
     assert summary["replies"] == len(decisions) == lab.sim_stats(sim)["accepted"]
     assert summary["episodes_done"] == len(episodes)
     assert summary["rejected"] == 0
+
+
+def test_batched_inference_decides_for_several_waiting_simulators_at_once(lab):
+    """Three simulators against one --batch manager that takes 30 ms per call: calls carry
+    several events (max_batch > 1), and every simulator's run is complete and follows the rule."""
+    endpoint = lab.endpoint()
+    mgr = lab.manager("process_slow_batch_manager:SlowBatchManager", "--batch", listen=[endpoint])
+    lab.wait_ready(mgr, "serving")
+    sims = []
+    for k in range(3):
+        results = lab.tmp / f"batch-{k}.jsonl"
+        sims.append((lab.sim(sim_id=f"sim-{k}", connect=[endpoint], results=results), results))
+    for sim, _ in sims:
+        assert sim.wait(60) == 0, sim.tail()
+    mgr.send(signal.SIGINT)
+    assert mgr.wait(10) == 0, mgr.tail()
+    link = lab.manager_summary(mgr)["link"]
+    assert link["max_batch"] >= 2, link
+    assert link["batches"] < link["events"], link
+    for _, results in sims:
+        _, episodes = lab.read_results(results)
+        assert [(e["seed"], e["task"]) for e in episodes] == [
+            (s, t) for s in range(2) for t in ("left", "right")
+        ]
+        for e in episodes:
+            assert e["outcome"] != "aborted"
+            drivers = ("human", "ai")
+            assert [d for *_, d in e["events"][:-1]] == [
+                drivers[seq % 2] for seq, *_ in e["events"][:-1]
+            ]

@@ -270,7 +270,13 @@ def test_late_manager_fetches_the_hello_by_query(net: Net, peer: zenoh.Session) 
 def test_hello_queryable_serves_anyone(net: Net, peer: zenoh.Session) -> None:
     hello = make_test_hello()
     with SimulatorLink(net.session, net.keys, hello):
-        replies = list(peer.get(net.keys.hello("sim-a"), timeout=2.0))
+        # The queryable's declaration reaches the peer asynchronously: ask until it is there.
+        deadline = time.monotonic() + 3.0
+        while True:
+            replies = list(peer.get(net.keys.hello("sim-a"), timeout=2.0))
+            if replies or time.monotonic() > deadline:
+                break
+            time.sleep(0.05)
         assert len(replies) == 1 and replies[0].ok is not None
         assert decode_hello(replies[0].ok.payload.to_bytes()) == hello
 
