@@ -31,13 +31,15 @@ from experiments.topology import Stack, manager_summary, parse_stats
 TASKS = "left,right,straight"
 
 
-def run_once(n: int, per_sim: int, manager: str, acl: bool, log_dir: Path) -> dict[str, object]:
+def run_once(
+    n: int, per_sim: int, manager: str, acl: bool, log_dir: Path, batch: bool = False
+) -> dict[str, object]:
     """One measurement with ``n`` simulators of ``per_sim`` episodes each."""
     seeds_per_sim = per_sim // len(TASKS.split(","))
     results = [log_dir / f"n{n}-sim-{i}.jsonl" for i in range(n)]
     with Stack(log_dir / f"n{n}", acl=acl) as stack:
         stack.router()
-        mgr = stack.manager(manager, "--seed", "0")
+        mgr = stack.manager(manager, "--seed", "0", *(["--batch"] if batch else []))
         sims = [
             stack.sim(
                 f"sim-{i}",
@@ -86,12 +88,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--manager", default="random")
     ap.add_argument("--no-acl", action="store_true", help="an open router, no credentials")
     ap.add_argument("--json", action="store_true", help="print the rows as JSON")
+    ap.add_argument("--batch", action="store_true", help="the manager decides in batches")
     args = ap.parse_args(argv)
     rows = []
     with tempfile.TemporaryDirectory(prefix="scale") as tmp:
         for n in (int(x) for x in args.sims.split(",")):
             rows.append(
-                run_once(n, args.episodes_per_sim, args.manager, not args.no_acl, Path(tmp))
+                run_once(
+                    n, args.episodes_per_sim, args.manager, not args.no_acl, Path(tmp), args.batch
+                )
             )
             if not args.json:
                 r = rows[-1]
