@@ -8,7 +8,6 @@ on loopback, no router), show progress, print n_g and interventions, stop both c
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
 import time
 from pathlib import Path
@@ -17,6 +16,7 @@ from tqdm import tqdm
 
 from experiments.processes import run_cell
 from experiments.stats import format_summary, summarize
+from protocol.transport import StopSignals
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -38,19 +38,7 @@ def main(argv: list[str] | None = None) -> int:
     from sim_server.cli import parse_seeds, parse_tasks  # only for counting, no Zenoh here
 
     total = len(parse_seeds(args.seeds)) * len(parse_tasks(args.tasks))
-    # Ctrl-C / SIGTERM stop the run through KeyboardInterrupt, once: installed explicitly (a
-    # SIGINT inherited as ignored would otherwise leave nothing able to stop the run), and
-    # ignored once the cleanup has started, so that it always reaps both children.
-    stopping = False
-
-    def on_stop(_signum, _frame):
-        nonlocal stopping
-        if not stopping:
-            stopping = True
-            raise KeyboardInterrupt
-
-    signal.signal(signal.SIGINT, on_stop)
-    signal.signal(signal.SIGTERM, on_stop)
+    signals = StopSignals().arm()
     interrupted = False
     sim_code = 1
     try:
@@ -68,11 +56,7 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         interrupted = True
     finally:
-        stopping = True
-        # Ignored at the OS level from here, through the interpreter's exit: Python restores
-        # the default SIGINT action while it finalizes, and a late Ctrl-C would kill it there.
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
-        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        signals.disarm()
     if not results.exists():
         print(f"hybrid-run: no results (sim-server exit code {sim_code})", file=sys.stderr)
         return 1

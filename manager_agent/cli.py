@@ -10,15 +10,15 @@ Runs until Ctrl-C / SIGTERM (or --episodes terminal events), then closes its ses
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
-import threading
+import time
 import tomllib
 import uuid
 
 from manager_agent.agent import Agent, eprint
 from manager_agent.managers import load_manager
 from protocol import KeySpace, ManagerLink, TransportConfig
+from protocol.transport import StopSignals
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
@@ -76,13 +76,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     manager_id = args.manager_id or f"manager-{uuid.uuid4().hex[:8]}"
     agent = Agent(manager, log=eprint)
-    stop = threading.Event()
-
-    def on_signal(signum, _frame):
-        stop.set()
-
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
+    signals = StopSignals().arm()
     try:
         handlers = (
             {"handler": None, "batch_handler": agent.handle_batch}
@@ -99,15 +93,12 @@ def main(argv: list[str] | None = None) -> int:
         f"manager-agent: {manager_id} serving {args.sims!r} under {args.prefix!r} with {manager.name}"
     )
     try:
-        while not stop.wait(0.1):
-            if args.episodes and agent.stats.episodes_ended >= args.episodes:
-                break
+        while not (args.episodes and agent.stats.episodes_ended >= args.episodes):
+            time.sleep(0.1)
+    except KeyboardInterrupt:
+        pass  # a clean stop: the summary below still prints
     finally:
-        # Stopping: ignore further signals at the OS level. Python restores the default
-        # SIGINT action while it finalizes, so a second Ctrl-C (a terminal sends one to the
-        # whole group, hybrid-run another) would otherwise kill the exit with status -2.
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
-        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        signals.disarm()
         link.close()
         manager.close()
     st = agent.stats

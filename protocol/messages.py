@@ -726,12 +726,10 @@ def decode_hello(data: bytes | bytearray | memoryview) -> Hello:
     return _decode_as(data, Hello)
 
 
-def decode_intervention(data: bytes | bytearray | memoryview) -> Intervention:
-    """Decode a message that must be an intervention (another type: ``unknown_type``).
-
-    The hot path of every manager: the envelope checks are inlined and anything unusual
-    falls back to the general path, which produces the precise error.
-    """
+def _decode_hot(data: bytes | bytearray | memoryview, cls: type, type_name: str, values) -> Any:
+    """The hot path of the two messages every exchange carries: the envelope checks inlined,
+    the fields validated once; anything unusual falls back to the general path, which
+    produces the precise error."""
     if len(data) <= MAX_PAYLOAD_BYTES:
         try:
             m = _unpackb(data, **_UNPACK_KW)
@@ -739,42 +737,29 @@ def decode_intervention(data: bytes | bytearray | memoryview) -> Intervention:
             m = None
         if type(m) is dict:
             version = m.get("protocol")
-            if type(version) is int and version == PROTOCOL_VERSION and m.get("type") == _IV:
+            if type(version) is int and version == PROTOCOL_VERSION and m.get("type") == type_name:
                 try:
-                    fields = _intervention_values(m)
+                    fields = values(m)
                 except ProtocolError as exc:
                     if exc.episode is None and exc.seq is None:
                         exc.episode, exc.seq = _context(m)
                     raise
-                obj = _new(Intervention)
+                obj = _new(cls)
                 obj.__dict__.update(fields)
                 return obj
-    return _decode_as(data, Intervention)
+    return _decode_as(data, cls)
+
+
+def decode_intervention(data: bytes | bytearray | memoryview) -> Intervention:
+    """Decode a message that must be an intervention (another type: ``unknown_type``); the
+    hot path of every manager."""
+    return _decode_hot(data, Intervention, _IV, _intervention_values)
 
 
 def decode_delegation(data: bytes | bytearray | memoryview) -> Delegation:
-    """Decode a message that must be a delegation (another type: ``unknown_type``).
-
-    The hot path of every simulator, inlined like :func:`decode_intervention`.
-    """
-    if len(data) <= MAX_PAYLOAD_BYTES:
-        try:
-            m = _unpackb(data, **_UNPACK_KW)
-        except Exception:
-            m = None
-        if type(m) is dict:
-            version = m.get("protocol")
-            if type(version) is int and version == PROTOCOL_VERSION and m.get("type") == _DG:
-                try:
-                    fields = _delegation_values(m)
-                except ProtocolError as exc:
-                    if exc.episode is None and exc.seq is None:
-                        exc.episode, exc.seq = _context(m)
-                    raise
-                obj = _new(Delegation)
-                obj.__dict__.update(fields)
-                return obj
-    return _decode_as(data, Delegation)
+    """Decode a message that must be a delegation (another type: ``unknown_type``); the hot
+    path of every simulator."""
+    return _decode_hot(data, Delegation, _DG, _delegation_values)
 
 
 _IV: Final = "intervention"

@@ -11,12 +11,12 @@ Seeds: ``A:B`` (A..B-1) or a comma list; every seed runs every task.
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
 import time
 import uuid
 
 from protocol import KeySpace, SimulatorLink, TransportConfig
+from protocol.transport import StopSignals
 from sim_server.episodes import TASKS, Scenario, ScenarioConfig
 from sim_server.server import ManagerUnavailable, Runner
 from sim_server.teams import load_team
@@ -125,20 +125,7 @@ def main(argv: list[str] | None = None) -> int:
         log=eprint,
     )
 
-    # Ctrl-C and SIGTERM end the run through KeyboardInterrupt, once. Installed explicitly so
-    # that a SIGINT inherited as ignored (a background job of a script) still stops the run;
-    # one-shot so that a second signal (the terminal and hybrid-run both send one) cannot
-    # break the cleanup below: an unclosed Zenoh session hangs the process at exit.
-    stopping = False
-
-    def on_stop(_signum, _frame):
-        nonlocal stopping
-        if not stopping:
-            stopping = True
-            raise KeyboardInterrupt
-
-    signal.signal(signal.SIGINT, on_stop)
-    signal.signal(signal.SIGTERM, on_stop)
+    signals = StopSignals().arm()
     link = None
     code = 0
     try:
@@ -164,10 +151,7 @@ def main(argv: list[str] | None = None) -> int:
         eprint("sim-server: interrupted; the results file holds every finished episode")
         code = 130
     finally:
-        # From here on signals are ignored, at the OS level so that they cannot kill the
-        # interpreter's finalization either: the link and the results file must close.
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
-        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        signals.disarm()  # the link and the results file must close
         if link is not None:
             # Let the last terminal event be handled before the liveliness token goes (also
             # after a Ctrl-C): a ManagerLink that sees the token vanish first forgets this
