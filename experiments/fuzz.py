@@ -138,7 +138,7 @@ _scalars = st.one_of(
     st.binary(max_size=10),
     st.sampled_from(CUES),
 )
-_values = st.recursive(
+msgpack_values = st.recursive(
     _scalars,
     lambda inner: st.one_of(
         st.lists(inner, max_size=5), st.dictionaries(st.text(max_size=8), inner, max_size=5)
@@ -152,11 +152,11 @@ def corrupted_fields(draw: st.DrawFn) -> bytes:
     m = msgpack.unpackb(draw(st.sampled_from(VALID)))
     for key in draw(st.lists(st.sampled_from(sorted(m)), min_size=1, max_size=4)):
         if draw(st.booleans()):
-            m[key] = draw(_values)
+            m[key] = draw(msgpack_values)
         else:
             m.pop(key, None)
     if draw(st.booleans()):
-        m[draw(st.text(max_size=8))] = draw(_values)
+        m[draw(st.text(max_size=8))] = draw(msgpack_values)
     return msgpack.packb(m)
 
 
@@ -164,7 +164,7 @@ INPUTS = st.one_of(
     st.binary(max_size=2048),
     mutated(),
     corrupted_fields(),
-    _values.map(msgpack.packb),
+    msgpack_values.map(msgpack.packb),
 )
 
 
