@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import math
 import threading
 import time
 from collections import deque
@@ -259,8 +260,15 @@ class SimulatorLink(_Link):
         on_error: Callable[[ErrorMessage], None] | None = None,
         express: bool = True,
         max_errors_per_s: float = 20.0,
+        linger_s: float = 0.2,
     ) -> None:
+        """``linger_s``: how long ``close`` lets the last published event travel before the
+        liveliness token goes. Zenoh delivers data and liveliness on different paths, so a
+        manager could otherwise see the simulator vanish before its terminal event arrives,
+        and drop that episode."""
         super().__init__(session, hello.sim_id, max_errors_per_s)
+        self._linger_s = linger_s
+        self._last_publish = -math.inf
         self.keys = keys
         self.hello = hello
         self.accept_from = None if accept_from is None else check_id(accept_from, "accept_from")
@@ -355,6 +363,7 @@ class SimulatorLink(_Link):
             # Nobody to answer: publish anyway (observers log it), then do not wait.
             self._aborted = None if self._manager_present() else "no manager alive"
         self._event_pub.put(payload)
+        self._last_publish = time.monotonic()
         acquired = self._aborted is None and self._wake.acquire(timeout=timeout)
         with self._mutex:
             # From here no callback can signal this request any more (_waiting is False).
@@ -393,6 +402,7 @@ class SimulatorLink(_Link):
                 raise LinkClosedError("the simulator link is closed")
             self._stats.events_published += 1
         self._event_pub.put(payload)
+        self._last_publish = time.monotonic()
 
     def managers_alive(self) -> set[str]:
         """Ids of the managers whose liveliness token is present now."""
@@ -409,7 +419,11 @@ class SimulatorLink(_Link):
             )
 
     def close(self) -> None:
-        """Undeclare everything (and close the session if the link owns it). Idempotent."""
+        """Undeclare everything (and close the session if the link owns it). Idempotent.
+        Waits up to ``linger_s`` after the last published event first (see ``__init__``)."""
+        wait = self._linger_s - (time.monotonic() - self._last_publish)
+        if wait > 0 and not self._closed:
+            time.sleep(wait)
         with self._mutex:
             if self._closed:
                 return

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 import uuid
 
 from protocol import KeySpace, SimulatorLink, TransportConfig
@@ -21,9 +20,6 @@ from sim_server.episodes import TASKS, Scenario, ScenarioConfig
 from sim_server.server import ManagerUnavailable, Runner
 from sim_server.teams import load_team
 from sim_server.wire import hello_for
-
-#: Seconds between the last event of a finished run and closing the link (see main).
-_LINGER_S = 0.2
 
 
 def eprint(msg: str) -> None:
@@ -153,10 +149,6 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         signals.disarm()  # the link and the results file must close
         if link is not None:
-            # Let the last terminal event be handled before the liveliness token goes (also
-            # after a Ctrl-C): a ManagerLink that sees the token vanish first forgets this
-            # simulator's hello and drops that event, so the manager would lose the episode.
-            time.sleep(_LINGER_S)
             link.close()
         if writer is not None:
             writer.close()
