@@ -11,11 +11,14 @@ A team file names each driver's policy and perception context::
 
 Drivers keep the order of the file (the manager's action i is the i-th driver). The built-in
 teams are the ``*.toml`` files beside this module; ``load_team`` also takes a path to a file
-of your own, and ``register_team`` a spec built in code.
+of your own, and ``register_team`` a spec built in code. Contexts and policies of your own are
+registered by importing their module: name it in ``plugins = ["my_project.rain"]`` at the top
+of the team file, and every program that loads the team imports it first.
 """
 
 from __future__ import annotations
 
+import importlib
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -53,6 +56,14 @@ def build_team(spec: dict[str, Any], default_glance: int = 1) -> Team:
     name = spec.get("name")
     if not isinstance(name, str) or not name:
         raise ValueError("team config: 'name' (a non-empty string) is required")
+    plugins = spec.get("plugins", [])
+    if not isinstance(plugins, list) or not all(isinstance(m, str) for m in plugins):
+        raise ValueError(f"team {name!r}: 'plugins' must be a list of module names")
+    for module in plugins:
+        try:
+            importlib.import_module(module)
+        except ImportError as exc:
+            raise ValueError(f"team {name!r}: cannot import plugin {module!r}: {exc}") from None
     drivers_spec = spec.get("drivers")
     if not isinstance(drivers_spec, dict) or not drivers_spec:
         raise ValueError(f"team {name!r}: a [drivers.<name>] table per driver is required")

@@ -1,0 +1,66 @@
+"""A team file that names a plugin module: the context it registers works in a real sim-server."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from sim_server.teams import load_team
+
+HERE = Path(__file__).parent / "plugin_example"
+TEAM = """
+name = "rain_team"
+plugins = ["rain_context"]
+[drivers.human]
+context = { kind = "test_rain", visibility = 25.0 }
+[drivers.ai]
+context = { kind = "none" }
+"""
+
+
+def test_a_plugin_named_in_a_team_file_is_imported_and_runs(tmp_path, monkeypatch):
+    team_file = tmp_path / "rain.toml"
+    team_file.write_text(TEAM)
+    monkeypatch.syspath_prepend(str(HERE))
+    team = load_team(str(team_file))
+    assert team.drivers[0].context.kind == "test_rain"
+    results = tmp_path / "solo.jsonl"
+    env = {
+        **os.environ,
+        "PYTHONPATH": os.pathsep.join([str(HERE), os.environ.get("PYTHONPATH", "")]),
+    }
+    sim = Path(sys.executable).with_name("sim-server")
+    subprocess.run(
+        [
+            str(sim),
+            "--team",
+            str(team_file),
+            "--solo",
+            "human",
+            "--seeds",
+            "0:2",
+            "--tasks",
+            "left",
+            "--results",
+            str(results),
+        ],
+        check=True,
+        env=env,
+        capture_output=True,
+        timeout=60,
+    )
+    lines = [json.loads(x) for x in results.read_text().splitlines()]
+    assert lines[0]["team_spec"]["plugins"] == ["rain_context"]
+    assert [x["seed"] for x in lines[1:]] == [0, 1]
+
+
+def test_a_missing_plugin_is_one_clear_error(tmp_path):
+    team_file = tmp_path / "bad.toml"
+    team_file.write_text(TEAM.replace('"rain_context"', '"no_such_module_here"'))
+    with pytest.raises(ValueError, match="cannot import plugin 'no_such_module_here'"):
+        load_team(str(team_file))
