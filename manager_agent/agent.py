@@ -41,8 +41,19 @@ class Agent:
         self._log = log
 
     def handle(self, hello: Hello, event: Intervention) -> str | None:
-        """The ManagerLink's handler: the driver for a non-terminal event, None otherwise."""
-        return self.handle_batch([(hello, event)])[0]
+        """The ManagerLink's handler: the driver for a non-terminal event, None otherwise.
+        (The same steps as ``handle_batch`` for one event, without its lists: the hot path.)"""
+        ep = self._track(hello, event)
+        if ep is None:
+            return None
+        try:
+            driver = self.manager.decide(Decision(hello, event))
+        except Exception as exc:  # a user's manager must not take the agent down
+            self._manager_failed(exc, 1)
+            return None
+        ep.tally.decisions += 1
+        self.stats.decisions += 1
+        return driver
 
     def handle_batch(self, items: list[tuple[Hello, Intervention]]) -> list[str | None]:
         """The batched handler: the bookkeeping of every event in arrival order (an episode's
@@ -58,16 +69,19 @@ class Agent:
         try:
             drivers = self.manager.decide_batch([d for _, _, d in asked])
         except Exception as exc:  # a user's manager must not take the agent down
-            self.stats.manager_errors += len(asked)
-            self._log(
-                f"manager-agent: {self.manager.name} failed to decide ({type(exc).__name__}: {exc})"
-            )
+            self._manager_failed(exc, len(asked))
             return answers
         for (i, ep, _), driver in zip(asked, drivers, strict=True):
             answers[i] = driver
             ep.tally.decisions += 1
             self.stats.decisions += 1
         return answers
+
+    def _manager_failed(self, exc: Exception, n: int) -> None:
+        self.stats.manager_errors += n
+        self._log(
+            f"manager-agent: {self.manager.name} failed to decide ({type(exc).__name__}: {exc})"
+        )
 
     def _track(self, hello: Hello, event: Intervention) -> _Open | None:
         """Book one event into its episode; the episode if it needs a decision, else None."""
