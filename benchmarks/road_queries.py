@@ -1,4 +1,4 @@
-"""Micro-benchmark of the per-step path queries: ``python -m sim_server.roads.bench``.
+"""Micro-benchmark of the per-step path queries: ``hybrid-bench road_queries``.
 
 Prints the cost per call; the simulator's budget is about 1 us per ``pose`` (several calls per
 car per step at ~10k steps/s). Not a test: timings depend on the machine.
@@ -8,8 +8,8 @@ from __future__ import annotations
 
 import timeit
 
-from .conflicts import clear_cache, relate
-from .maps import single_intersection
+from sim_server.roads.conflicts import clear_cache, relate
+from sim_server.roads.maps import single_intersection
 
 
 def _per_call_us(stmt: str, namespace: dict[str, object], number: int = 200_000) -> float:
@@ -17,7 +17,7 @@ def _per_call_us(stmt: str, namespace: dict[str, object], number: int = 200_000)
     return best / number * 1e6
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> int:
     world = single_intersection(40, 1)
     left = world.intersection_path("S", "left")
     straight = world.intersection_path("N", "straight")
@@ -39,7 +39,8 @@ def main() -> None:
     cached = _per_call_us("r(a, b)", {"r": relate, "a": a, "b": b})
     print(f"{'relate, first (computed)':<30} {first:.1f}")
     print(f"{'relate, cached':<30} {cached:.3f}")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())
