@@ -4,6 +4,7 @@
                --connect tcp/127.0.0.1:7447                      # managed by a remote manager
     sim-server --team night1_none --solo human --seeds 0:50 --results solo.jsonl   # no Zenoh
     sim-server render out.jsonl --index 3 --out ep3.gif          # replay a recorded episode
+    sim-server describe --team night1_colorblind1                # the hello: drivers, observation layout
 
 Seeds: ``A:B`` (A..B-1) or a comma list; every seed runs every task.
 """
@@ -89,6 +90,8 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     if argv and argv[0] == "render":
         return render_main(argv[1:])
+    if argv and argv[0] == "describe":
+        return describe_main(argv[1:])
     args = run_parser().parse_args(argv)
     try:
         team = load_team(args.team)
@@ -158,6 +161,25 @@ def main(argv: list[str] | None = None) -> int:
         f"{st.aborted} attempts aborted" + (f"; link {link.stats}" if link is not None else "")
     )
     return code
+
+
+def describe_main(argv: list[str]) -> int:
+    """Print the hello a simulator of this team would send: drivers, tasks, cues and every
+    observation entry with its unit (what a manager in another language needs to know)."""
+    import json
+
+    ap = argparse.ArgumentParser(prog="sim-server describe", description=describe_main.__doc__)
+    ap.add_argument("--team", default="night1_colorblind1")
+    ap.add_argument("--asking-rule", choices=("every_step", "on_onset"), default="every_step")
+    args = ap.parse_args(argv)
+    try:
+        team = load_team(args.team)
+    except ValueError as exc:
+        eprint(f"sim-server describe: {exc}")
+        return 2
+    hello = hello_for("describe", team, Scenario(ScenarioConfig()), args.asking_rule)
+    print(json.dumps(hello.to_wire(), indent=1, default=list))
+    return 0
 
 
 def render_main(argv: list[str]) -> int:

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import re
 import signal
+import subprocess
 import sys
 from pathlib import Path
 
@@ -152,3 +153,17 @@ def test_batched_inference_decides_for_several_waiting_simulators_at_once(lab):
             assert [d for *_, d in e["events"][:-1]] == [
                 drivers[seq % 2] for seq, *_ in e["events"][:-1]
             ]
+
+
+def test_describe_prints_the_hello_a_manager_would_receive():
+    out = subprocess.run(
+        [str(Path(sys.executable).with_name("sim-server")), "describe", "--team", "night1_none"],
+        check=True,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    ).stdout
+    hello = json.loads(out)
+    assert hello["type"] == "hello" and hello["drivers"] == ["human", "ai"]
+    assert len(hello["obs_names"]) == len(hello["obs_units"]) == 91
+    assert "car1.distance" in hello["obs_names"]
