@@ -16,7 +16,7 @@ any point (the oracle does this).
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 from sim_server.cars.car import Car
 from sim_server.cars.interaction import Link
@@ -89,24 +89,17 @@ class _State:
     cue_steps: dict[str, int] = field(default_factory=dict)
 
     def copy(self) -> _State:
-        return _State(
-            list(self.s),
-            list(self.v),
-            list(self.active),
-            self.step,
-            self.ctrl,
-            self.seq,
-            self.awaiting,
-            self.done,
-            self.outcome,
-            self.contacts,
-            dict(self.onsets_since),
-            list(self.decisions),
-            list(self.driver_steps),
-            self.switches,
-            self.bg_collisions,
-            dict(self.cue_steps),
-        )
+        """Every list and dict anew (their items are immutable), so a branch cannot alter the
+        snapshot it came from; a field added later is copied without being listed here."""
+        return _State(**{f.name: _fresh(getattr(self, f.name)) for f in fields(self)})
+
+
+def _fresh(value):
+    if isinstance(value, list):
+        return list(value)
+    if isinstance(value, dict):
+        return dict(value)
+    return value
 
 
 @dataclass(frozen=True)
