@@ -1,0 +1,64 @@
+"""The simulator-side commands a researcher runs by hand: rendering a recorded episode from a
+results file, and the calibration table."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from experiments.calibrate import main as calibrate_main
+
+BIN = Path(sys.executable).parent
+
+
+def test_render_a_recorded_episode_from_its_results_file(tmp_path):
+    pytest.importorskip("PIL")
+    results = tmp_path / "solo.jsonl"
+    subprocess.run(
+        [
+            str(BIN / "sim-server"),
+            "--team",
+            "night1_colorblind1",
+            "--solo",
+            "human",
+            "--seeds",
+            "3:4",
+            "--tasks",
+            "left,right",
+            "--results",
+            str(results),
+        ],
+        check=True,
+        capture_output=True,
+        timeout=60,
+    )
+    gif = tmp_path / "ep1.gif"
+    done = subprocess.run(
+        [str(BIN / "sim-server"), "render", str(results), "--index", "1", "--out", str(gif)],
+        check=True,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert "frames" in done.stderr and gif.stat().st_size > 10_000
+    bad = subprocess.run(
+        [str(BIN / "sim-server"), "render", str(results), "--index", "9", "--out", str(gif)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert bad.returncode == 2 and "has 2 episodes; no index 9" in bad.stderr
+
+
+def test_calibration_table_on_calibration_seeds(tmp_path, capsys):
+    out = tmp_path / "calibration.md"
+    assert calibrate_main(["--episodes", "3", "--teams", "distracted_none", "--out", str(out)]) == 0
+    text = out.read_text()
+    assert "900000..900002" in text
+    rows = [line for line in text.splitlines() if line.startswith("| distracted_none")]
+    cell = re.compile(r"\d\.\d\d \[\d\.\d\d, \d\.\d\d\]")  # n_g [Wilson interval]
+    assert len(rows) == 2 and all(len(cell.findall(line)) == 3 for line in rows)
