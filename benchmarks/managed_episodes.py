@@ -35,7 +35,6 @@ import json
 import os
 import shutil
 import signal
-import socket
 import statistics
 import subprocess
 import sys
@@ -49,6 +48,8 @@ from typing import Any, NamedTuple
 
 import zenoh
 
+from benchmarks.protocol_roundtrip import _pct
+from experiments.processes import free_port
 from manager_agent.agent import Agent
 from manager_agent.managers import load_manager
 from protocol import (
@@ -63,20 +64,15 @@ from protocol import (
 from protocol.transport import TransportConfig, open_session
 from sim_server.cli import parse_seeds, parse_tasks
 from sim_server.episodes import TASKS, Episode, EpisodeResult, Scenario, ScenarioConfig
-from sim_server.server import Runner, to_event
+from sim_server.server import Runner
 from sim_server.teams import load_team
+from sim_server.wire import to_event
 
 TARGET_RATIO = 1.5
 SIM_ID = "bench-sim"
 PROTOCOL_ONLY_ID = "bench-protocol-only-sim"
 WARMUP = [("left", 100_000)]  # one episode before each timed pass, outside the timing
 ROOT = Path(__file__).resolve().parent.parent
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def _quiet(_msg: str) -> None:
@@ -267,11 +263,6 @@ class Totals:
         self.played.append(played)
 
 
-def _pct(values: list[float], q: float) -> float:
-    ordered = sorted(values)
-    return ordered[min(len(ordered) - 1, round(q * (len(ordered) - 1)))]
-
-
 class _Bench:
     def __init__(self, args: argparse.Namespace) -> None:
         self.args = args
@@ -290,7 +281,7 @@ class _Bench:
         self.episodes = [(t, s) for s in parse_seeds(args.seeds) for t in parse_tasks(args.tasks)]
         self.prefix = f"benchme{os.getpid()}"
         self.ref_prefix = f"benchref{os.getpid()}"  # the reference responders: kept apart
-        self.endpoint = f"tcp/127.0.0.1:{_free_port()}"
+        self.endpoint = f"tcp/127.0.0.1:{free_port()}"
         self.logs = Path(tempfile.mkdtemp(prefix="managed_episodes-"))
         self.n_managers = 0
 

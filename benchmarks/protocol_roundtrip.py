@@ -25,7 +25,6 @@ import argparse
 import dataclasses
 import json
 import os
-import socket
 import statistics
 import subprocess
 import sys
@@ -37,6 +36,7 @@ from pathlib import Path
 import msgpack
 import zenoh
 
+from experiments.processes import free_port
 from protocol.keys import KeySpace
 from protocol.links import ManagerLink, SimulatorLink
 from protocol.messages import Delegation, Hello, Intervention, make_hello
@@ -73,12 +73,6 @@ def _event(sim_id: str, seq: int) -> Intervention:
         driver=None if seq == 0 else "ai",
         obs=tuple(0.123456789 * (i + 1) + seq for i in range(N_OBS)),
     )
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 # --- the responder process -------------------------------------------------------------------
@@ -165,7 +159,7 @@ def main(argv: list[str]) -> int:
         return _serve(args.serve[0], args.serve[1], int(args.serve[2]))
 
     prefix = f"bench{os.getpid()}"
-    port = _free_port()
+    port = free_port()
     sim_id = "bench-sim"
     hello = _hello(sim_id)
     template = _event(sim_id, 1)

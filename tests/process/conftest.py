@@ -12,14 +12,11 @@ test directories have a ``conftest.py``, so the name is not importable safely).
 
 from __future__ import annotations
 
-import ast
 import contextlib
 import itertools
 import json
 import os
-import re
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -30,6 +27,8 @@ from typing import Any
 import pytest
 import zenoh
 
+from experiments.processes import free_port
+from experiments.topology import manager_summary, parse_stats
 from protocol.keys import KeySpace
 from protocol.messages import ErrorMessage, Intervention, decode_error, decode_intervention
 from protocol.transport import TransportConfig, open_session
@@ -39,13 +38,6 @@ HERE = Path(__file__).resolve().parent
 BIN = Path(sys.executable).parent
 TEAM = "night1_colorblind1"
 _counter = itertools.count()
-
-
-def free_port() -> int:
-    """A TCP port free on loopback right now (the OS picks it)."""
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 class Proc:
@@ -312,16 +304,7 @@ class Lab:
     @staticmethod
     def stats(text: str, cls_name: str) -> dict[str, Any]:
         """The fields of the last ``cls_name(...)`` dataclass repr in ``text``."""
-        start = text.rfind(f"{cls_name}(")
-        assert start >= 0, f"no {cls_name}(...) in:\n{text[-2000:]}"
-        depth = 0
-        for end in range(start + len(cls_name), len(text)):
-            depth += {"(": 1, ")": -1}.get(text[end], 0)
-            if depth == 0:
-                break
-        call = ast.parse(text[start : end + 1], mode="eval").body
-        assert isinstance(call, ast.Call)
-        return {kw.arg: ast.literal_eval(kw.value) for kw in call.keywords}
+        return parse_stats(text, cls_name)
 
     def sim_stats(self, proc: Proc) -> dict[str, Any]:
         """The SimulatorLink counters sim-server prints when it stops."""
@@ -329,19 +312,7 @@ class Lab:
 
     def manager_summary(self, proc: Proc) -> dict[str, Any]:
         """manager-agent's last line: agent counts plus the ManagerLink counters (``link``)."""
-        text = proc.err()
-        m = re.search(
-            r"done: (\d+) decisions, (\d+) episodes ended \((\d+) goals\), (\d+) dropped", text
-        )
-        assert m, f"no summary line in manager stderr:\n{text[-2000:]}"
-        decisions, ended, goals, dropped = map(int, m.groups())
-        return {
-            "decisions": decisions,
-            "ended": ended,
-            "goals": goals,
-            "dropped": dropped,
-            "link": self.stats(text, "ManagerStats"),
-        }
+        return manager_summary(proc.err())
 
     # --- teardown ------------------------------------------------------------------------------------
     def close(self, failed: bool) -> None:

@@ -6,8 +6,9 @@ import contextlib
 from collections.abc import Iterator
 
 import pytest
-from protocol_testlib import Net, free_port, unique_prefix
+from protocol_testlib import Net, unique_prefix
 
+from experiments.processes import free_port
 from protocol.keys import KeySpace
 from protocol.transport import TransportConfig, open_session
 

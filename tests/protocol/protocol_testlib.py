@@ -9,7 +9,6 @@ from __future__ import annotations
 import itertools
 import json
 import os
-import socket
 import subprocess
 import sys
 import time
@@ -26,13 +25,6 @@ from protocol.transport import TransportConfig, open_session
 ROOT = Path(__file__).resolve().parents[2]
 SCRIPTED_MANAGER = Path(__file__).with_name("scripted_manager.py")
 _counter = itertools.count()
-
-
-def free_port() -> int:
-    """A TCP port free on loopback right now (bind to port 0 and let the OS choose)."""
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def unique_prefix() -> str:

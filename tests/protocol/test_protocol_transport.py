@@ -10,8 +10,9 @@ from pathlib import Path
 
 import pytest
 import zenoh
-from protocol_testlib import free_port, wait_until
+from protocol_testlib import wait_until
 
+from experiments.processes import free_port
 from protocol.transport import DEFAULT_LISTEN, TransportConfig, open_session
 
 
