@@ -21,7 +21,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from experiments.processes import free_port, program
+from experiments.processes import free_port, program, stop
 
 ROOT = Path(__file__).resolve().parents[1]
 DEPLOY = ROOT / "deploy"
@@ -113,13 +113,7 @@ class Proc:
 
     def stop(self, timeout_s: float = 20.0) -> int:
         """SIGINT (the programs' clean stop), then SIGKILL if it does not exit in time."""
-        if self.running():
-            self.popen.send_signal(signal.SIGINT)
-        try:
-            return self.popen.wait(timeout=timeout_s)
-        except subprocess.TimeoutExpired:
-            self.popen.kill()
-            return self.popen.wait()
+        return stop(self.popen, signal.SIGINT, timeout_s)
 
 
 class Stack:
