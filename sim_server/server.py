@@ -28,6 +28,7 @@ Solo: one driver throughout; β is still computed, so the would-be interventions
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import sys
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
@@ -163,20 +164,9 @@ class Runner:
     def _abort(self, ep: Episode, link, event: Intervention, episode_id: int, events, why: str):
         aborted = ep.result(aborted=True)
         self._record(aborted, "managed", episode=episode_id, events=events, abort_reason=why)
-        terminal = Intervention(
-            sim_id=event.sim_id,
-            episode=episode_id,
-            seed=ep.seed,
-            task=ep.task,
-            seq=event.seq + 1,
-            step=event.step,
-            t=event.t,
-            cues=(),
-            onsets={},
-            driver=ep.controller,
-            obs=event.obs,
-            terminal=True,
-            outcome="aborted",
+        # The unanswered event, turned into the episode's end: the next seq, no new cues.
+        terminal = dataclasses.replace(
+            event, seq=event.seq + 1, cues=(), onsets={}, terminal=True, outcome="aborted"
         )
         with contextlib.suppress(Exception):  # best effort: the abort is already recorded
             link.publish(terminal)
