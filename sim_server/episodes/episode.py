@@ -154,8 +154,7 @@ class Episode:
             ]
             for c in self.cars[1:]
         }
-        self.bodies.place()
-        self._state.contacts = tuple(self.bodies.step(0.0))
+        self._touch(0.0)
 
     # ------------------------------------------------------------------ public API
     @property
@@ -355,8 +354,14 @@ class Episode:
         for i, car in enumerate(cars):
             st.s[i], st.v[i] = car.s, car.v
         self._park()
+        self._touch(p.dt)
+
+    def _touch(self, dt: float) -> None:
+        """Place the bodies and let Box2D report contacts: the team car's end the episode,
+        those between background cars are only counted."""
+        st = self._state
         self.bodies.place()
-        contacts = self.bodies.step(p.dt)
+        contacts = self.bodies.step(dt)
         st.contacts = tuple(c for c in contacts if 0 in c)
         st.bg_collisions += len(contacts) - len(st.contacts)
 
