@@ -240,14 +240,52 @@ class _Link:
         self.close()  # type: ignore[attr-defined]
 
 
+class _Exchange:
+    """One request's rendezvous between the simulator's thread and Zenoh's callback threads.
+
+    Exactly one party settles it: the delegation callback (a valid answer), the liveliness
+    callback or ``close`` (an abort), or the waiter itself when its timeout passes. ``_claim``
+    is a non-blocking lock acquire, atomic without any mutex, so the hot path takes no lock
+    but the one it waits on. A fresh exchange per request means that a late signal can only
+    touch a finished exchange, never the next one.
+    """
+
+    __slots__ = ("_claim", "_done", "aborted", "key", "result")
+
+    def __init__(self, key: tuple[int, int]) -> None:
+        self.key = key
+        self.result: Delegation | None = None
+        self.aborted: str | None = None
+        self._claim = threading.Lock()
+        self._done = threading.Lock()
+        self._done.acquire()
+
+    def settle(self, result: Delegation | None, aborted: str | None = None) -> bool:
+        """Settle with an answer or an abort reason; False if somebody settled first."""
+        if not self._claim.acquire(False):
+            return False
+        self.result = result
+        self.aborted = aborted
+        self._done.release()  # last: the waiter needs the GIL as soon as it wakes
+        return True
+
+    def wait(self, timeout_s: float) -> None:
+        """Return once settled, settling as a timeout (result None) when it runs out."""
+        if not self._done.acquire(timeout=timeout_s) and not self.settle(None):
+            # Settled in the instant the timeout ran out: its fields are set before the
+            # release, which is imminent.
+            self._done.acquire(timeout=5.0)
+
+
 class SimulatorLink(_Link):
     """The simulator's end: publishes events, waits for delegations, serves its hello.
 
-    One request at a time (a simulator's episode is sequential); the rest is thread-safe.
-    Rules (README.md, "Delegation rules"): the first valid delegation for the pending
-    (episode, seq) wins; later ones for it are duplicates; replies for other exchanges are
-    late (their request timed out) or stale; a driver not in ``hello.drivers`` is rejected and
-    reported. With ``accept_from`` only that manager's delegations count (others: ``foreign``).
+    ``request`` and ``publish`` are called by one thread at a time (a simulator's episode is
+    sequential); everything else is thread-safe. Rules (README.md, "Delegation rules"): the
+    first valid delegation for the pending (episode, seq) wins; later ones for it are
+    duplicates; replies for other exchanges are late (their request timed out) or stale; a
+    driver not in ``hello.drivers`` is rejected and reported. With ``accept_from`` only that
+    manager's delegations count (others: ``foreign``).
     """
 
     def __init__(
@@ -280,14 +318,10 @@ class SimulatorLink(_Link):
         self._n_obs = len(hello.obs_names)
         self._hello_bytes = hello.encode()
         self._hello_key = keys.hello(hello.sim_id)
-        # Request state, guarded by _mutex. _wake is held while nobody has signalled.
-        self._wake = threading.Lock()
-        self._wake.acquire()
-        self._waiting = False
-        self._pending: tuple[int, int] | None = None
-        self._signalled = False
-        self._result: Delegation | None = None
-        self._aborted: str | None = None
+        # The request in flight, if any. Written only by the requesting thread; the callbacks
+        # read it and settle it. _recent: how finished exchanges ended, written before the
+        # exchange is cleared, so a callback that misses the exchange finds its record.
+        self._exchange: _Exchange | None = None
         self._recent: dict[tuple[int, int], str] = {}
         self._managers: set[str] = set()
         self._managers_changed = threading.Condition(self._mutex)
@@ -346,61 +380,50 @@ class SimulatorLink(_Link):
         if event.terminal:
             raise ValueError("a terminal event gets no reply: use publish()")
         self._check(event)
-        timeout = self.hello.reply_timeout_s if timeout_s is None else timeout_s
-        if not 0.0 <= timeout <= threading.TIMEOUT_MAX:  # a negative timeout waits for ever
+        if timeout_s is None:
+            timeout_s = self.hello.reply_timeout_s
+        elif not 0.0 <= timeout_s <= threading.TIMEOUT_MAX:  # a negative one waits for ever
             raise ValueError(f"timeout_s must be >= 0 and finite, got {timeout_s!r}")
         payload = event.encode()
+        if self._closed:
+            raise LinkClosedError("the simulator link is closed")
+        if self._exchange is not None:
+            raise RuntimeError("request() called while another request is waiting")
         key = (event.episode, event.seq)
-        with self._mutex:
-            if self._closed:
-                raise LinkClosedError("the simulator link is closed")
-            if self._waiting:
-                raise RuntimeError("request() called while another request is waiting")
-            self._waiting = True
-            self._pending = key
-            self._signalled = False
-            self._result = None
-            # Nobody to answer: publish anyway (observers log it), then do not wait.
-            self._aborted = None if self._manager_present() else "no manager alive"
+        ex = self._exchange = _Exchange(key)
+        # Checked after the exchange is visible, so a manager that vanishes (or a close) in
+        # between is seen either here or by its callback, which settles the exchange.
+        if self._closed:
+            ex.settle(None, "closed")
+        elif not self._manager_present():
+            ex.settle(None, "no manager alive")  # nobody to answer: publish, do not wait
         self._event_pub.put(payload)
         self._last_publish = time.monotonic()
-        acquired = self._aborted is None and self._wake.acquire(timeout=timeout)
-        with self._mutex:
-            # From here no callback can signal this request any more (_waiting is False).
-            signalled_unconsumed = self._signalled and not acquired
-            self._waiting = False
-            self._pending = None
-            result, aborted = self._result, self._aborted
-            self._remember(key, "answered" if result is not None else "timeout")
-            st = self._stats
-            st.requests += 1
-            st.events_published += 1
-            if result is not None:
-                st.accepted += 1
-            elif aborted is None:
-                st.timeouts += 1
-            elif aborted != "closed":
-                st.no_manager += 1
-        if signalled_unconsumed:
-            # Signalled after the timeout or the abort: the release is done or imminent
-            # (it follows the signal). Take the lock back so the next request finds it held.
-            self._wake.acquire(timeout=5.0)
+        ex.wait(timeout_s)
+        result, aborted = ex.result, ex.aborted
+        self._remember(key, "answered" if result is not None else "timeout")
+        self._exchange = None
+        st = self._stats
+        st.requests += 1
+        st.events_published += 1
         if result is not None:
+            st.accepted += 1
             return result
         if aborted is None:
+            st.timeouts += 1
             return None
         if aborted == "closed":
             raise LinkClosedError("the simulator link was closed during a request")
+        st.no_manager += 1
         raise NoManagerError(f"{self.hello.sim_id}: {aborted} (episode {key[0]}, seq {key[1]})")
 
     def publish(self, event: Intervention) -> None:
         """Publish an event without waiting: terminal events, or events nobody must answer."""
         self._check(event)
         payload = event.encode()
-        with self._mutex:
-            if self._closed:
-                raise LinkClosedError("the simulator link is closed")
-            self._stats.events_published += 1
+        if self._closed:
+            raise LinkClosedError("the simulator link is closed")
+        self._stats.events_published += 1
         self._event_pub.put(payload)
         self._last_publish = time.monotonic()
 
@@ -428,10 +451,9 @@ class SimulatorLink(_Link):
             if self._closed:
                 return
             self._closed = True
-            if self._waiting and not self._signalled:
-                self._aborted = "closed"
-                self._signalled = True
-                self._wake.release()
+        ex = self._exchange
+        if ex is not None:
+            ex.settle(None, "closed")
         self._undeclare_all()
 
     def _check(self, event: Intervention) -> None:
@@ -445,20 +467,21 @@ class SimulatorLink(_Link):
         ):
             check_event_against_hello(event, self.hello)  # raises, naming the field
 
-    # --- callbacks (Zenoh threads) ----------------------------------------------------------------
-    def _manager_present(self) -> bool:
-        if self.accept_from is not None:
-            return self.accept_from in self._managers
-        return bool(self._managers)
-
     def _remember(self, key: tuple[int, int], state: str) -> None:
         recent = self._recent
         recent[key] = state
         if len(recent) > 2 * _RECENT:  # amortised pruning: keep the newest _RECENT
             self._recent = dict(list(recent.items())[-_RECENT:])
 
+    # --- callbacks (Zenoh threads) ----------------------------------------------------------------
+    def _manager_present(self) -> bool:
+        if self.accept_from is not None:
+            return self.accept_from in self._managers
+        return bool(self._managers)
+
     def _on_delegation(self, sample: zenoh.Sample) -> None:
         # The simulator's hot callback: one flat function (every frame costs on a cold cache).
+        # Its counters are written on this thread only (one thread per Zenoh subscriber).
         try:
             data = sample.payload.to_bytes()
             try:
@@ -466,45 +489,40 @@ class SimulatorLink(_Link):
             except ProtocolError as exc:
                 self._reject(exc, _peek_manager_id(data))
                 return
-            self._match(d)
+            if d.sim_id != self._own_id or d.driver not in self._drivers:
+                self._reject_delegation(d)
+                return
+            st = self._stats
+            if self.accept_from is not None and d.manager_id != self.accept_from:
+                st.foreign += 1
+                return
+            ex = self._exchange
+            if ex is not None and ex.key == (d.episode, d.seq):
+                if ex.settle(d):
+                    return
+                # Settled first by an abort or the waiter's timeout, or answered already.
+                if ex.result is not None:
+                    st.duplicates += 1
+                else:
+                    st.late += 1
+                return
+            state = self._recent.get((d.episode, d.seq))
+            if state == "answered":
+                st.duplicates += 1
+            elif state == "timeout":
+                st.late += 1
+            else:
+                st.stale += 1
         except Exception:
             if not self._closed:
                 log.exception("%s: unexpected error handling a delegation", self._own_id)
 
-    def _match(self, d: Delegation) -> None:
-        if d.sim_id != self._own_id or d.driver not in self._drivers:
-            if d.sim_id != self._own_id:
-                why = f"delegation.sim_id: {d.sim_id!r} sent to simulator {self._own_id!r}"
-            else:
-                why = f"delegation.driver: {d.driver!r} is not one of {list(self.hello.drivers)}"
-            self._reject(ProtocolError(FIELD, why, episode=d.episode, seq=d.seq), d.manager_id)
-            return
-        key = (d.episode, d.seq)
-        wake = False
-        with self._mutex:
-            st = self._stats
-            if self.accept_from is not None and d.manager_id != self.accept_from:
-                st.foreign += 1
-            elif self._waiting and key == self._pending:
-                if self._result is not None:
-                    st.duplicates += 1
-                    return
-                self._result = d
-                if not self._signalled:  # (an abort may have signalled already)
-                    self._signalled = True
-                    wake = True
-            else:
-                state = self._recent.get(key)
-                if state == "answered":
-                    st.duplicates += 1
-                elif state == "timeout":
-                    st.late += 1
-                else:
-                    st.stale += 1
-        if wake:
-            # Last statement on purpose: the waiting thread needs the GIL as soon as it wakes,
-            # so this thread must go back to Zenoh (dropping the GIL) right after the release.
-            self._wake.release()
+    def _reject_delegation(self, d: Delegation) -> None:
+        if d.sim_id != self._own_id:
+            why = f"delegation.sim_id: {d.sim_id!r} sent to simulator {self._own_id!r}"
+        else:
+            why = f"delegation.driver: {d.driver!r} is not one of {list(self.hello.drivers)}"
+        self._reject(ProtocolError(FIELD, why, episode=d.episode, seq=d.seq), d.manager_id)
 
     def _on_hello_query(self, query: zenoh.Query) -> None:
         query.reply(self._hello_key, self._hello_bytes)
@@ -521,11 +539,10 @@ class SimulatorLink(_Link):
             else:
                 self._managers.discard(mid)
                 self._stats.managers_lost += 1
-                if self._waiting and not self._signalled and not self._manager_present():
-                    self._aborted = f"manager {mid} vanished and no other is alive"
-                    self._signalled = True
-                    self._wake.release()
             self._managers_changed.notify_all()
+        ex = self._exchange
+        if ex is not None and not self._manager_present():
+            ex.settle(None, f"manager {mid} vanished and no other is alive")
 
 
 class _Sim:

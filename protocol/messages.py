@@ -5,8 +5,13 @@ Design choices (the full contract is in README.md):
 * A message object cannot exist in an invalid state: every dataclass validates (and normalises:
   lists to tuples, integer floats to floats) in ``__post_init__``. The sender therefore fails at
   construction, next to the bug, and the receiver validates exactly once, while decoding.
-* Validation is hand-written straight-line code, not a schema library: a decision round trip
-  has a budget of a few tens of microseconds and a generic validator costs more than that.
+* Two validators, one contract. The two messages of every decision (intervention,
+  delegation) are first decoded by msgspec into typed schemas (compiled code: type, range and
+  length checks without a Python loop), and accepted only if the message has exactly this
+  version's fields. Anything else, valid or not, goes down the general path: hand-written
+  straight-line checks that define the contract and word every error. So the fast path only
+  decides *how fast* a message is accepted, never *whether*: tests/protocol checks that both
+  paths agree on every input.
 * Decoding is bounded before any work is done (payload size, then msgpack's own limits), and
   every failure, whatever the input bytes, is a :class:`~protocol.errors.ProtocolError`.
 * Unknown extra fields are ignored, so a peer may add optional fields within one version.
@@ -19,9 +24,10 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
-from typing import Any, ClassVar, Final, Literal, TypeAlias
+from typing import Annotated, Any, ClassVar, Final, Literal, TypeAlias
 
 import msgpack
+import msgspec
 
 from protocol.errors import FIELD, MALFORMED, OVERSIZED, UNKNOWN_TYPE, VERSION, ProtocolError
 from protocol.keys import ID_PATTERN
@@ -726,44 +732,99 @@ def decode_hello(data: bytes | bytearray | memoryview) -> Hello:
     return _decode_as(data, Hello)
 
 
-def _decode_hot(data: bytes | bytearray | memoryview, cls: type, type_name: str, values) -> Any:
-    """The hot path of the two messages every exchange carries: the envelope checks inlined,
-    the fields validated once; anything unusual falls back to the general path, which
-    produces the precise error."""
-    if len(data) <= MAX_PAYLOAD_BYTES:
-        try:
-            m = _unpackb(data, **_UNPACK_KW)
-        except Exception:
-            m = None
-        if type(m) is dict:
-            version = m.get("protocol")
-            if type(version) is int and version == PROTOCOL_VERSION and m.get("type") == type_name:
-                try:
-                    fields = values(m)
-                except ProtocolError as exc:
-                    if exc.episode is None and exc.seq is None:
-                        exc.episode, exc.seq = _context(m)
-                    raise
-                obj = _new(cls)
-                obj.__dict__.update(fields)
-                return obj
-    return _decode_as(data, cls)
+# --- the compiled fast path of the two hot messages ---------------------------------------------
+# Each schema states, in msgspec's terms, a subset of what the validator above accepts (the
+# cross-field rules are checked after decoding). A message takes this path only when its first
+# byte is a fixmap header with exactly this version's number of fields: all required, so no
+# field is missing, duplicated or unknown, and msgspec sees every value.
+
+_DBL_MAX: Final = 1.7976931348623157e308
+_Count = Annotated[int, msgspec.Meta(ge=0, le=INT64_MAX)]
+_Finite = Annotated[float, msgspec.Meta(ge=-_DBL_MAX, le=_DBL_MAX)]  # also rejects NaN
+_Text = Annotated[str, msgspec.Meta(max_length=MAX_STR_LEN)]
+_NonEmpty = Annotated[str, msgspec.Meta(min_length=1, max_length=MAX_STR_LEN)]
+
+
+class _InterventionWire(msgspec.Struct, tag_field="type", tag="intervention"):
+    protocol: Literal[1]
+    sim_id: _Text
+    episode: _Count
+    seed: int  # every msgpack int is an int64 or a uint64
+    task: _NonEmpty
+    seq: _Count
+    step: _Count
+    t: Annotated[float, msgspec.Meta(ge=0.0, le=_DBL_MAX)]
+    cues: Annotated[tuple[Cue, ...], msgspec.Meta(max_length=MAX_ARRAY_LEN)]
+    onsets: Annotated[dict[Cue, _Count], msgspec.Meta(max_length=MAX_MAP_LEN)]
+    driver: _NonEmpty | None
+    obs: Annotated[tuple[_Finite, ...], msgspec.Meta(max_length=MAX_ARRAY_LEN)]
+    terminal: bool
+    outcome: Outcome | None
+
+
+class _DelegationWire(msgspec.Struct, tag_field="type", tag="delegation"):
+    protocol: Literal[1]
+    sim_id: _Text
+    episode: _Count
+    seq: _Count
+    driver: _NonEmpty
+    manager_id: _Text
+
+
+assert PROTOCOL_VERSION == 1, "update the Literal of the wire schemas"
+_FIXMAP: Final = 0x80
+_IV_HEADER: Final = _FIXMAP | (len(_InterventionWire.__struct_fields__) + 1)  # + "type"
+_DG_HEADER: Final = _FIXMAP | (len(_DelegationWire.__struct_fields__) + 1)
+_IV_DECODE: Final = msgspec.msgpack.Decoder(_InterventionWire).decode
+_DG_DECODE: Final = msgspec.msgpack.Decoder(_DelegationWire).decode
+_struct_dict = msgspec.structs.asdict
+_MsgspecError = msgspec.MsgspecError
 
 
 def decode_intervention(data: bytes | bytearray | memoryview) -> Intervention:
     """Decode a message that must be an intervention (another type: ``unknown_type``); the
     hot path of every manager."""
-    return _decode_hot(data, Intervention, _IV, _intervention_values)
+    if 0 < len(data) <= MAX_PAYLOAD_BYTES and data[0] == _IV_HEADER:
+        try:
+            f = _struct_dict(_IV_DECODE(data))
+        except _MsgspecError:
+            f = None
+        if f is not None:
+            # The cross-field rules of _intervention_values; on any doubt, the general path.
+            cues = f["cues"]
+            seq = f["seq"]
+            outcome = f["outcome"]
+            if (
+                f["sim_id"] in _SAFE_IDS
+                and len(set(cues)) == len(cues)
+                and ("start" in cues) == (seq == 0)
+                and (
+                    (outcome is not None and (outcome == "aborted" or outcome in cues))
+                    if f["terminal"]
+                    else (outcome is None and _TERMINAL_CUE_SET.isdisjoint(cues))
+                )
+            ):
+                del f["protocol"]
+                obj = _new(Intervention)
+                obj.__dict__.update(f)
+                return obj
+    return _decode_as(data, Intervention)
 
 
 def decode_delegation(data: bytes | bytearray | memoryview) -> Delegation:
     """Decode a message that must be a delegation (another type: ``unknown_type``); the hot
     path of every simulator."""
-    return _decode_hot(data, Delegation, _DG, _delegation_values)
-
-
-_IV: Final = "intervention"
-_DG: Final = "delegation"
+    if 0 < len(data) <= MAX_PAYLOAD_BYTES and data[0] == _DG_HEADER:
+        try:
+            f = _struct_dict(_DG_DECODE(data))
+        except _MsgspecError:
+            f = None
+        if f is not None and f["sim_id"] in _SAFE_IDS and f["manager_id"] in _SAFE_IDS:
+            del f["protocol"]
+            obj = _new(Delegation)
+            obj.__dict__.update(f)
+            return obj
+    return _decode_as(data, Delegation)
 
 
 def decode_error(data: bytes | bytearray | memoryview) -> ErrorMessage:

@@ -11,11 +11,15 @@ import msgpack
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from experiments.fuzz import DECODERS, corrupted_fields, msgpack_values, mutated
+from experiments.fuzz import DECODERS, VALID, corrupted_fields, msgpack_values, mutated
+from protocol import messages
 from protocol.errors import CODES, ProtocolError
 from protocol.messages import (
     CUES,
+    Delegation,
     Intervention,
+    _decode_as,
+    decode_delegation,
     decode_intervention,
 )
 
@@ -97,3 +101,110 @@ def test_valid_events_round_trip(event: Intervention) -> None:
     back = decode_intervention(event.encode())
     assert back == event
     assert all(type(x) is float and math.isfinite(x) for x in back.obs)
+
+
+# --- the compiled fast path agrees with the general path --------------------------------------
+# decode_intervention/decode_delegation first try msgspec schemas; the general path
+# (messages._decode_as) defines the contract. On every input both must give the same message
+# (same values, same types) or the same error.
+
+EDGE_VALUES = (
+    -1,
+    0,
+    2**63 - 1,
+    2**63,
+    2**64 - 1,
+    -(2**63),
+    True,
+    False,
+    0.0,
+    -0.0,
+    1.5,
+    -1.5,
+    math.nan,
+    math.inf,
+    -math.inf,
+    "",
+    "sim 0",
+    "sim/0",
+    "start",
+    "goal",
+    "aborted",
+    "x" * 70_000,
+    ("start", "start"),
+    ("speed", "goal"),
+    ("goal",),
+    ("start",),
+    (1, 2.5, 3),
+    (2**64 - 1,),
+    (math.nan,),
+    {"speed": -1},
+    {"bogus": 1},
+    {"goal": 2**63},
+)
+
+
+@st.composite
+def fields_replaced(draw: st.DrawFn) -> bytes:
+    """A valid hot message with one to three values replaced, every key kept: the inputs that
+    reach the fast path's schema."""
+    m = msgpack.unpackb(draw(st.sampled_from(VALID[1:])))  # not the hello
+    for key in draw(st.lists(st.sampled_from(sorted(m)), min_size=1, max_size=3)):
+        m[key] = draw(st.one_of(msgpack_values, st.sampled_from(EDGE_VALUES)))
+    return msgpack.packb(m)
+
+
+HOT = ((decode_intervention, Intervention), (decode_delegation, Delegation))
+
+
+def _outcome(decoder, data: bytes) -> tuple:
+    try:
+        msg = decoder(data)
+    except ProtocolError as exc:
+        return ("error", exc.code, exc.message, exc.episode, exc.seq)
+    return ("ok", type(msg), [(k, type(v), v) for k, v in sorted(msg.__dict__.items())])
+
+
+def _same(a: tuple, b: tuple) -> bool:
+    return repr(a) == repr(b)  # NaN-safe, and types must match too
+
+
+@FUZZ
+@given(
+    st.one_of(
+        fields_replaced(), corrupted_fields(), mutated(), valid_events().map(Intervention.encode)
+    )
+)
+def test_fast_path_agrees_with_the_general_path(data: bytes) -> None:
+    for fast, cls in HOT:
+        assert _same(_outcome(fast, data), _outcome(lambda d, c=cls: _decode_as(d, c), data)), data
+
+
+def test_fast_path_agrees_on_every_edge_value_in_every_field() -> None:
+    """Exhaustive over EDGE_VALUES x fields x hot messages (hypothesis alone may miss one)."""
+    checked = 0
+    for valid in VALID[1:5]:
+        m = msgpack.unpackb(valid)
+        for key in m:
+            for value in EDGE_VALUES:
+                data = msgpack.packb({**m, key: value})
+                for fast, cls in (
+                    (decode_intervention, Intervention),
+                    (decode_delegation, Delegation),
+                ):
+                    general = _outcome(lambda d, c=cls: _decode_as(d, c), data)
+                    assert _same(_outcome(fast, data), general), (key, value)
+                checked += 1
+    assert checked > 1000
+
+
+def test_typical_messages_take_the_fast_path(monkeypatch) -> None:
+    event = decode_intervention(VALID[1])  # the first sight of an id goes the general way
+    delegation = decode_delegation(Delegation.answer(event, "ai", "mgr-0").encode())
+
+    def general(*_args: object) -> None:
+        raise AssertionError("took the general path")
+
+    monkeypatch.setattr(messages, "_decode_as", general)
+    assert decode_intervention(VALID[1]) == event
+    assert decode_delegation(delegation.encode()) == delegation
