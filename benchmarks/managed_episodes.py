@@ -30,7 +30,6 @@ difference in speed cannot come from different episodes. Target: p50 of a remote
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import os
 import shutil
@@ -179,7 +178,7 @@ class TimedLink:
             return self._remote(event, timeout_s)
         refs = self.refs
         payload = event.encode()  # built outside every timing
-        twin = dataclasses.replace(event, sim_id=refs.protocol_only.hello.sim_id)
+        twin = event.replace(sim_id=refs.protocol_only.hello.sim_id)
         arms: list[Callable[[], Any]] = [
             lambda: self._timed(self.bare_s, lambda: refs.bare.request(payload, 2.0)),
             lambda: self._timed(self.protocol_s, lambda: refs.protocol_only.request(twin, 2.0)),
@@ -381,7 +380,7 @@ class _Bench:
             while not bare.request(payload, 0.2):  # until the responder's subscriber is matched
                 if time.monotonic() > deadline:
                     raise RuntimeError("the bare responder does not answer")
-            twin_hello = dataclasses.replace(self.hello, sim_id=PROTOCOL_ONLY_ID)
+            twin_hello = self.hello.replace(sim_id=PROTOCOL_ONLY_ID)
             with (
                 SimulatorLink(session, KeySpace(self.prefix), self.hello) as link,
                 SimulatorLink(session, KeySpace(self.ref_prefix), twin_hello) as twin,

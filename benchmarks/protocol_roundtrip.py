@@ -6,9 +6,11 @@ Two processes on loopback (this one, the requester, and a responder it starts wi
 ``subprocess``; never a fork of a process with an open session). In the same run, interleaved
 in blocks (the order rotates each block) so that machine noise hits every kind alike:
 
-(a) ``bare``: put an intervention-sized payload on an event key; the responder's subscriber
-    callback puts a delegation-sized reply on a reply key; the requester waits for it on a lock
-    with a timeout (the same wait ``SimulatorLink.request`` uses). Nothing is encoded.
+(a) ``bare``: put an intervention-sized payload on the protocol's event key; the responder's
+    subscriber (on the protocol's wildcard of every simulator's events, as a manager's) puts a
+    delegation-sized reply on the protocol's delegation key; the requester waits for it on a
+    lock with a timeout (the same wait ``SimulatorLink.request`` uses). Nothing is encoded. The
+    same Zenoh calls, entities and key shapes as the protocol, without the protocol.
 (b) ``protocol``: ``SimulatorLink.request`` <-> ``ManagerLink`` with a handler that returns
     ``drivers[0]`` (encode, bounded decode, validation and matching on both sides).
 (c) ``msgpack``, for reference: like (a), but each side msgpack-encodes what it sends and
@@ -22,7 +24,6 @@ Prints p50/p99 of each and the ratio of the p50s to bare; the target is protocol
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import os
 import statistics
@@ -44,6 +45,7 @@ from protocol.transport import TransportConfig, open_session
 
 TARGET_RATIO = 1.25
 N_OBS = 48  # an observation vector that makes the event about 600 bytes
+SIM_ID = "bench-sim"
 BLOCK = zenoh.CongestionControl.BLOCK
 
 
@@ -81,12 +83,13 @@ def _event(sim_id: str, seq: int) -> Intervention:
 def _serve(prefix: str, connect: str, reply_size: int) -> int:
     stop = threading.Event()
     reply = b"r" * reply_size
+    bare_keys, raw_keys = KeySpace(f"{prefix}/bare"), KeySpace(f"{prefix}/raw")
     with open_session(TransportConfig(connect=(connect,))) as session:
         bare_pub = session.declare_publisher(
-            f"{prefix}/bare/reply", congestion_control=BLOCK, express=True
+            bare_keys.delegation(SIM_ID), congestion_control=BLOCK, express=True
         )
         raw_pub = session.declare_publisher(
-            f"{prefix}/raw/reply", congestion_control=BLOCK, express=True
+            raw_keys.delegation(SIM_ID), congestion_control=BLOCK, express=True
         )
 
         def raw(sample: zenoh.Sample) -> None:
@@ -105,9 +108,9 @@ def _serve(prefix: str, connect: str, reply_size: int) -> int:
                 )
             )
 
-        session.declare_subscriber(f"{prefix}/bare/event", lambda _s: bare_pub.put(reply))
-        session.declare_subscriber(f"{prefix}/raw/event", raw)
-        session.declare_subscriber(f"{prefix}/bare/stop", lambda _s: stop.set())
+        session.declare_subscriber(bare_keys.all_events, lambda _s: bare_pub.put(reply))
+        session.declare_subscriber(raw_keys.all_events, raw)
+        session.declare_subscriber(f"{prefix}/stop", lambda _s: stop.set())
         with ManagerLink(session, KeySpace(prefix), "bench-manager", lambda h, _e: h.drivers[0]):
             print("ready", flush=True)
             stop.wait(600)
@@ -120,14 +123,14 @@ def _serve(prefix: str, connect: str, reply_size: int) -> int:
 class _Requester:
     """Bare Zenoh with exactly the wait pattern of SimulatorLink.request."""
 
-    def __init__(self, session: zenoh.Session, prefix: str, kind: str, decode: bool) -> None:
+    def __init__(self, session: zenoh.Session, keys: KeySpace, decode: bool) -> None:
         self._wake = threading.Lock()
         self._wake.acquire()
         self._decode = decode
         self._pub = session.declare_publisher(
-            f"{prefix}/{kind}/event", congestion_control=BLOCK, express=True
+            keys.event(SIM_ID), congestion_control=BLOCK, express=True
         )
-        self._sub = session.declare_subscriber(f"{prefix}/{kind}/reply", self._on_reply)
+        self._sub = session.declare_subscriber(keys.delegation(SIM_ID), self._on_reply)
 
     def _on_reply(self, sample: zenoh.Sample) -> None:
         if self._decode:
@@ -160,7 +163,7 @@ def main(argv: list[str]) -> int:
 
     prefix = f"bench{os.getpid()}"
     port = free_port()
-    sim_id = "bench-sim"
+    sim_id = SIM_ID
     hello = _hello(sim_id)
     template = _event(sim_id, 1)
     event_bytes = template.encode()
@@ -176,8 +179,8 @@ def main(argv: list[str]) -> int:
         try:
             assert child.stdout is not None
             child.stdout.readline()  # "ready"
-            bare = _Requester(session, prefix, "bare", decode=False)
-            raw = _Requester(session, prefix, "raw", decode=True)
+            bare = _Requester(session, KeySpace(f"{prefix}/bare"), decode=False)
+            raw = _Requester(session, KeySpace(f"{prefix}/raw"), decode=True)
             with SimulatorLink(session, KeySpace(prefix), hello) as link:
                 if not link.wait_for_manager(20.0):
                     print("responder did not come up", file=sys.stderr)
@@ -187,7 +190,7 @@ def main(argv: list[str]) -> int:
                 def protocol_once() -> float:
                     nonlocal seq
                     seq += 1
-                    event = dataclasses.replace(template, seq=seq)  # built outside the timing
+                    event = template.replace(seq=seq)  # built outside the timing
                     t0 = time.perf_counter()
                     if link.request(event, 2.0) is None:
                         raise RuntimeError("protocol round trip timed out")
@@ -222,7 +225,7 @@ def main(argv: list[str]) -> int:
                     kinds.append(kinds.pop(0))  # rotate: nobody always runs first
                     done += k
                 stats = link.stats
-            session.put(f"{prefix}/bare/stop", b"")
+            session.put(f"{prefix}/stop", b"")
             child.wait(10)
         finally:
             if child.poll() is None:

@@ -550,14 +550,14 @@ class _Sim:
 
     __slots__ = ("cues", "drivers", "event_key", "hello", "n_obs", "publisher", "tasks")
 
-    def __init__(self, hello: Hello, publisher: zenoh.Publisher | None) -> None:
+    def __init__(self, hello: Hello, publisher: zenoh.Publisher | None, event_key: str) -> None:
         self.hello = hello
         self.publisher = publisher
+        self.event_key = event_key
         self.n_obs = len(hello.obs_names)
         self.drivers = frozenset(hello.drivers)
         self.tasks = frozenset(hello.tasks)
         self.cues = frozenset(hello.cues)
-        self.event_key = ""  # set by the link (it knows the prefix)
 
 
 class ManagerLink(_Link):
@@ -752,64 +752,72 @@ class ManagerLink(_Link):
         return None
 
     def _on_event(self, sample: zenoh.Sample) -> None:
-        # The hot callback of the manager: no _guard frame, it catches everything itself.
+        # The manager's hot callback, one flat frame for the common case (every frame and
+        # every attribute costs on the cold cache of a callback thread). It catches
+        # everything itself. Counters written only on this thread are bumped without the
+        # mutex (one writer); `stats` reads them under it.
         try:
-            self._handle_event(str(sample.key_expr), sample.payload.to_bytes())
+            key = str(sample.key_expr)
+            try:
+                event = decode_intervention(sample.payload.to_bytes())
+            except ProtocolError as exc:
+                self._reject(exc, self.keys.sim_id_of(key))
+                return
+            sim = self._known.get(event.sim_id)
+            if (
+                sim is None
+                or key != sim.event_key
+                or sim.hello is not self._hellos.get(event.sim_id)
+                or len(event.obs) != sim.n_obs
+                or event.task not in sim.tasks
+                or (event.driver is not None and event.driver not in sim.drivers)
+                or not sim.cues.issuperset(event.cues)
+            ):
+                sim = self._admit(event, key)
+                if sim is None:
+                    return
+            if self._batch_handler is not None:
+                with self._queued:
+                    self._queue.append((sim, event))
+                    self._queued.notify()
+                return
+            with self._dispatch:
+                if self._closed:
+                    return
+                self._stats.events += 1
+                try:
+                    driver = self._handler(sim.hello, event)
+                except Exception:
+                    log.exception("%s: handler failed on %s", self._own_id, event)
+                    self._stats.handler_errors += 1
+                    return
+                self._answer(sim, event, driver)
         except Exception:
             if not self._closed:
                 log.exception("%s: unexpected error handling an event", self._own_id)
 
-    def _handle_event(self, key: str, data: bytes) -> None:
-        # Counters written only on this thread are bumped without the mutex (GIL-atomic
-        # enough for one writer); `stats` reads them under it.
-        try:
-            event = decode_intervention(data)
-        except ProtocolError as exc:
-            self._reject(exc, self.keys.sim_id_of(key))
-            return
+    def _admit(self, event: Intervention, key: str) -> _Sim | None:
+        """The slow path of an event: a simulator seen for the first time (or with a new
+        hello), a key that does not match, or an event that does not fit the hello. Returns
+        the simulator's record, or None when the event is dropped (rejected, or no hello)."""
         sim_id = event.sim_id
+        if key != self.keys.event(sim_id):
+            self._reject_key(event, key)
+            return None
         sim = self._known.get(sim_id)
-        if sim is None or sim.hello is not self._hellos.get(sim_id):
-            if key != f"{self.keys.prefix}/sim/{sim_id}/event":
-                self._reject_key(event, key)
-                return
-            hello = self._hellos.get(sim_id) or self._fetch_hello(sim_id)
+        hello = self._hellos.get(sim_id)
+        if sim is None or sim.hello is not hello:
+            hello = hello or self._fetch_hello(sim_id)
             if hello is None:
                 self._stats.no_hello += 1
-                return
-            sim = self._known[sim_id] = _Sim(hello, sim.publisher if sim else None)
-            sim.event_key = key
-        elif key != sim.event_key:
-            self._reject_key(event, key)
-            return
-        if (
-            len(event.obs) != sim.n_obs
-            or event.task not in sim.tasks
-            or (event.driver is not None and event.driver not in sim.drivers)
-            or not sim.cues.issuperset(event.cues)
-        ):
-            try:
-                check_event_against_hello(event, sim.hello)
-            except ProtocolError as exc:
-                self._reject(exc, sim_id)
-                return
-        if self._batch_handler is not None:
-            with self._queued:
-                self._queue.append((sim, event))
-                self._queued.notify()
-            return
-        st = self._stats
-        with self._dispatch:
-            if self._closed:
-                return
-            st.events += 1
-            try:
-                driver = self._handler(sim.hello, event)
-            except Exception:
-                log.exception("%s: handler failed on %s", self._own_id, event)
-                st.handler_errors += 1
-                return
-            self._answer(sim, event, driver)
+                return None
+            sim = self._known[sim_id] = _Sim(hello, sim.publisher if sim else None, key)
+        try:
+            check_event_against_hello(event, sim.hello)
+        except ProtocolError as exc:
+            self._reject(exc, sim_id)
+            return None
+        return sim
 
     def _dispatch_batches(self) -> None:
         """The batched mode's thread: every event waiting now goes to one handler call."""

@@ -21,7 +21,9 @@ Design choices (the full contract is in README.md):
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import sys
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from typing import Annotated, Any, ClassVar, Final, Literal, TypeAlias
@@ -77,7 +79,8 @@ _UNPACK_KW: Final[dict[str, Any]] = {
     "max_ext_len": 0,
 }
 _unpackb = msgpack.unpackb
-_packb = msgpack.packb
+#: Encoding: msgspec writes the same bytes as msgpack.packb for these maps, three times faster.
+_packb = msgspec.msgpack.Encoder().encode
 
 # --- small validation helpers ------------------------------------------------------------------
 # The hot paths (intervention, delegation) are flat functions below; these helpers serve the
@@ -422,9 +425,10 @@ def _error_values(m: dict[str, Any]) -> dict[str, Any]:
 
 
 def _from_wire(cls: Any, values: Any, m: dict[str, Any]) -> Any:
-    """Build a message from a received map without running ``__init__`` twice over.
+    """Build a message from a received map (the general path).
 
-    The dataclasses are frozen but not slotted precisely so that this is one ``dict.update``.
+    A dataclass is filled with one ``dict.update`` (frozen but not slotted for this); a Struct
+    is constructed, which validates the already valid values once more (a cold path).
     """
     try:
         fields = values(m)
@@ -432,9 +436,52 @@ def _from_wire(cls: Any, values: Any, m: dict[str, Any]) -> Any:
         if exc.episode is None and exc.seq is None:
             exc.episode, exc.seq = _context(m)
         raise
+    if issubclass(cls, msgspec.Struct):
+        return cls(**fields)
     obj = _new(cls)
     obj.__dict__.update(fields)
     return obj
+
+
+# --- the two hot messages are msgspec Structs ------------------------------------------------
+# Their annotations are the wire constraints, checked by msgspec's compiled decoder; a Struct
+# built in Python is not checked by msgspec, so the metaclass runs the validators above.
+
+_Count = Annotated[int, msgspec.Meta(ge=0, le=INT64_MAX)]
+_NonNegative = Annotated[float, msgspec.Meta(ge=0.0, le=sys.float_info.max)]  # finite
+_Finite = Annotated[float, msgspec.Meta(ge=-sys.float_info.max, le=sys.float_info.max)]
+_Text = Annotated[str, msgspec.Meta(max_length=MAX_STR_LEN)]
+_NonEmpty = Annotated[str, msgspec.Meta(min_length=1, max_length=MAX_STR_LEN)]
+_Cues = Annotated[tuple[Cue, ...], msgspec.Meta(max_length=MAX_ARRAY_LEN)]
+_Onsets = Annotated[dict[Cue, _Count], msgspec.Meta(max_length=MAX_MAP_LEN)]
+_Floats = Annotated[tuple[_Finite, ...], msgspec.Meta(max_length=MAX_ARRAY_LEN)]
+
+
+class _Validated(msgspec.StructMeta):
+    """The metaclass of the Struct messages: one built in Python is validated (``_validate``).
+    msgspec's decoder, which has checked every field in compiled code, does not pass here."""
+
+    def __call__(cls, *args: Any, **kwargs: Any) -> Any:
+        msg = super().__call__(*args, **kwargs)
+        msg._validate()
+        return msg
+
+
+_force_setattr = msgspec.structs.force_setattr
+_struct_dict = msgspec.structs.asdict
+
+
+def _apply(msg: msgspec.Struct, values: dict[str, Any]) -> None:
+    """Finish validating a Struct built in Python: write back the values the validator
+    normalised (lists to tuples, ints to floats) and check the version field."""
+    for name, value in values.items():
+        if value is not getattr(msg, name):
+            _force_setattr(msg, name, value)
+    version = msg.protocol  # type: ignore[attr-defined]
+    if type(version) is not int or version != PROTOCOL_VERSION:
+        raise ProtocolError(
+            VERSION, f"protocol version {_show(version)} given, this side speaks {PROTOCOL_VERSION}"
+        )
 
 
 # --- the messages -------------------------------------------------------------------------------
@@ -487,38 +534,50 @@ class Hello:
     def encode(self) -> bytes:
         return _packb(self.to_wire())
 
+    def replace(self, **changes: Any) -> Hello:
+        """A copy with some fields changed (validated like a new message)."""
+        return dataclasses.replace(self, **changes)
 
-@dataclass(frozen=True)
-class Intervention:
+
+class Intervention(
+    msgspec.Struct,
+    metaclass=_Validated,
+    frozen=True,
+    gc=False,
+    tag_field="type",
+    tag="intervention",
+    forbid_unknown_fields=True,
+):
     """One critical point of an episode (β = 1): the simulator's question to the manager.
 
     Not hashable (``onsets`` is a dict). ``onsets`` counts the cue onsets since the previous
     event of the same episode, which is all the manager needs to compute its reward.
+
+    A msgspec Struct rather than a dataclass, so that a received event is built by compiled
+    code (see "the fast path" below); the annotations are the wire constraints.
     """
 
     TYPE: ClassVar[str] = "intervention"
 
-    sim_id: str
-    episode: int
-    seed: int
-    task: str
-    seq: int
-    step: int
-    t: float
-    cues: tuple[str, ...]
-    onsets: dict[str, int]
-    driver: str | None
-    obs: tuple[float, ...]
+    sim_id: _Text
+    episode: _Count
+    seed: int  # every msgpack int is an int64 or a uint64
+    task: _NonEmpty
+    seq: _Count
+    step: _Count
+    t: _NonNegative
+    cues: _Cues
+    onsets: _Onsets
+    driver: _NonEmpty | None
+    obs: _Floats
     terminal: bool = False
-    outcome: str | None = None
+    outcome: Outcome | None = None
+    protocol: Literal[1] = PROTOCOL_VERSION
 
-    __hash__ = None  # type: ignore[assignment]
-
-    def __post_init__(self) -> None:
-        fields = self.__dict__
-        if type(fields["onsets"]) is dict:  # the object must not share the caller's dict
-            fields["onsets"] = dict(fields["onsets"])
-        fields.update(_intervention_values(fields))
+    def _validate(self) -> None:
+        if type(self.onsets) is dict:  # the object must not share the caller's dict
+            _force_setattr(self, "onsets", dict(self.onsets))
+        _apply(self, _intervention_values(_struct_dict(self)))
 
     def to_wire(self) -> dict[str, Any]:
         return {
@@ -544,23 +603,35 @@ class Intervention:
         return _from_wire(cls, _intervention_values, m)
 
     def encode(self) -> bytes:
-        return _packb(self.to_wire())
+        return _packb(self)
+
+    def replace(self, **changes: Any) -> Intervention:
+        """A copy with some fields changed (validated like a new message)."""
+        return Intervention(**{**_struct_dict(self), **changes})
 
 
-@dataclass(frozen=True)
-class Delegation:
+class Delegation(
+    msgspec.Struct,
+    metaclass=_Validated,
+    frozen=True,
+    gc=False,
+    tag_field="type",
+    tag="delegation",
+    forbid_unknown_fields=True,
+):
     """The manager's answer to one non-terminal event: who drives from now on."""
 
     TYPE: ClassVar[str] = "delegation"
 
-    sim_id: str
-    episode: int
-    seq: int
-    driver: str
-    manager_id: str
+    sim_id: _Text
+    episode: _Count
+    seq: _Count
+    driver: _NonEmpty
+    manager_id: _Text
+    protocol: Literal[1] = PROTOCOL_VERSION
 
-    def __post_init__(self) -> None:
-        self.__dict__.update(_delegation_values(self.__dict__))
+    def _validate(self) -> None:
+        _apply(self, _delegation_values(_struct_dict(self)))
 
     def to_wire(self) -> dict[str, Any]:
         return {
@@ -578,7 +649,11 @@ class Delegation:
         return _from_wire(cls, _delegation_values, m)
 
     def encode(self) -> bytes:
-        return _packb(self.to_wire())
+        return _packb(self)
+
+    def replace(self, **changes: Any) -> Delegation:
+        """A copy with some fields changed (validated like a new message)."""
+        return Delegation(**{**_struct_dict(self), **changes})
 
     @classmethod
     def answer(cls, event: Intervention, driver: str, manager_id: str) -> Delegation:
@@ -627,6 +702,10 @@ class ErrorMessage:
     def encode(self) -> bytes:
         return _packb(self.to_wire())
 
+    def replace(self, **changes: Any) -> ErrorMessage:
+        """A copy with some fields changed (validated like a new message)."""
+        return dataclasses.replace(self, **changes)
+
     @classmethod
     def from_exception(
         cls, sender: str, exc: ProtocolError, target: str | None = None
@@ -660,7 +739,7 @@ def _context(m: dict[str, Any]) -> tuple[int | None, int | None]:
 
 def encode(message: Message) -> bytes:
     """The wire bytes of a message (already valid: it was validated when built)."""
-    return _packb(message.to_wire())
+    return message.encode()
 
 
 def unpack(data: bytes | bytearray | memoryview) -> dict[str, Any]:
@@ -732,53 +811,20 @@ def decode_hello(data: bytes | bytearray | memoryview) -> Hello:
     return _decode_as(data, Hello)
 
 
-# --- the compiled fast path of the two hot messages ---------------------------------------------
-# Each schema states, in msgspec's terms, a subset of what the validator above accepts (the
-# cross-field rules are checked after decoding). A message takes this path only when its first
-# byte is a fixmap header with exactly this version's number of fields: all required, so no
-# field is missing, duplicated or unknown, and msgspec sees every value.
+# --- the fast path of the two hot messages -----------------------------------------------------
+# msgspec decodes straight into Intervention / Delegation: the annotations are the per-field
+# checks, run in compiled code, and no Python runs until the cross-field rules below. A message
+# takes this path only when its first byte is a fixmap header with exactly this version's number
+# of keys: with unknown keys forbidden, every field is then present and checked (a map that
+# repeats a key is outside the contract, README.md "Encoding"). Whatever fails, the general path
+# decides and words the error.
 
-_DBL_MAX: Final = 1.7976931348623157e308
-_Count = Annotated[int, msgspec.Meta(ge=0, le=INT64_MAX)]
-_Finite = Annotated[float, msgspec.Meta(ge=-_DBL_MAX, le=_DBL_MAX)]  # also rejects NaN
-_Text = Annotated[str, msgspec.Meta(max_length=MAX_STR_LEN)]
-_NonEmpty = Annotated[str, msgspec.Meta(min_length=1, max_length=MAX_STR_LEN)]
-
-
-class _InterventionWire(msgspec.Struct, tag_field="type", tag="intervention"):
-    protocol: Literal[1]
-    sim_id: _Text
-    episode: _Count
-    seed: int  # every msgpack int is an int64 or a uint64
-    task: _NonEmpty
-    seq: _Count
-    step: _Count
-    t: Annotated[float, msgspec.Meta(ge=0.0, le=_DBL_MAX)]
-    cues: Annotated[tuple[Cue, ...], msgspec.Meta(max_length=MAX_ARRAY_LEN)]
-    onsets: Annotated[dict[Cue, _Count], msgspec.Meta(max_length=MAX_MAP_LEN)]
-    driver: _NonEmpty | None
-    obs: Annotated[tuple[_Finite, ...], msgspec.Meta(max_length=MAX_ARRAY_LEN)]
-    terminal: bool
-    outcome: Outcome | None
-
-
-class _DelegationWire(msgspec.Struct, tag_field="type", tag="delegation"):
-    protocol: Literal[1]
-    sim_id: _Text
-    episode: _Count
-    seq: _Count
-    driver: _NonEmpty
-    manager_id: _Text
-
-
-assert PROTOCOL_VERSION == 1, "update the Literal of the wire schemas"
 _FIXMAP: Final = 0x80
-_IV_HEADER: Final = _FIXMAP | (len(_InterventionWire.__struct_fields__) + 1)  # + "type"
-_DG_HEADER: Final = _FIXMAP | (len(_DelegationWire.__struct_fields__) + 1)
-_IV_DECODE: Final = msgspec.msgpack.Decoder(_InterventionWire).decode
-_DG_DECODE: Final = msgspec.msgpack.Decoder(_DelegationWire).decode
-_struct_dict = msgspec.structs.asdict
-_MsgspecError = msgspec.MsgspecError
+_IV_HEADER: Final = _FIXMAP | (len(Intervention.__struct_fields__) + 1)  # + the "type" tag
+_DG_HEADER: Final = _FIXMAP | (len(Delegation.__struct_fields__) + 1)
+_IV_DECODE: Final = msgspec.msgpack.Decoder(Intervention).decode
+_DG_DECODE: Final = msgspec.msgpack.Decoder(Delegation).decode
+_MsgspecError: Final = msgspec.MsgspecError
 
 
 def decode_intervention(data: bytes | bytearray | memoryview) -> Intervention:
@@ -786,28 +832,24 @@ def decode_intervention(data: bytes | bytearray | memoryview) -> Intervention:
     hot path of every manager."""
     if 0 < len(data) <= MAX_PAYLOAD_BYTES and data[0] == _IV_HEADER:
         try:
-            f = _struct_dict(_IV_DECODE(data))
+            ev = _IV_DECODE(data)
         except _MsgspecError:
-            f = None
-        if f is not None:
-            # The cross-field rules of _intervention_values; on any doubt, the general path.
-            cues = f["cues"]
-            seq = f["seq"]
-            outcome = f["outcome"]
+            ev = None
+        if ev is not None:
+            # The cross-field rules of _intervention_values.
+            cues = ev.cues
+            outcome = ev.outcome
             if (
-                f["sim_id"] in _SAFE_IDS
-                and len(set(cues)) == len(cues)
-                and ("start" in cues) == (seq == 0)
+                ev.sim_id in _SAFE_IDS
+                and ("start" in cues) == (ev.seq == 0)
+                and (len(cues) < 2 or len(set(cues)) == len(cues))
                 and (
                     (outcome is not None and (outcome == "aborted" or outcome in cues))
-                    if f["terminal"]
+                    if ev.terminal
                     else (outcome is None and _TERMINAL_CUE_SET.isdisjoint(cues))
                 )
             ):
-                del f["protocol"]
-                obj = _new(Intervention)
-                obj.__dict__.update(f)
-                return obj
+                return ev
     return _decode_as(data, Intervention)
 
 
@@ -816,14 +858,11 @@ def decode_delegation(data: bytes | bytearray | memoryview) -> Delegation:
     path of every simulator."""
     if 0 < len(data) <= MAX_PAYLOAD_BYTES and data[0] == _DG_HEADER:
         try:
-            f = _struct_dict(_DG_DECODE(data))
+            d = _DG_DECODE(data)
         except _MsgspecError:
-            f = None
-        if f is not None and f["sim_id"] in _SAFE_IDS and f["manager_id"] in _SAFE_IDS:
-            del f["protocol"]
-            obj = _new(Delegation)
-            obj.__dict__.update(f)
-            return obj
+            d = None
+        if d is not None and d.sim_id in _SAFE_IDS and d.manager_id in _SAFE_IDS:
+            return d
     return _decode_as(data, Delegation)
 
 

@@ -28,7 +28,6 @@ Solo: one driver throughout; β is still computed, so the would-be interventions
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import sys
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
@@ -165,8 +164,8 @@ class Runner:
         aborted = ep.result(aborted=True)
         self._record(aborted, "managed", episode=episode_id, events=events, abort_reason=why)
         # The unanswered event, turned into the episode's end: the next seq, no new cues.
-        terminal = dataclasses.replace(
-            event, seq=event.seq + 1, cues=(), onsets={}, terminal=True, outcome="aborted"
+        terminal = event.replace(
+            seq=event.seq + 1, cues=(), onsets={}, terminal=True, outcome="aborted"
         )
         with contextlib.suppress(Exception):  # best effort: the abort is already recorded
             link.publish(terminal)

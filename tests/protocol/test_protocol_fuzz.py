@@ -162,7 +162,7 @@ def _outcome(decoder, data: bytes) -> tuple:
         msg = decoder(data)
     except ProtocolError as exc:
         return ("error", exc.code, exc.message, exc.episode, exc.seq)
-    return ("ok", type(msg), [(k, type(v), v) for k, v in sorted(msg.__dict__.items())])
+    return ("ok", type(msg), [(k, type(v), v) for k, v in sorted(msg.to_wire().items())])
 
 
 def _same(a: tuple, b: tuple) -> bool:

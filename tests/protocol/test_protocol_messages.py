@@ -90,7 +90,7 @@ def test_wire_map_is_plain_msgpack_with_string_keys() -> None:
     assert all(isinstance(k, str) for k in m)
     assert m["obs"] == list(EVENT.obs) and m["onsets"] == {"speed": 1}
     assert m["driver"] == "ai" and m["outcome"] is None and m["terminal"] is False
-    assert set(m) == {"protocol", "type"} | {f.name for f in dataclasses.fields(Intervention)}
+    assert set(m) == {"protocol", "type"} | set(field_names(Intervention))
 
 
 def test_typical_intervention_size() -> None:
@@ -111,16 +111,16 @@ def test_construction_normalises() -> None:
 
 def test_objects_are_frozen_and_own_their_onsets() -> None:
     onsets = {"speed": 1}
-    ev = dataclasses.replace(EVENT, onsets=onsets)
+    ev = EVENT.replace(onsets=onsets)
     onsets["speed"] = 99
     assert ev.onsets == {"speed": 1}
-    with pytest.raises(dataclasses.FrozenInstanceError):
+    with pytest.raises(AttributeError):  # frozen
         ev.seq = 4  # type: ignore[misc]
 
 
 def test_construction_validates_like_decoding() -> None:
     with pytest.raises(ProtocolError, match=r"intervention\.obs"):
-        dataclasses.replace(EVENT, obs=(1.0, "x", 2.0))
+        EVENT.replace(obs=(1.0, "x", 2.0))
     with pytest.raises(ProtocolError, match=r"delegation\.manager_id"):
         Delegation("sim-a", 0, 1, "ai", "bad id/with slash")
 
@@ -244,14 +244,21 @@ def test_invalid_utf8_is_malformed() -> None:
 
 # --- field rejections -------------------------------------------------------------------------
 
-EVENT_FIELDS = [f.name for f in dataclasses.fields(Intervention)]
+
+def field_names(cls: type) -> list[str]:
+    """A message's data fields (the version field is tested apart)."""
+    names = getattr(cls, "__struct_fields__", None) or [f.name for f in dataclasses.fields(cls)]
+    return [n for n in names if n != "protocol"]
+
+
+EVENT_FIELDS = field_names(Intervention)
 
 
 @pytest.mark.parametrize(
     ("message", "name"),
     [(EVENT, f) for f in EVENT_FIELDS]
-    + [(DELEGATION, f.name) for f in dataclasses.fields(Delegation)]
-    + [(HELLO, f.name) for f in dataclasses.fields(Hello)]
+    + [(DELEGATION, f) for f in field_names(Delegation)]
+    + [(HELLO, f) for f in field_names(Hello)]
     + [(ERROR, f) for f in ("sender", "code", "message")],
 )
 def test_missing_field(message: object, name: str) -> None:
@@ -312,7 +319,7 @@ def test_bad_event_field(name: str, value: object, fragment: str) -> None:
     # The same value is refused at construction, so a sender fails early too.
     if name != "obs" or not isinstance(value, dict):
         with pytest.raises(ProtocolError):
-            dataclasses.replace(EVENT, **{name: value})
+            EVENT.replace(**{name: value})
 
 
 def test_obs_sum_overflow_is_not_a_false_alarm() -> None:
@@ -344,7 +351,7 @@ def test_legal_event_shapes() -> None:
         make_event(4, terminal=True, outcome="goal"),
         make_event(4, terminal=True, outcome="timeout"),
         make_event(4, terminal=True, outcome="aborted"),
-        dataclasses.replace(TERMINAL, cues=("collision", "proximity", "speed")),
+        TERMINAL.replace(cues=("collision", "proximity", "speed")),
     ):
         assert decode_intervention(ev.encode()) == ev
 
@@ -439,13 +446,13 @@ def test_event_against_hello() -> None:
     check_event_against_hello(EVENT, HELLO)
     check_event_against_hello(START, HELLO)
     cases = [
-        (dataclasses.replace(EVENT, obs=(1.0,)), "1 value(s), the hello declares 3"),
-        (dataclasses.replace(EVENT, driver="robot"), "intervention.driver"),
-        (dataclasses.replace(EVENT, task="u-turn"), "intervention.task"),
-        (dataclasses.replace(EVENT, sim_id="sim-b"), "intervention.sim_id"),
+        (EVENT.replace(obs=(1.0,)), "1 value(s), the hello declares 3"),
+        (EVENT.replace(driver="robot"), "intervention.driver"),
+        (EVENT.replace(task="u-turn"), "intervention.task"),
+        (EVENT.replace(sim_id="sim-b"), "intervention.sim_id"),
     ]
-    narrow = dataclasses.replace(HELLO, cues=("start", "speed"))
-    cases.append((dataclasses.replace(EVENT, cues=("proximity",), onsets={}), "intervention.cues"))
+    narrow = HELLO.replace(cues=("start", "speed"))
+    cases.append((EVENT.replace(cues=("proximity",), onsets={}), "intervention.cues"))
     for event, fragment in cases[:-1]:
         with pytest.raises(ProtocolError, match=re.escape(fragment)):
             check_event_against_hello(event, HELLO)
@@ -456,9 +463,9 @@ def test_event_against_hello() -> None:
 def test_delegation_against_hello() -> None:
     check_delegation_against_hello(DELEGATION, HELLO)
     with pytest.raises(ProtocolError, match=r"delegation\.driver"):
-        check_delegation_against_hello(dataclasses.replace(DELEGATION, driver="x"), HELLO)
+        check_delegation_against_hello(DELEGATION.replace(driver="x"), HELLO)
     with pytest.raises(ProtocolError, match=r"delegation\.sim_id"):
-        check_delegation_against_hello(dataclasses.replace(DELEGATION, sim_id="b"), HELLO)
+        check_delegation_against_hello(DELEGATION.replace(sim_id="b"), HELLO)
 
 
 def test_cue_vocabulary() -> None:
