@@ -45,8 +45,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, NamedTuple
 
-import zenoh
-
+from benchmarks.bare import BareRequester, declare_echo
 from benchmarks.protocol_roundtrip import _pct
 from experiments.processes import free_port
 from manager_agent.agent import Agent
@@ -82,19 +81,15 @@ def _quiet(_msg: str) -> None:
 
 
 def _serve_reference(prefix: str, connect: str, reply_size: int) -> int:
-    """The reference responders, until told to stop: a bare echo (every put on
-    ``{prefix}/bare/event`` answered with ``reply_size`` bytes) and a protocol-only manager
-    (a ``ManagerLink`` answering ``drivers[0]``, no ``manager_agent``) on ``prefix``."""
+    """The reference responders, until told to stop: the bare echo (``benchmarks.bare``,
+    answering ``reply_size`` bytes) and a protocol-only manager (a ``ManagerLink`` answering
+    ``drivers[0]``, no ``manager_agent``) on ``prefix``."""
     stop = threading.Event()
     for signum in (signal.SIGINT, signal.SIGTERM):
         signal.signal(signum, lambda *_: stop.set())
     reply = b"r" * reply_size
-    block = zenoh.CongestionControl.BLOCK
     with open_session(TransportConfig(connect=(connect,))) as session:
-        pub = session.declare_publisher(
-            f"{prefix}/bare/reply", congestion_control=block, express=True
-        )
-        session.declare_subscriber(f"{prefix}/bare/event", lambda _s: pub.put(reply))
+        declare_echo(session, KeySpace(f"{prefix}/bare"), reply)
         session.declare_subscriber(f"{prefix}/bare/stop", lambda _s: stop.set())
         handler = lambda hello, _event: hello.drivers[0]  # noqa: E731
         with ManagerLink(session, KeySpace(prefix), "bench-protocol-only", handler):
@@ -102,25 +97,6 @@ def _serve_reference(prefix: str, connect: str, reply_size: int) -> int:
             while not stop.wait(0.2):  # timed: a flag set by a signal handler must end it
                 pass
     return 0
-
-
-class _BareRequester:
-    """A bare Zenoh round trip with exactly the wait pattern of ``SimulatorLink.request``."""
-
-    def __init__(self, session: zenoh.Session, prefix: str) -> None:
-        self._wake = threading.Lock()
-        self._wake.acquire()
-        self._pub = session.declare_publisher(
-            f"{prefix}/bare/event", congestion_control=zenoh.CongestionControl.BLOCK, express=True
-        )
-        self._sub = session.declare_subscriber(f"{prefix}/bare/reply", self._on_reply)
-
-    def _on_reply(self, _sample: zenoh.Sample) -> None:
-        self._wake.release()
-
-    def request(self, payload: bytes, timeout_s: float) -> bool:
-        self._pub.put(payload)
-        return self._wake.acquire(timeout=timeout_s)
 
 
 # --- the links the run loop talks to ---------------------------------------------------------------
@@ -156,7 +132,7 @@ class InProcessLink:
 class References:
     """What the paired pass compares each remote decision with (see the module docstring)."""
 
-    bare: _BareRequester
+    bare: BareRequester
     protocol_only: SimulatorLink
 
 
@@ -374,7 +350,7 @@ class _Bench:
         try:
             assert echo.stdout is not None
             echo.stdout.readline()  # "ready"
-            bare = _BareRequester(session, self.ref_prefix)
+            bare = BareRequester(session, KeySpace(f"{self.ref_prefix}/bare"))
             payload = b"e" * event_size
             deadline = time.monotonic() + 10.0
             while not bare.request(payload, 0.2):  # until the responder's subscriber is matched

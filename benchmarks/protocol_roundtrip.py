@@ -6,11 +6,9 @@ Two processes on loopback (this one, the requester, and a responder it starts wi
 ``subprocess``; never a fork of a process with an open session). In the same run, interleaved
 in blocks (the order rotates each block) so that machine noise hits every kind alike:
 
-(a) ``bare``: put an intervention-sized payload on the protocol's event key; the responder's
-    subscriber (on the protocol's wildcard of every simulator's events, as a manager's) puts a
-    delegation-sized reply on the protocol's delegation key; the requester waits for it on a
-    lock with a timeout (the same wait ``SimulatorLink.request`` uses). Nothing is encoded. The
-    same Zenoh calls, entities and key shapes as the protocol, without the protocol.
+(a) ``bare`` (``benchmarks.bare``): an intervention-sized payload and a delegation-sized
+    reply over the protocol's keys and Zenoh calls, with the same timed lock wait as
+    ``SimulatorLink.request``; nothing is encoded.
 (b) ``protocol``: ``SimulatorLink.request`` <-> ``ManagerLink`` with a handler that returns
     ``drivers[0]`` (encode, bounded decode, validation and matching on both sides).
 (c) ``msgpack``, for reference: like (a), but each side msgpack-encodes what it sends and
@@ -37,6 +35,7 @@ from pathlib import Path
 import msgpack
 import zenoh
 
+from benchmarks.bare import SIM_ID, BareRequester, declare_echo
 from experiments.processes import free_port
 from protocol.keys import KeySpace
 from protocol.links import ManagerLink, SimulatorLink
@@ -45,7 +44,6 @@ from protocol.transport import TransportConfig, open_session
 
 TARGET_RATIO = 1.25
 N_OBS = 48  # an observation vector that makes the event about 600 bytes
-SIM_ID = "bench-sim"
 BLOCK = zenoh.CongestionControl.BLOCK
 
 
@@ -80,36 +78,27 @@ def _event(sim_id: str, seq: int) -> Intervention:
 # --- the responder process -------------------------------------------------------------------
 
 
+def _raw_answer(sample: zenoh.Sample) -> bytes:
+    """The msgpack arm's responder: unpack the event, pack a delegation (no validation)."""
+    m = msgpack.unpackb(sample.payload.to_bytes())
+    return msgpack.packb(
+        {
+            "protocol": 1,
+            "type": "delegation",
+            "sim_id": m["sim_id"],
+            "episode": m["episode"],
+            "seq": m["seq"],
+            "driver": "human",
+            "manager_id": "bench-manager",
+        }
+    )
+
+
 def _serve(prefix: str, connect: str, reply_size: int) -> int:
     stop = threading.Event()
-    reply = b"r" * reply_size
-    bare_keys, raw_keys = KeySpace(f"{prefix}/bare"), KeySpace(f"{prefix}/raw")
     with open_session(TransportConfig(connect=(connect,))) as session:
-        bare_pub = session.declare_publisher(
-            bare_keys.delegation(SIM_ID), congestion_control=BLOCK, express=True
-        )
-        raw_pub = session.declare_publisher(
-            raw_keys.delegation(SIM_ID), congestion_control=BLOCK, express=True
-        )
-
-        def raw(sample: zenoh.Sample) -> None:
-            m = msgpack.unpackb(sample.payload.to_bytes())
-            raw_pub.put(
-                msgpack.packb(
-                    {
-                        "protocol": 1,
-                        "type": "delegation",
-                        "sim_id": m["sim_id"],
-                        "episode": m["episode"],
-                        "seq": m["seq"],
-                        "driver": "human",
-                        "manager_id": "bench-manager",
-                    }
-                )
-            )
-
-        session.declare_subscriber(bare_keys.all_events, lambda _s: bare_pub.put(reply))
-        session.declare_subscriber(raw_keys.all_events, raw)
+        declare_echo(session, KeySpace(f"{prefix}/bare"), b"r" * reply_size)
+        declare_echo(session, KeySpace(f"{prefix}/raw"), _raw_answer)
         session.declare_subscriber(f"{prefix}/stop", lambda _s: stop.set())
         with ManagerLink(session, KeySpace(prefix), "bench-manager", lambda h, _e: h.drivers[0]):
             print("ready", flush=True)
@@ -118,28 +107,6 @@ def _serve(prefix: str, connect: str, reply_size: int) -> int:
 
 
 # --- the requester ---------------------------------------------------------------------------
-
-
-class _Requester:
-    """Bare Zenoh with exactly the wait pattern of SimulatorLink.request."""
-
-    def __init__(self, session: zenoh.Session, keys: KeySpace, decode: bool) -> None:
-        self._wake = threading.Lock()
-        self._wake.acquire()
-        self._decode = decode
-        self._pub = session.declare_publisher(
-            keys.event(SIM_ID), congestion_control=BLOCK, express=True
-        )
-        self._sub = session.declare_subscriber(keys.delegation(SIM_ID), self._on_reply)
-
-    def _on_reply(self, sample: zenoh.Sample) -> None:
-        if self._decode:
-            msgpack.unpackb(sample.payload.to_bytes())
-        self._wake.release()
-
-    def request(self, payload: bytes, timeout_s: float) -> bool:
-        self._pub.put(payload)
-        return self._wake.acquire(timeout=timeout_s)
 
 
 def _pct(values: list[float], q: float) -> float:
@@ -179,8 +146,12 @@ def main(argv: list[str]) -> int:
         try:
             assert child.stdout is not None
             child.stdout.readline()  # "ready"
-            bare = _Requester(session, KeySpace(f"{prefix}/bare"), decode=False)
-            raw = _Requester(session, KeySpace(f"{prefix}/raw"), decode=True)
+            bare = BareRequester(session, KeySpace(f"{prefix}/bare"))
+            raw = BareRequester(
+                session,
+                KeySpace(f"{prefix}/raw"),
+                read=lambda sample: msgpack.unpackb(sample.payload.to_bytes()),
+            )
             with SimulatorLink(session, KeySpace(prefix), hello) as link:
                 if not link.wait_for_manager(20.0):
                     print("responder did not come up", file=sys.stderr)
