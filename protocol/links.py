@@ -76,7 +76,8 @@ class LinkClosedError(RuntimeError):
 
 @dataclass
 class SimulatorStats:
-    """Counters of a :class:`SimulatorLink`; ``stats`` returns a consistent copy."""
+    """Counters of a :class:`SimulatorLink`; ``stats`` returns a copy (consistent when taken
+    between requests: the hot path bumps its counters without a lock)."""
 
     events_published: int = 0  # every event sent, requests and terminal ones
     requests: int = 0  # events that waited for a delegation

@@ -2,16 +2,17 @@
 
 Design choices (the full contract is in README.md):
 
-* A message object cannot exist in an invalid state: every dataclass validates (and normalises:
-  lists to tuples, integer floats to floats) in ``__post_init__``. The sender therefore fails at
+* A message object cannot exist in an invalid state: building one validates it (and
+  normalises: lists to tuples, integer floats to floats). The sender therefore fails at
   construction, next to the bug, and the receiver validates exactly once, while decoding.
 * Two validators, one contract. The two messages of every decision (intervention,
-  delegation) are first decoded by msgspec into typed schemas (compiled code: type, range and
-  length checks without a Python loop), and accepted only if the message has exactly this
-  version's fields. Anything else, valid or not, goes down the general path: hand-written
-  straight-line checks that define the contract and word every error. So the fast path only
-  decides *how fast* a message is accepted, never *whether*: tests/protocol checks that both
-  paths agree on every input.
+  delegation) are msgspec Structs: msgspec decodes them straight into the message object,
+  checking every field's type, range and length in compiled code, and only the cross-field
+  rules run in Python. That path takes only messages with exactly this version's fields.
+  Anything else, valid or not, goes down the general path: hand-written straight-line checks
+  that define the contract and word every error. So the fast path only decides *how fast* a
+  message is accepted, never *whether*: tests/protocol checks that both paths agree on every
+  input. Hello and error messages, read once or rarely, are plain frozen dataclasses.
 * Decoding is bounded before any work is done (payload size, then msgpack's own limits), and
   every failure, whatever the input bytes, is a :class:`~protocol.errors.ProtocolError`.
 * Unknown extra fields are ignored, so a peer may add optional fields within one version.
@@ -485,7 +486,8 @@ def _apply(msg: msgspec.Struct, values: dict[str, Any]) -> None:
 
 
 # --- the messages -------------------------------------------------------------------------------
-# frozen (immutable, comparable), not slots (see _from_wire). Constructing one validates it.
+# All immutable and comparable; constructing one validates it. The dataclasses are not slotted
+# (see _from_wire); the Structs are validated by their metaclass.
 
 
 @dataclass(frozen=True)
