@@ -44,7 +44,6 @@ from protocol.transport import TransportConfig, open_session
 
 TARGET_RATIO = 1.25
 N_OBS = 48  # an observation vector that makes the event about 600 bytes
-BLOCK = zenoh.CongestionControl.BLOCK
 
 
 def _hello(sim_id: str) -> Hello:
