@@ -77,3 +77,12 @@ def test_sb3_control_case(tmp_path):
     team = json.loads((out / "results.json").read_text())["teams"][0]
     assert team["controls"]["sb3-s0"]["all"]["n"] == 6
     assert "sb3-s0 vs solo-ai / all" in team["paired"]
+
+
+@pytest.mark.parametrize(
+    "path", sorted((Path(__file__).parents[2] / "experiments" / "suites").glob("*.toml"))
+)
+def test_every_shipped_suite_file_loads(path: Path) -> None:
+    suite = Suite.load(path)  # known keys, known teams
+    assert suite.teams and suite.test_seeds[0] < suite.test_seeds[1]
+    assert suite.train_seed0 >= suite.test_seeds[1]  # training never touches a test seed
