@@ -5,6 +5,10 @@
 Calibration seeds start at 900,000 and are never test seeds (the suite's test seeds are below
 100,000). For mixed teams it also reports how often each driver fails where the other succeeds
 on the same seed: delegation can only beat both drivers where those sets are not empty.
+That is necessary, not sufficient: which driver fails may be luck that no manager can see. The
+second table is a check a manager can pass: the better driver *per task* (the task is in the
+manager's observation) against the best single driver. Where it gains nothing, a manager must
+find the complementarity within episodes, from what it observes.
 """
 
 from __future__ import annotations
@@ -25,6 +29,24 @@ def solo_outcomes(scenario, team, driver: str, task: str, seeds) -> list[bool]:
     ]
 
 
+def per_task_check(team: str, res: dict[str, dict[str, list[bool]]]) -> str:
+    """One table row: the best single driver's n_g over all tasks, and that of choosing the
+    better driver for each task (what a manager gets from the task alone)."""
+
+    def rate(outcomes: list[bool]) -> float:
+        return sum(outcomes) / len(outcomes)
+
+    single = {d: sum(rate(res[d][t]) for t in TASKS) / len(TASKS) for d in res}
+    best = max(single, key=lambda d: single[d])
+    picks = {t: max(res, key=lambda d, t=t: rate(res[d][t])) for t in TASKS}
+    per_task = sum(rate(res[picks[t]][t]) for t in TASKS) / len(TASKS)
+    choice = ", ".join(f"{t}: {picks[t]}" for t in TASKS)
+    return (
+        f"| {team} | {best} {single[best]:.3f} | {per_task:.3f} ({choice}) | "
+        f"{per_task - single[best]:+.3f} |"
+    )
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--episodes", type=int, default=200, help="per team, driver and task")
@@ -42,6 +64,7 @@ def main(argv: list[str] | None = None) -> int:
         "| team | driver | context | " + " | ".join(TASKS) + " | only (L/R/S) |",
         "|---|---|---|" + "---|" * len(TASKS) + "---|",
     ]
+    per_task_rows = []
     for name in args.teams.split(","):
         team = load_team(name)
         res = {
@@ -67,6 +90,15 @@ def main(argv: list[str] | None = None) -> int:
                 + "/".join(f"{x:.2f}" for x in only)
                 + " |"
             )
+        per_task_rows.append(per_task_check(name, res))
+    lines += [
+        "",
+        "The better driver per task against the best single driver (n_g over all tasks):",
+        "",
+        "| team | best single driver | the better driver per task | gain |",
+        "|---|---|---|---|",
+        *per_task_rows,
+    ]
     lines.append("")
     lines.append(
         f"Measured in {time.perf_counter() - t0:.0f} s with `python -m experiments.calibrate "

@@ -11,6 +11,7 @@ from pathlib import Path
 import pytest
 
 from experiments.calibrate import main as calibrate_main
+from experiments.calibrate import per_task_check
 
 BIN = Path(sys.executable).parent
 
@@ -61,4 +62,17 @@ def test_calibration_table_on_calibration_seeds(tmp_path, capsys):
     assert "900000..900002" in text
     rows = [line for line in text.splitlines() if line.startswith("| distracted_none")]
     cell = re.compile(r"\d\.\d\d \[\d\.\d\d, \d\.\d\d\]")  # n_g [Wilson interval]
-    assert len(rows) == 2 and all(len(cell.findall(line)) == 3 for line in rows)
+    solo_rows = [line for line in rows if cell.search(line)]
+    assert len(solo_rows) == 2 and all(len(cell.findall(line)) == 3 for line in solo_rows)
+    assert len(rows) == 3  # and the per-task check
+
+
+def test_per_task_check_picks_the_better_driver_for_each_task():
+    w, f = True, False
+    res = {  # human: good on right only; ai: good on left and straight
+        "human": {"left": [w, f, f, f], "right": [w, w, w, w], "straight": [f, f, f, f]},
+        "ai": {"left": [w, w, w, f], "right": [w, f, f, f], "straight": [w, w, f, f]},
+    }
+    row = per_task_check("mixed", res)
+    # best single: ai (0.75 + 0.25 + 0.5) / 3 = 0.5; per task: (0.75 + 1 + 0.5) / 3 = 0.75
+    assert row == ("| mixed | ai 0.500 | 0.750 (left: ai, right: human, straight: ai) | +0.250 |")
