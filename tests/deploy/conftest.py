@@ -3,7 +3,7 @@ prefix, free port, every child killed at teardown, their stderr printed when the
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -31,21 +31,10 @@ class Stacks:
                 print(stack.tails())
 
 
-_FAILED = pytest.StashKey[bool]()
-
-
-@pytest.hookimpl(wrapper=True, tryfirst=True)
-def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo[None]) -> Any:
-    report = yield
-    if report.when == "call":
-        item.stash[_FAILED] = report.failed
-    return report
-
-
 @pytest.fixture
-def stacks(tmp_path: Path, request: pytest.FixtureRequest) -> Iterator[Stacks]:
+def stacks(tmp_path: Path, test_failed: Callable[[], bool]) -> Iterator[Stacks]:
     made = Stacks(tmp_path)
     try:
         yield made
     finally:
-        made.close(request.node.stash.get(_FAILED, True))
+        made.close(test_failed())

@@ -328,22 +328,10 @@ class Lab:
                 print(proc.tail())
 
 
-@pytest.hookimpl(wrapper=True, tryfirst=True)
-def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo[None]) -> Any:
-    """Remember whether the test body failed, so the fixture can print the children's logs."""
-    report = yield
-    if report.when == "call":
-        item.stash[_FAILED] = report.failed
-    return report
-
-
-_FAILED = pytest.StashKey[bool]()
-
-
 @pytest.fixture
-def lab(tmp_path: Path, request: pytest.FixtureRequest) -> Iterator[Lab]:
+def lab(tmp_path: Path, test_failed: Callable[[], bool]) -> Iterator[Lab]:
     the_lab = Lab(tmp_path)
     try:
         yield the_lab
     finally:
-        the_lab.close(request.node.stash.get(_FAILED, True))
+        the_lab.close(test_failed())
