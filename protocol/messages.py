@@ -27,7 +27,7 @@ import math
 import sys
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
-from typing import Annotated, Any, ClassVar, Final, Literal, TypeAlias
+from typing import Annotated, Any, ClassVar, Final, Literal, Self, TypeAlias
 
 import msgpack
 import msgspec
@@ -541,15 +541,26 @@ class Hello:
         return dataclasses.replace(self, **changes)
 
 
-class Intervention(
+class _HotMessage(
     msgspec.Struct,
     metaclass=_Validated,
     frozen=True,
-    gc=False,
+    gc=False,  # plain data only: no reference cycles for the collector to find
     tag_field="type",
-    tag="intervention",
     forbid_unknown_fields=True,
 ):
+    """What the two Struct messages share: the wire options, encoding and ``replace``.
+    Each subclass names its ``type`` tag and its fields."""
+
+    def encode(self) -> bytes:
+        return _packb(self)
+
+    def replace(self, **changes: Any) -> Self:
+        """A copy with some fields changed (validated like a new message)."""
+        return type(self)(**{**_struct_dict(self), **changes})
+
+
+class Intervention(_HotMessage, tag="intervention"):
     """One critical point of an episode (β = 1): the simulator's question to the manager.
 
     Not hashable (``onsets`` is a dict). ``onsets`` counts the cue onsets since the previous
@@ -604,23 +615,8 @@ class Intervention(
     def from_wire(cls, m: dict[str, Any]) -> Intervention:
         return _from_wire(cls, _intervention_values, m)
 
-    def encode(self) -> bytes:
-        return _packb(self)
 
-    def replace(self, **changes: Any) -> Intervention:
-        """A copy with some fields changed (validated like a new message)."""
-        return Intervention(**{**_struct_dict(self), **changes})
-
-
-class Delegation(
-    msgspec.Struct,
-    metaclass=_Validated,
-    frozen=True,
-    gc=False,
-    tag_field="type",
-    tag="delegation",
-    forbid_unknown_fields=True,
-):
+class Delegation(_HotMessage, tag="delegation"):
     """The manager's answer to one non-terminal event: who drives from now on."""
 
     TYPE: ClassVar[str] = "delegation"
@@ -649,13 +645,6 @@ class Delegation(
     @classmethod
     def from_wire(cls, m: dict[str, Any]) -> Delegation:
         return _from_wire(cls, _delegation_values, m)
-
-    def encode(self) -> bytes:
-        return _packb(self)
-
-    def replace(self, **changes: Any) -> Delegation:
-        """A copy with some fields changed (validated like a new message)."""
-        return Delegation(**{**_struct_dict(self), **changes})
 
     @classmethod
     def answer(cls, event: Intervention, driver: str, manager_id: str) -> Delegation:
