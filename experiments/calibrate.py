@@ -1,10 +1,10 @@
 """Solo success rates of every built-in team's drivers, on calibration seeds only.
 
-    python -m experiments.calibrate [--episodes 200] [--out docs/calibration.md]
+    python -m experiments.calibrate [--episodes 200] [--scenario FILE] [--out docs/calibration.md]
 
 Calibration seeds start at 900,000 and are never test seeds (the suite's test seeds are below
-100,000). For mixed teams it also reports how often each driver fails where the other succeeds
-on the same seed: delegation can only beat both drivers where those sets are not empty.
+100,000). For mixed teams it also reports how often each driver reaches the goal where every
+other fails, on the same seed: delegation can only beat them all where those sets are not empty.
 That is necessary, not sufficient: which driver fails may be luck that no manager can see. The
 second table is a check a manager can pass: the better driver *per task* (the task is in the
 manager's observation) against the best single driver. Where it gains nothing, a manager must
@@ -17,7 +17,7 @@ import argparse
 import time
 
 from experiments.stats import wilson
-from sim_server.episodes import TASKS, Episode, Scenario
+from sim_server.episodes import Episode, Scenario, load_scenario
 from sim_server.teams import load_team, team_names
 
 CALIBRATION_SEED0 = 900_000
@@ -36,11 +36,12 @@ def per_task_check(team: str, res: dict[str, dict[str, list[bool]]]) -> str:
     def rate(outcomes: list[bool]) -> float:
         return sum(outcomes) / len(outcomes)
 
-    single = {d: sum(rate(res[d][t]) for t in TASKS) / len(TASKS) for d in res}
+    tasks = list(next(iter(res.values())))
+    single = {d: sum(rate(res[d][t]) for t in tasks) / len(tasks) for d in res}
     best = max(single, key=lambda d: single[d])
-    picks = {t: max(res, key=lambda d, t=t: rate(res[d][t])) for t in TASKS}
-    per_task = sum(rate(res[picks[t]][t]) for t in TASKS) / len(TASKS)
-    choice = ", ".join(f"{t}: {picks[t]}" for t in TASKS)
+    picks = {t: max(res, key=lambda d, t=t: rate(res[d][t])) for t in tasks}
+    per_task = sum(rate(res[picks[t]][t]) for t in tasks) / len(tasks)
+    choice = ", ".join(f"{t}: {picks[t]}" for t in tasks)
     return (
         f"| {team} | {best} {single[best]:.3f} | {per_task:.3f} ({choice}) | "
         f"{per_task - single[best]:+.3f} |"
@@ -51,9 +52,11 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--episodes", type=int, default=200, help="per team, driver and task")
     ap.add_argument("--teams", default=",".join(team_names()))
+    ap.add_argument("--scenario", default=None, metavar="FILE", help="scenario TOML")
     ap.add_argument("--out", default=None)
     args = ap.parse_args(argv)
-    scenario = Scenario()
+    scenario = Scenario(load_scenario(args.scenario))
+    tasks = scenario.tasks
     seeds = range(CALIBRATION_SEED0, CALIBRATION_SEED0 + args.episodes)
     t0 = time.perf_counter()
     lines = [
@@ -61,26 +64,30 @@ def main(argv: list[str] | None = None) -> int:
         f"({CALIBRATION_SEED0}..{CALIBRATION_SEED0 + args.episodes - 1}); 95 % Wilson intervals. "
         "'only' = share of seeds where this driver reaches the goal and the other does not.",
         "",
-        "| team | driver | context | " + " | ".join(TASKS) + " | only (L/R/S) |",
-        "|---|---|---|" + "---|" * len(TASKS) + "---|",
+        "| team | driver | context | "
+        + " | ".join(tasks)
+        + f" | only ({'/'.join(t[0].upper() for t in tasks)}) |",
+        "|---|---|---|" + "---|" * len(tasks) + "---|",
     ]
     per_task_rows = []
     for name in args.teams.split(","):
         team = load_team(name)
         res = {
-            d: {t: solo_outcomes(scenario, team, d, t, seeds) for t in TASKS}
+            d: {t: solo_outcomes(scenario, team, d, t, seeds) for t in tasks}
             for d in team.driver_names
         }
         for d in team.driver_names:
-            other = next(o for o in team.driver_names if o != d)
+            others = [o for o in team.driver_names if o != d]
             cells, only = [], []
-            for t in TASKS:
+            for t in tasks:
                 k, n = sum(res[d][t]), len(res[d][t])
                 lo, hi = wilson(k, n)
                 cells.append(f"{k / n:.2f} [{lo:.2f}, {hi:.2f}]")
-                only.append(
-                    sum(a and not b for a, b in zip(res[d][t], res[other][t], strict=True)) / n
-                )
+                alone = [
+                    mine and not any(res[o][t][i] for o in others)
+                    for i, mine in enumerate(res[d][t])
+                ]
+                only.append(sum(alone) / n)
             ctx = team.drivers[team.index(d)].context
             params = ", ".join(f"{k}={v}" for k, v in ctx.to_spec().items() if k != "kind")
             lines.append(
@@ -102,7 +109,9 @@ def main(argv: list[str] | None = None) -> int:
     lines.append("")
     lines.append(
         f"Measured in {time.perf_counter() - t0:.0f} s with `python -m experiments.calibrate "
-        f"--episodes {args.episodes}`."
+        f"--episodes {args.episodes}"
+        + (f" --scenario {args.scenario}" if args.scenario else "")
+        + "`."
     )
     text = "\n".join(lines)
     print(text)

@@ -3,6 +3,7 @@ on loopback, no router), show progress, print n_g and interventions, stop both c
 
     hybrid-run                                   # the default: a random manager, 10 seeds x 3 tasks
     hybrid-run --team night1_colorblind1 --manager always-ai --seeds 0:100
+    hybrid-run --scenario t_junction.toml --manager sac   # another map (docs/simulator.md)
 """
 
 from __future__ import annotations
@@ -27,17 +28,26 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--manager", default="random")
     ap.add_argument("--manager-config", default=None)
     ap.add_argument("--seeds", default="0:10")
-    ap.add_argument("--tasks", default="left,right,straight")
+    ap.add_argument("--scenario", default=None, metavar="FILE", help="scenario TOML")
+    ap.add_argument("--tasks", default=None, help="comma list (default: the map's tasks)")
     ap.add_argument("--seed", type=int, default=0, help="the manager's seed")
     ap.add_argument("--results", default=None, help="default: results/run-<time>.jsonl")
     args = ap.parse_args(argv)
 
+    # Only to check the arguments and count episodes; no Zenoh here.
+    from sim_server.cli import check_tasks, parse_seeds, parse_tasks
+    from sim_server.episodes import Scenario, load_scenario
+
+    try:
+        scenario = Scenario(load_scenario(args.scenario))
+        tasks = check_tasks(parse_tasks(args.tasks) if args.tasks else None, scenario)
+        total = len(parse_seeds(args.seeds)) * len(tasks)
+    except (ValueError, argparse.ArgumentTypeError) as exc:
+        print(f"hybrid-run: {exc}", file=sys.stderr)
+        return 2
     results = Path(args.results or f"results/run-{time.strftime('%Y%m%d-%H%M%S')}.jsonl")
     results.parent.mkdir(parents=True, exist_ok=True)
     results.unlink(missing_ok=True)
-    from sim_server.cli import parse_seeds, parse_tasks  # only for counting, no Zenoh here
-
-    total = len(parse_seeds(args.seeds)) * len(parse_tasks(args.tasks))
     signals = StopSignals().arm()
     interrupted = False
     sim_code = 1
@@ -46,12 +56,13 @@ def main(argv: list[str] | None = None) -> int:
             sim_code = run_cell(
                 team=args.team,
                 seeds=args.seeds,
-                tasks=args.tasks,
+                tasks=",".join(tasks),
                 results=results,
                 manager=args.manager,
                 manager_config=Path(args.manager_config) if args.manager_config else None,
                 manager_seed=args.seed,
                 on_progress=bar.update,
+                extra_sim_args=["--scenario", args.scenario] if args.scenario else (),
             )
     except KeyboardInterrupt:
         interrupted = True

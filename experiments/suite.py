@@ -28,6 +28,7 @@ from tqdm import tqdm
 
 from experiments.processes import run_cell
 from experiments.stats import mcnemar, wilson
+from sim_server.episodes import Scenario, load_scenario
 from sim_server.results import provenance, read_results
 from sim_server.teams import load_team
 
@@ -50,6 +51,7 @@ class Suite:
     sac: dict[str, Any] = field(default_factory=dict)
     sb3_algo: str = "dqn"  # the optional "sb3" control: a Stable-Baselines3 manager
     sb3_timesteps: int = 20_000  # decisions it trains on, in-process through ManagerEnv
+    scenario: dict[str, Any] = field(default_factory=dict)  # ScenarioConfig keys; {}: the paper's
     source: str = ""
 
     @classmethod
@@ -69,7 +71,14 @@ class Suite:
             raise ValueError(f"suite {path}: {exc}") from None
         for team in suite.teams:
             load_team(team)  # fail now, not an hour in
+        offered = suite.build_scenario().tasks
+        missing = [t for t in suite.tasks if t not in offered]
+        if missing:
+            raise ValueError(f"suite {path}: task(s) {missing} not offered by its map: {offered}")
         return suite
+
+    def build_scenario(self) -> Scenario:
+        return Scenario(load_scenario(self.scenario or None))
 
     @property
     def seeds_arg(self) -> str:
@@ -89,10 +98,15 @@ def cell_complete(path: Path, expected: int) -> bool:
 
 
 def run_team(suite: Suite, team_name: str, out: Path, bar: tqdm) -> None:
-    team = load_team(team_name)
-    cells = out / "cells" / team_name
+    team = load_team(team_name)  # a built-in name or a team file
+    cells = out / "cells" / team.name
     cells.mkdir(parents=True, exist_ok=True)
     tasks = ",".join(suite.tasks)
+    scenario_args: list[str] = []
+    if suite.scenario:
+        scenario_file = out / "scenario.toml"
+        scenario_file.write_text(_toml(suite.scenario, {}), encoding="utf-8")
+        scenario_args = ["--scenario", str(scenario_file)]
 
     def cell(name: str, expected: int, **kw: Any) -> None:
         path = cells / f"{name}.jsonl"
@@ -100,12 +114,18 @@ def run_team(suite: Suite, team_name: str, out: Path, bar: tqdm) -> None:
             bar.update(expected)
             return
         path.unlink(missing_ok=True)
-        bar.set_postfix_str(f"{team_name}: {name}")
+        bar.set_postfix_str(f"{team.name}: {name}")
         code = run_cell(
-            team=team_name, tasks=tasks, results=path, on_progress=bar.update, quiet=True, **kw
+            team=team_name,
+            tasks=tasks,
+            results=path,
+            on_progress=bar.update,
+            quiet=True,
+            extra_sim_args=scenario_args,
+            **kw,
         )
         if code != 0 or not cell_complete(path, expected):
-            raise RuntimeError(f"cell {team_name}/{name} failed (sim-server exit code {code})")
+            raise RuntimeError(f"cell {team.name}/{name} failed (sim-server exit code {code})")
 
     if "solo" in suite.controls:
         for driver in team.driver_names:
@@ -153,7 +173,7 @@ def run_team(suite: Suite, team_name: str, out: Path, bar: tqdm) -> None:
         for k in suite.training_seeds:
             model = cells / f"sb3-s{k}.zip"
             if not model.exists():
-                bar.set_postfix_str(f"{team_name}: sb3-s{k} training")
+                bar.set_postfix_str(f"{team.name}: sb3-s{k} training")
                 subprocess.run(
                     [
                         sys.executable,
@@ -161,6 +181,9 @@ def run_team(suite: Suite, team_name: str, out: Path, bar: tqdm) -> None:
                         "experiments.train_sb3",
                         "--team",
                         team_name,
+                        *scenario_args,
+                        "--tasks",
+                        tasks,
                         "--algo",
                         suite.sb3_algo,
                         "--timesteps",
@@ -190,13 +213,19 @@ def run_team(suite: Suite, team_name: str, out: Path, bar: tqdm) -> None:
         if cell_complete(path, suite.n_test):
             bar.update(suite.n_test)
         else:
-            bar.set_postfix_str(f"{team_name}: oracle")
+            bar.set_postfix_str(f"{team.name}: oracle")
             run_oracle(team_name, suite, path, bar)
 
 
 def _toml(top: dict[str, Any], sac: dict[str, Any]) -> str:
     def val(v: Any) -> str:
-        return json.dumps(v) if not isinstance(v, bool) else ("true" if v else "false")
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        if isinstance(v, dict):  # an inline table
+            return "{" + ", ".join(f"{json.dumps(k)} = {val(x)}" for k, x in v.items()) + "}"
+        if isinstance(v, (list, tuple)):
+            return "[" + ", ".join(val(x) for x in v) + "]"
+        return json.dumps(v)
 
     lines = [f"{k} = {val(v)}" for k, v in top.items()]
     if sac:
@@ -206,15 +235,15 @@ def _toml(top: dict[str, Any], sac: dict[str, Any]) -> str:
 
 def run_oracle(team_name: str, suite: Suite, path: Path, bar: tqdm) -> None:
     """The oracle runs in-process: it branches the simulation itself (it is no manager)."""
-    from sim_server.episodes import Episode, Scenario
+    from sim_server.episodes import Episode
     from sim_server.episodes.oracle import oracle
 
-    team, scenario = load_team(team_name), Scenario()
+    team, scenario = load_team(team_name), suite.build_scenario()
     path.unlink(missing_ok=True)
     with open(path, "w", encoding="utf-8") as f:
         f.write(
             json.dumps(
-                {"type": "run", "team": team_name, "mode": "oracle", "budget": suite.oracle_budget}
+                {"type": "run", "team": team.name, "mode": "oracle", "budget": suite.oracle_budget}
             )
             + "\n"
         )
@@ -244,7 +273,7 @@ def _outcomes(path: Path, suite: Suite) -> dict[tuple[str, int], dict]:
 
 def analyse_team(suite: Suite, team_name: str, out: Path) -> dict[str, Any]:
     team = load_team(team_name)
-    cells = out / "cells" / team_name
+    cells = out / "cells" / team.name
     keys = [(t, s) for s in range(*suite.test_seeds) for t in suite.tasks]
     controls: dict[str, dict] = {}
     for path in sorted(cells.glob("*.jsonl")):
@@ -299,7 +328,7 @@ def analyse_team(suite: Suite, team_name: str, out: Path) -> dict[str, Any]:
                 b = [controls[other][k]["outcome"] == "goal" for k in ks]
                 paired[f"{sac} vs {other} / {task}"] = mcnemar(a, b)
     return {
-        "team": team_name,
+        "team": team.name,
         "kind": team_kind(team),
         "drivers": list(team.driver_names),
         "controls": by_task,
@@ -484,17 +513,23 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     out = Path(args.out or f"results/{suite.name}")
     out.mkdir(parents=True, exist_ok=True)
-    per_team = suite.n_test * (
-        (2 if "solo" in suite.controls else 0)
-        + ("random" in suite.controls)
-        + ("oracle" in suite.controls)
-        + (len(suite.training_seeds) if "sac" in suite.controls else 0)
-        + (len(suite.training_seeds) if "sb3" in suite.controls else 0)
-    ) + ("sac" in suite.controls) * len(suite.training_seeds) * (
-        -(-suite.train_episodes // len(suite.tasks)) * len(suite.tasks)
-    )
+
+    def episodes_of(team: str) -> int:  # for the progress bar
+        n_cells = (
+            len(load_team(team).drivers) * ("solo" in suite.controls)
+            + ("random" in suite.controls)
+            + ("oracle" in suite.controls)
+            + len(suite.training_seeds) * (("sac" in suite.controls) + ("sb3" in suite.controls))
+        )
+        n_train = -(-suite.train_episodes // len(suite.tasks)) * len(suite.tasks)
+        return (
+            suite.n_test * n_cells + ("sac" in suite.controls) * len(suite.training_seeds) * n_train
+        )
+
     t0 = time.perf_counter()
-    with tqdm(total=per_team * len(suite.teams), desc=f"suite {suite.name}", unit="ep") as bar:
+    with tqdm(
+        total=sum(map(episodes_of, suite.teams)), desc=f"suite {suite.name}", unit="ep"
+    ) as bar:
         for team in suite.teams:
             run_team(suite, team, out, bar)
     report = {
@@ -509,6 +544,7 @@ def main(argv: list[str] | None = None) -> int:
             "training_seeds": suite.training_seeds,
             "oracle_budget": suite.oracle_budget,
             "sac": suite.sac,
+            "scenario": suite.build_scenario().config.to_mapping(),
         },
         "provenance": provenance(),
         "wall_s": time.perf_counter() - t0,

@@ -25,7 +25,7 @@ from manager_agent.managers.base import Decision, Manager
 from manager_agent.policies.sac_manager import SACManager
 from protocol import Hello, Intervention
 from sim_server import wire
-from sim_server.episodes import TASKS, DecisionPoint, Episode, Scenario
+from sim_server.episodes import TASKS, DecisionPoint, Episode, Scenario, load_scenario
 from sim_server.teams import Team, load_team
 
 TEST_SEED0 = 1_000_000
@@ -63,8 +63,8 @@ def play(
     return goal, reward, tally.decisions
 
 
-def heldout_seeds(n_per_task: int) -> list[tuple[str, int]]:
-    return [(task, TEST_SEED0 + k) for k in range(n_per_task) for task in TASKS]
+def heldout_seeds(n_per_task: int, tasks: Sequence[str] = TASKS) -> list[tuple[str, int]]:
+    return [(task, TEST_SEED0 + k) for k in range(n_per_task) for task in tasks]
 
 
 def solo_goals(team: Team, scenario: Scenario, driver: str, seeds: Sequence[tuple[str, int]]):
@@ -128,7 +128,8 @@ def train(
 
         bar = tqdm(total=episodes, desc=f"sac {team.name}", file=sys.stderr)
     for k in range(episodes):
-        _, reward, _ = play(manager, hello, team, scenario, TASKS[k % 3], k, k)
+        task = scenario.tasks[k % len(scenario.tasks)]
+        _, reward, _ = play(manager, hello, team, scenario, task, k, k)
         if bar is not None:
             bar.update(1)
             bar.set_postfix(phase=manager.phase(), R=f"{reward:+.2f}")
@@ -166,8 +167,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--eval-every", type=int, default=0)
     ap.add_argument("--log", default=None, help="JSONL training log")
     ap.add_argument("--save", default=None, help="checkpoint path")
+    ap.add_argument("--scenario", default=None, metavar="FILE", help="scenario TOML")
     args = ap.parse_args(argv)
-    team, scenario = load_team(args.team), Scenario()
+    team, scenario = load_team(args.team), Scenario(load_scenario(args.scenario))
     manager = SACManager(
         seed=args.seed,
         solo_episodes=args.solo,
@@ -176,7 +178,7 @@ def main(argv: list[str] | None = None) -> int:
         save_path=args.save,
     )
     total = args.solo * len(team.driver_names) + args.random + args.learn
-    seeds = heldout_seeds(args.test_per_task)
+    seeds = heldout_seeds(args.test_per_task, scenario.tasks)
     t0 = time.perf_counter()
     train(
         manager, team, scenario, total, eval_every=args.eval_every, eval_seeds=seeds, progress=True

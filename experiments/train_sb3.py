@@ -33,7 +33,7 @@ from manager_agent.managers.base import Decision, Manager
 from manager_agent.managers.builtin import AlwaysManager
 from manager_agent.managers.sb3 import ALGOS, META_ATTR, META_FORMAT, SB3Manager
 from protocol import ASKING_RULES, Hello, make_hello
-from sim_server.episodes import TASKS, Episode
+from sim_server.episodes import Episode
 
 #: Small-problem defaults: an episode is about ten decisions and the reward arrives at its
 #: end, so DQN must start learning early and sample often; PPO needs whole episodes per
@@ -58,6 +58,7 @@ DEFAULTS: dict[str, dict[str, Any]] = {
 def env_kwargs_from(args: argparse.Namespace) -> dict[str, Any]:
     return {
         "team": args.team,
+        "scenario": args.scenario,
         "tasks": args.tasks,
         "asking_rule": args.asking_rule,
         "observe_contexts": not args.no_context_estimate,
@@ -148,7 +149,7 @@ def hello_for(env: ManagerEnv, sim_id: str = "inprocess") -> Hello:
         sim_id,
         team=env.team.name,
         drivers=env.driver_names,
-        tasks=TASKS,
+        tasks=env.scenario.tasks,
         obs_names=env.obs_names,
         obs_units=env.obs_units,
         asking_rule=env.asking_rule,
@@ -211,7 +212,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--team", default="night1_colorblind1", help="built-in team or a .toml file")
     ap.add_argument("--algo", choices=ALGOS, default="dqn")
     ap.add_argument("--timesteps", type=int, default=50_000, help="decisions to train on")
-    ap.add_argument("--tasks", default=",".join(TASKS))
+    ap.add_argument("--scenario", default=None, metavar="FILE", help="scenario TOML")
+    ap.add_argument("--tasks", default=None, help="comma list (default: the map's tasks)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--reward-mode", choices=REWARD_MODES, default="terminal")
     ap.add_argument("--asking-rule", choices=ASKING_RULES, default="every_step")
@@ -249,7 +251,7 @@ def main(argv: list[str] | None = None) -> int:
         f"{time.perf_counter() - t0:.1f} s -> {path}"
     )
     if args.eval_per_task > 0:
-        seeds = [(t, s) for t, s in heldout_seeds(args.eval_per_task) if t in env.tasks]
+        seeds = heldout_seeds(args.eval_per_task, env.tasks)
         mine = [int(o == "goal") for o, _, _ in evaluate(SB3Manager(path), env, seeds)]
         for driver in env.driver_names:
             solo = [int(o == "goal") for o, _, _ in evaluate(AlwaysManager(driver), env, seeds)]

@@ -47,7 +47,7 @@ from gym_env.common import (
 from manager_agent.learning.reward import RewardConfig
 from protocol import ASKING_RULES
 from sim_server.episodes import TASKS, DecisionPoint, Episode, EpisodeResult, Scenario
-from sim_server.episodes.scenario import ScenarioConfig
+from sim_server.episodes.scenario import ScenarioConfig, load_scenario
 from sim_server.teams import Team, load_team
 
 #: Episode seeds the env trains on by default: below ``experiments.train_inprocess.TEST_SEED0``
@@ -59,13 +59,15 @@ ORDERS: Final = ("random", "cycle")
 _MAX_REDRAWS: Final = 100
 
 
-def parse_tasks(tasks: str | Iterable[str]) -> tuple[str, ...]:
+def parse_tasks(tasks: str | Iterable[str], offered: Sequence[str] = TASKS) -> tuple[str, ...]:
     """``"left"``, ``"left,right"`` or a sequence; every name must be a task of the scenario."""
     names = tuple(t.strip() for t in tasks.split(",")) if isinstance(tasks, str) else tuple(tasks)
     names = tuple(t for t in names if t)
-    bad = [t for t in names if t not in TASKS]
+    bad = [t for t in names if t not in offered]
     if bad or not names:
-        raise ValueError(f"tasks must be a non-empty subset of {list(TASKS)}, got {tasks!r}")
+        raise ValueError(
+            f"tasks must be a non-empty subset of the scenario's {list(offered)}, got {tasks!r}"
+        )
     return names
 
 
@@ -77,22 +79,28 @@ class ManagerEnv(gym.Env[np.ndarray, np.int64]):
     def __init__(
         self,
         team: str | Team = "night1_colorblind1",
-        tasks: str | Iterable[str] = TASKS,
+        tasks: str | Iterable[str] | None = None,
         seed: int | None = None,
         asking_rule: str = "every_step",
         observe_contexts: bool = True,
         reward_mode: str = "terminal",
         episode_seeds: Sequence[int] | None = None,
         order: str = "random",
-        scenario: ScenarioConfig | Mapping[str, Any] | None = None,
+        scenario: ScenarioConfig | Mapping[str, Any] | str | None = None,
         reward: RewardConfig | Mapping[str, Any] | None = None,
         render_mode: str | None = None,
     ) -> None:
         """``team``: a built-in team name, a team TOML path, or a Team. ``seed``: used by the
         first ``reset()`` that is given none, so ``gymnasium.make(..., seed=3)`` alone is
-        reproducible. ``scenario``: ScenarioConfig fields (defaults: the experiments')."""
+        reproducible. ``scenario``: ScenarioConfig fields or a scenario file (defaults: the
+        experiments'). ``tasks``: default, every task the scenario's map offers."""
         self.team = team if isinstance(team, Team) else load_team(team)
-        self.tasks = parse_tasks(tasks)
+        if not isinstance(scenario, ScenarioConfig):
+            scenario = load_scenario(scenario)
+        self.scenario = Scenario(scenario)
+        self.tasks = parse_tasks(
+            self.scenario.tasks if tasks is None else tasks, self.scenario.tasks
+        )
         if asking_rule not in ASKING_RULES:
             raise ValueError(
                 f"asking_rule must be one of {list(ASKING_RULES)}, got {asking_rule!r}"
@@ -105,9 +113,6 @@ class ManagerEnv(gym.Env[np.ndarray, np.int64]):
         self.episode_seeds: Sequence[int] = TRAIN_SEEDS if episode_seeds is None else episode_seeds
         if len(self.episode_seeds) == 0:
             raise ValueError("episode_seeds is empty")
-        if isinstance(scenario, Mapping):
-            scenario = ScenarioConfig.from_mapping(dict(scenario))
-        self.scenario = Scenario(scenario)
         self._tracker = RewardTracker(reward_mode, reward_config(reward))
         self.reward_mode = reward_mode
         self.render_mode = render_mode
@@ -140,8 +145,8 @@ class ManagerEnv(gym.Env[np.ndarray, np.int64]):
             raise ValueError(f"unknown reset option(s) {unknown}; known: ['seed', 'task']")
         for _ in range(_MAX_REDRAWS):
             ep_seed, task = self._next_episode(options)
-            if task not in TASKS:
-                raise ValueError(f"unknown task {task!r}; tasks: {list(TASKS)}")
+            if task not in self.scenario.tasks:
+                raise ValueError(f"unknown task {task!r}; tasks: {list(self.scenario.tasks)}")
             episode = Episode(
                 self.scenario, self.team, task, ep_seed, self.asking_rule, self.observe_contexts
             )

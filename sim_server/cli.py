@@ -3,10 +3,13 @@
     sim-server --team night1_none --tasks left,right,straight --seeds 0:50 --results out.jsonl \
                --connect tcp/127.0.0.1:7447                      # managed by a remote manager
     sim-server --team night1_none --solo human --seeds 0:50 --results solo.jsonl   # no Zenoh
+    sim-server --scenario t_junction.toml --team night1_none --solo ai --seeds 0:50 # another map
     sim-server render out.jsonl --index 3 --out ep3.gif          # replay a recorded episode
     sim-server describe --team night1_colorblind1                # the hello: drivers, observation layout
 
-Seeds: ``A:B`` (A..B-1) or a comma list; every seed runs every task.
+Seeds: ``A:B`` (A..B-1) or a comma list; every seed runs every task (default: every task the
+scenario's map offers). A scenario file is TOML with the keys of ``ScenarioConfig``, e.g.
+``map = "t_junction"`` and ``map_options = { closed = "N" }`` (docs/simulator.md).
 """
 
 from __future__ import annotations
@@ -17,7 +20,7 @@ import uuid
 
 from protocol import KeySpace, SimulatorLink, TransportConfig
 from protocol.transport import StopSignals
-from sim_server.episodes import TASKS, Scenario, ScenarioConfig
+from sim_server.episodes import TASKS, Scenario, load_scenario
 from sim_server.server import ManagerUnavailable, Runner
 from sim_server.teams import load_team
 from sim_server.wire import hello_for
@@ -47,6 +50,20 @@ def parse_tasks(text: str) -> list[str]:
     return tasks
 
 
+def check_tasks(tasks: list[str] | None, scenario: Scenario) -> list[str]:
+    """The tasks to run: all the scenario offers when none are given, else those, which it
+    must offer."""
+    if tasks is None:
+        return list(scenario.tasks)
+    missing = [t for t in tasks if t not in scenario.tasks]
+    if missing:
+        raise ValueError(
+            f"task(s) {missing} not offered by map {scenario.config.map!r} from arm "
+            f"{scenario.config.team_arm}; its tasks: {list(scenario.tasks)}"
+        )
+    return tasks
+
+
 def run_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog="sim-server", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -54,7 +71,12 @@ def run_parser() -> argparse.ArgumentParser:
     ap.add_argument(
         "--team", default="night1_colorblind1", help="built-in team name or a .toml file"
     )
-    ap.add_argument("--tasks", type=parse_tasks, default=list(TASKS))
+    ap.add_argument(
+        "--scenario", default=None, metavar="FILE", help="scenario TOML (default: the paper's)"
+    )
+    ap.add_argument(
+        "--tasks", type=parse_tasks, default=None, help="comma list (default: the map's tasks)"
+    )
     ap.add_argument("--seeds", type=parse_seeds, default=list(range(10)))
     ap.add_argument("--results", default=None, help="JSON Lines results file (appended)")
     ap.add_argument(
@@ -95,7 +117,8 @@ def main(argv: list[str] | None = None) -> int:
     args = run_parser().parse_args(argv)
     try:
         team = load_team(args.team)
-        scenario = Scenario(ScenarioConfig())
+        scenario = Scenario(load_scenario(args.scenario))
+        args.tasks = check_tasks(args.tasks, scenario)
     except ValueError as exc:
         eprint(f"sim-server: {exc}")
         return 2
@@ -109,6 +132,7 @@ def main(argv: list[str] | None = None) -> int:
         "solo_driver": args.solo,
         "asking_rule": args.asking_rule,
         "observe_contexts": not args.no_context_estimate,
+        "scenario": scenario.config.to_mapping(),
         "tasks": args.tasks,
         "seeds": args.seeds,
     }
@@ -170,14 +194,16 @@ def describe_main(argv: list[str]) -> int:
 
     ap = argparse.ArgumentParser(prog="sim-server describe", description=describe_main.__doc__)
     ap.add_argument("--team", default="night1_colorblind1")
+    ap.add_argument("--scenario", default=None, metavar="FILE")
     ap.add_argument("--asking-rule", choices=("every_step", "on_onset"), default="every_step")
     args = ap.parse_args(argv)
     try:
         team = load_team(args.team)
+        scenario = Scenario(load_scenario(args.scenario))
     except ValueError as exc:
         eprint(f"sim-server describe: {exc}")
         return 2
-    hello = hello_for("describe", team, Scenario(ScenarioConfig()), args.asking_rule)
+    hello = hello_for("describe", team, scenario, args.asking_rule)
     print(json.dumps(hello.to_wire(), indent=1, default=list))
     return 0
 
@@ -193,7 +219,11 @@ def render_main(argv: list[str]) -> int:
     from sim_server.results import read_results
     from sim_server.teams import build_team
 
-    runs, episodes = read_results(args.results)
+    try:
+        runs, episodes = read_results(args.results)
+    except OSError as exc:
+        eprint(f"sim-server render: {args.results}: {exc.strerror}")
+        return 2
     if not 0 <= args.index < len(episodes):
         eprint(
             f"sim-server render: {args.results} has {len(episodes)} episodes; no index {args.index}"
@@ -201,10 +231,15 @@ def render_main(argv: list[str]) -> int:
         return 2
     rec = episodes[args.index]
     run = runs[-1]
-    team = build_team(run["team_spec"])
+    try:
+        team = build_team(run["team_spec"])
+        scenario = Scenario(load_scenario(run.get("scenario")))  # None in older files: the default
+    except ValueError as exc:
+        eprint(f"sim-server render: {args.results}: {exc}")
+        return 2
     decisions = rec["decisions"] or [rec.get("solo_driver") or team.driver_names[0]]
     n = render_episode(
-        Scenario(),
+        scenario,
         team,
         rec["task"],
         rec["seed"],

@@ -5,7 +5,7 @@ in-process training harness) goes through these two functions, so they cannot dr
 from __future__ import annotations
 
 from protocol import Hello, Intervention, make_hello
-from sim_server.episodes import TASKS, DecisionPoint, Episode, Scenario
+from sim_server.episodes import DecisionPoint, Episode, Scenario
 from sim_server.teams import Team
 
 
@@ -17,12 +17,12 @@ def hello_for(
     reply_timeout_s: float = 2.0,
 ) -> Hello:
     """The hello of a simulator running ``team`` in ``scenario`` (the observation's layout)."""
-    observer = Episode(scenario, team, TASKS[0], 0).observer
+    observer = Episode(scenario, team, scenario.tasks[0], 0).observer
     return make_hello(
         sim_id,
         team=team.name,
         drivers=team.driver_names,
-        tasks=TASKS,
+        tasks=scenario.tasks,
         obs_names=observer.names,
         obs_units=observer.units,
         asking_rule=asking_rule,

@@ -2,7 +2,7 @@
 the manager's observation at those points."""
 
 from sim_server.episodes.episode import DecisionPoint, Episode, EpisodeResult, Snapshot
-from sim_server.episodes.scenario import TASKS, Scenario, ScenarioConfig
+from sim_server.episodes.scenario import TASKS, Scenario, ScenarioConfig, load_scenario
 
 __all__ = [
     "TASKS",
@@ -12,4 +12,5 @@ __all__ = [
     "Scenario",
     "ScenarioConfig",
     "Snapshot",
+    "load_scenario",
 ]

@@ -1,5 +1,10 @@
-"""The experiment's scenario: a team car with a task at one intersection and background cars
+"""The experiment's scenario: a team car with a task at one junction and background cars
 whose routes cross or merge with the team's, placed so that they meet it.
+
+The junction is a registered map (``ScenarioConfig.map``: the paper's ``four_way`` by default,
+``t_junction``, or one of your own, see :mod:`sim_server.roads.maps`); the tasks are the
+maneuvers its team arm offers. A scenario file is TOML with ScenarioConfig's keys (and
+``plugins``, the modules that register maps of your own), read by :func:`load_scenario`.
 
 Everything random here is drawn once, at reset, from the episode seed (a numpy Generator is fine
 for a handful of draws); per-step randomness lives in the counter-based detection draws.
@@ -7,8 +12,12 @@ for a handful of draws); per-step randomness lives in the counter-based detectio
 
 from __future__ import annotations
 
+import importlib
 import math
-from dataclasses import dataclass, field
+import tomllib
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -16,7 +25,7 @@ from sim_server.cars.car import Car
 from sim_server.cars.interaction import links_between
 from sim_server.drivers.rule_based import speed_keeping_action
 from sim_server.parameters import DrivingParams
-from sim_server.roads import Path, single_intersection
+from sim_server.roads import Path, build_map
 
 TASKS = ("left", "right", "straight")
 ARMS = ("N", "E", "S", "W")
@@ -35,6 +44,9 @@ PALETTE = (
 class ScenarioConfig:
     """Defaults documented in docs/simulator.md. Ranges are uniform draws per episode."""
 
+    plugins: tuple[str, ...] = ()  # modules imported first (maps of your own register there)
+    map: str = "four_way"  # a registered junction map (sim_server.roads.maps)
+    map_options: Mapping[str, Any] = field(default_factory=dict)  # e.g. {closed = "N"}
     cell_size: float = 40.0
     arm_cells: int = 1
     team_arm: str = "S"
@@ -50,13 +62,59 @@ class ScenarioConfig:
     highlighted_cars: int = 2  # background cars painted each highlighted (blindness) colour
 
     @classmethod
-    def from_mapping(cls, values: dict) -> ScenarioConfig:
+    def from_mapping(cls, values: Mapping[str, Any]) -> ScenarioConfig:
         known = set(cls.__dataclass_fields__)
         unknown = sorted(set(values) - known)
         if unknown:
             raise ValueError(f"unknown scenario parameter(s) {unknown}; known: {sorted(known)}")
         conv = {k: tuple(v) if isinstance(v, list) else v for k, v in values.items()}
+        if not isinstance(conv.get("map_options", {}), Mapping):
+            raise ValueError("scenario: map_options must be a table of the map's parameters")
         return cls(**conv)
+
+    def to_mapping(self) -> dict[str, Any]:
+        """Plain data (for a results file's provenance); ``from_mapping`` reads it back."""
+        out = asdict(self)
+        out["plugins"] = list(self.plugins)
+        out["map_options"] = dict(self.map_options)
+        return out
+
+
+def load_scenario(source: str | Mapping[str, Any] | None) -> ScenarioConfig:
+    """A scenario from a TOML file's path, from a mapping of its keys, or the default (None).
+
+    ``plugins = ["my_project.maps"]`` in either is imported here, so a map it registers can be
+    named. Every error is a one-line ValueError naming the file."""
+    if source is None:
+        return ScenarioConfig()
+    where = "scenario"
+    if isinstance(source, Mapping):
+        values = dict(source)
+    else:
+        where = f"scenario file {source}"
+        try:
+            with open(source, "rb") as f:
+                values = tomllib.load(f)
+        except OSError as exc:
+            raise ValueError(f"{where}: {exc.strerror}") from None
+        except tomllib.TOMLDecodeError as exc:
+            raise ValueError(f"{where}: not valid TOML: {exc}") from None
+    try:
+        config = ScenarioConfig.from_mapping(values)
+        import_plugins(config.plugins)
+        return config
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{where}: {exc}") from None
+
+
+def import_plugins(plugins: object) -> None:
+    if not isinstance(plugins, tuple | list) or not all(isinstance(m, str) for m in plugins):
+        raise ValueError("'plugins' must be a list of module names")
+    for module in plugins:
+        try:
+            importlib.import_module(module)
+        except ImportError as exc:
+            raise ValueError(f"cannot import plugin {module!r}: {exc}") from None
 
 
 @dataclass
@@ -99,22 +157,32 @@ def _start_for_arrival(path: Path, s_conflict: float, v0: float, target_t: float
 
 
 class Scenario:
-    """Builds the map once; ``layout(task, seed, highlight)`` draws one episode's start."""
+    """Builds the map once; ``layout(task, seed, highlight)`` draws one episode's start.
+
+    ``tasks`` are the maneuvers the map offers from the team's arm, in TASKS order (all three
+    on the four-way junction)."""
 
     def __init__(self, config: ScenarioConfig | None = None, params: DrivingParams | None = None):
         self.config = config or ScenarioConfig()
         self.params = params or DrivingParams()
         c = self.config
-        if c.team_arm not in ARMS:
-            raise ValueError(f"team_arm must be one of {ARMS}, got {c.team_arm!r}")
-        self.road_map = single_intersection(cell_size=c.cell_size, arm_cells=c.arm_cells)
+        import_plugins(c.plugins)  # recorded with the scenario: a replay imports them too
+        self.road_map = build_map(
+            c.map, cell_size=c.cell_size, arm_cells=c.arm_cells, **dict(c.map_options)
+        )
+        arms = self.road_map.arms
+        if c.team_arm not in arms:
+            raise ValueError(f"team_arm must be one of the map's arms {arms}, got {c.team_arm!r}")
+        offered = self.road_map.intersection_paths
+        # In ARMS x TASKS order: the background draws below depend on this order.
         self.paths: dict[tuple[str, str], Path] = {
-            (arm, m): self.road_map.intersection_path(arm, m) for arm in ARMS for m in TASKS
+            (arm, m): offered[(arm, m)] for arm in ARMS for m in TASKS if (arm, m) in offered
         }
+        self.tasks: tuple[str, ...] = tuple(t for t in TASKS if (c.team_arm, t) in self.paths)
         # Background candidates per task: routes from the other arms that cross or merge with
         # the team's path ahead of its start.
         self.candidates: dict[str, list[tuple[str, Path, float, float]]] = {}
-        for task in TASKS:
+        for task in self.tasks:
             team = self.paths[(c.team_arm, task)]
             options = []
             for (arm, _maneuver), path in self.paths.items():
@@ -129,8 +197,11 @@ class Scenario:
     def layout(
         self, task: str, seed: int, highlight: tuple[tuple[int, int, int], ...] = ()
     ) -> Layout:
-        if task not in TASKS:
-            raise ValueError(f"unknown task {task!r}; tasks: {list(TASKS)}")
+        if task not in self.tasks:
+            raise ValueError(
+                f"task {task!r} is not offered from arm {self.config.team_arm} of map "
+                f"{self.config.map!r}; tasks: {list(self.tasks)}"
+            )
         c, p = self.config, self.params
         rng = np.random.default_rng(seed)
         team_path = self.paths[(c.team_arm, task)]

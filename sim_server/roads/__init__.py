@@ -13,7 +13,7 @@ Typical use::
     x, y, heading = team.pose(30.0)
     conflict_points(team, other)                 # [Conflict(s_a, s_b, "cross", None)]
 
-Where to add things: a new cell type in :mod:`.cells`, a new ready-made map in :mod:`.maps`,
+Where to add things: a new cell type in :mod:`.cells`, a new ready-made map in :mod:`.maps` (``@register_map`` makes a scenario able to use it),
 a new segment type in :mod:`.geometry` (plus its intersection routines in :mod:`.conflicts`).
 """
 
@@ -39,7 +39,15 @@ from .conflicts import (
     relate,
 )
 from .geometry import Arc, Line, Pose, Section, Segment, wrap_angle
-from .maps import JunctionMap, grid, single_intersection, t_junction
+from .maps import (
+    JunctionMap,
+    build_map,
+    grid,
+    map_names,
+    register_map,
+    single_intersection,
+    t_junction,
+)
 from .network import Port, RoadMap
 from .path import Path, Span
 
@@ -68,9 +76,12 @@ __all__ = [
     "Span",
     "StraightCell",
     "TCell",
+    "build_map",
     "clear_cache",
     "conflict_points",
     "grid",
+    "map_names",
+    "register_map",
     "relate",
     "single_intersection",
     "t_junction",

@@ -1,5 +1,11 @@
 """Ready-made maps: the experiments' single intersection, a T-junction, and grids.
 
+The junction maps are also registered by name (``four_way``, ``t_junction``), which is how a
+scenario picks its map (``ScenarioConfig.map``). A map of your own is a function returning a
+:class:`JunctionMap`, registered with ``@register_map("name")`` in a module the scenario file
+names in ``plugins``; it is called with ``cell_size``, ``arm_cells`` and the scenario's
+``map_options`` as keyword arguments.
+
 In :func:`single_intersection` and :func:`t_junction` the junction is cell (0, 0), centred on
 the origin, with ``arm_cells`` straight cells on each arm; arms are named by compass ("N",
 "E", "S", "W"). The straight path across ``single_intersection(40, 1)`` is 120 m: 1.5 cells of
@@ -8,8 +14,10 @@ approach, 1.5 cells of exit.
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+import inspect
+from collections.abc import Callable, Iterable
 from functools import cached_property
+from typing import Any
 
 from .cells import Cell, Edge, FourWayCell, JunctionCell, Maneuver, StraightCell, TCell
 from .network import ManeuverLike, Port, RoadMap
@@ -131,6 +139,47 @@ def grid(
     )
 
 
+MapBuilder = Callable[..., JunctionMap]
+_MAPS: dict[str, MapBuilder] = {}
+
+
+def register_map(name: str) -> Callable[[MapBuilder], MapBuilder]:
+    """Register a junction-map builder under ``name`` (a decorator)."""
+
+    def register(builder: MapBuilder) -> MapBuilder:
+        if name in _MAPS and _MAPS[name] is not builder:
+            raise ValueError(f"map {name!r} is registered already (by {_MAPS[name].__module__})")
+        _MAPS[name] = builder
+        return builder
+
+    return register
+
+
+def map_names() -> list[str]:
+    return sorted(_MAPS)
+
+
+def build_map(name: str, **options: Any) -> JunctionMap:
+    """The registered map ``name`` built with ``options``; a bad name or option is a one-line
+    ValueError that lists what is known."""
+    builder = _MAPS.get(name)
+    if builder is None:
+        raise ValueError(f"unknown map {name!r}; maps: {map_names()}")
+    try:
+        inspect.signature(builder).bind(**options)
+    except TypeError as exc:
+        params = [p for p in inspect.signature(builder).parameters]
+        raise ValueError(f"map {name!r}: {exc}; its parameters: {params}") from None
+    road_map = builder(**options)
+    if not isinstance(road_map, JunctionMap):
+        raise ValueError(f"map {name!r} built a {type(road_map).__name__}, not a JunctionMap")
+    return road_map
+
+
+register_map("four_way")(single_intersection)
+register_map("t_junction")(t_junction)
+
+
 def _junction_map(junction: JunctionCell, arm_cells: int) -> JunctionMap:
     if arm_cells < 0:
         raise ValueError(f"arm_cells must be >= 0, got {arm_cells}")
@@ -151,4 +200,13 @@ def _junction_map(junction: JunctionCell, arm_cells: int) -> JunctionMap:
     return JunctionMap(cells, junction, arm_cells)
 
 
-__all__ = ["ArmName", "JunctionMap", "grid", "single_intersection", "t_junction"]
+__all__ = [
+    "ArmName",
+    "JunctionMap",
+    "build_map",
+    "grid",
+    "map_names",
+    "register_map",
+    "single_intersection",
+    "t_junction",
+]

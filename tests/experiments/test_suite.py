@@ -86,3 +86,44 @@ def test_every_shipped_suite_file_loads(path: Path) -> None:
     suite = Suite.load(path)  # known keys, known teams
     assert suite.teams and suite.test_seeds[0] < suite.test_seeds[1]
     assert suite.train_seed0 >= suite.test_seeds[1]  # training never touches a test seed
+
+
+THREE_DRIVERS = """
+name = "three_on_a_t"
+[drivers.human]
+context = { kind = "night", x_tau = 20.0, y_tau = 0.3 }
+glance_steps = 5
+[drivers.ai]
+context = { kind = "color_blind", blind_color = [200, 30, 30], p0 = 0.35 }
+glance_steps = 40
+[drivers.copilot]
+context = { kind = "fog" }
+"""
+
+
+def test_a_suite_on_another_map_with_a_three_driver_team_file(tmp_path):
+    """No built-in team, not the paper's map: the suite follows the scenario and the team."""
+    team_file = tmp_path / "three.toml"
+    team_file.write_text(THREE_DRIVERS)
+    text = TINY.format(extra="").replace('["distracted_none"]', json.dumps([str(team_file)]))
+    text = text.replace('["solo", "random", "sac", "oracle"]', '["solo", "random", "oracle"]')
+    text += '\n[scenario]\nmap = "t_junction"\nmap_options = { closed = "E" }\n'  # arms N, S, W
+    suite_file = tmp_path / "t.toml"
+    suite_file.write_text(text)
+    out = tmp_path / "out"
+    assert main([str(suite_file), "--out", str(out)]) == 0
+    report = json.loads((out / "results.json").read_text())
+    assert report["suite"]["scenario"]["map_options"] == {"closed": "E"}
+    team = report["teams"][0]
+    assert team["team"] == "three_on_a_t" and team["drivers"] == ["human", "ai", "copilot"]
+    assert set(team["controls"]) == {"solo-human", "solo-ai", "solo-copilot", "random"}
+    for per in team["controls"].values():
+        assert per["all"]["n"] == 6 and set(per) == {"left", "straight", "all"}
+    assert (out / "cells" / "three_on_a_t" / "oracle.jsonl").exists()
+    # The cells ran on the suite's map.
+    head = (out / "cells" / "three_on_a_t" / "random.jsonl").read_text().splitlines()[0]
+    assert json.loads(head)["scenario"]["map"] == "t_junction"
+
+    suite_file.write_text(text.replace('"straight"]', '"right"]'))
+    with pytest.raises(ValueError, match=r"task\(s\) \['right'\] not offered"):
+        Suite.load(suite_file)

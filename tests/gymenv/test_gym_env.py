@@ -200,3 +200,15 @@ def test_training_seeds_never_reach_the_test_seeds():
     from experiments.train_inprocess import TEST_SEED0
 
     assert TRAIN_SEEDS.start == 0 and TRAIN_SEEDS.stop <= TEST_SEED0
+
+
+def test_the_env_follows_a_scenario_on_another_map():
+    t_junction = {"map": "t_junction", "map_options": {"closed": "N"}}  # from S: left, right
+    env = ManagerEnv(team=TEAM, scenario=t_junction, seed=1)
+    assert env.tasks == env.scenario.tasks == ("left", "right")
+    _obs, _a, _r, infos, *_ = rollout(env, lambda k, _o: k % 2)
+    assert infos[0]["task"] in ("left", "right")
+    with pytest.raises(ValueError, match="straight"):
+        env.reset(options={"task": "straight"})
+    with pytest.raises(ValueError, match=r"subset of the scenario's \['left', 'right'\]"):
+        ManagerEnv(team=TEAM, scenario=t_junction, tasks="straight")

@@ -76,3 +76,27 @@ def test_per_task_check_picks_the_better_driver_for_each_task():
     row = per_task_check("mixed", res)
     # best single: ai (0.75 + 0.25 + 0.5) / 3 = 0.5; per task: (0.75 + 1 + 0.5) / 3 = 0.75
     assert row == ("| mixed | ai 0.500 | 0.750 (left: ai, right: human, straight: ai) | +0.250 |")
+
+
+def test_per_task_check_takes_any_tasks_and_any_number_of_drivers():
+    w, f = True, False
+    res = {  # a T-junction's two tasks, three drivers
+        "human": {"left": [w, f], "right": [w, w]},
+        "ai": {"left": [w, w], "right": [f, f]},
+        "copilot": {"left": [f, f], "right": [w, f]},
+    }
+    # best single: human (0.5 + 1) / 2 = 0.75; per task: (1 + 1) / 2 = 1.0
+    assert (
+        per_task_check("t", res) == "| t | human 0.750 | 1.000 (left: ai, right: human) | +0.250 |"
+    )
+
+
+def test_calibration_on_another_map_has_its_tasks(tmp_path):
+    scenario = tmp_path / "t.toml"
+    scenario.write_text('map = "t_junction"\nmap_options = { closed = "N" }\n')
+    out = tmp_path / "calibration.md"
+    argv = ["--episodes", "2", "--teams", "night1_colorblind1", "--scenario", str(scenario)]
+    assert calibrate_main([*argv, "--out", str(out)]) == 0
+    text = out.read_text()
+    assert "| team | driver | context | left | right | only (L/R) |" in text
+    assert f"--scenario {scenario}`" in text

@@ -1,0 +1,202 @@
+"""Scenarios on other maps: the map registry, scenario files, and the programs that read them.
+
+The paper's experiments use one four-way junction; a researcher picks another registered map
+(or registers one of their own) in a scenario file, and every program follows it: the tasks
+are what the map offers, the hello says so, the results file records the scenario."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from sim_server.episodes import TASKS, Episode, Scenario, ScenarioConfig, load_scenario
+from sim_server.episodes.scenario import ARMS
+from sim_server.roads import build_map, map_names, register_map, single_intersection
+from sim_server.teams import load_team
+from sim_server.wire import hello_for
+
+PLUGINS = Path(__file__).parent / "plugin_example"
+T_JUNCTION = {"map": "t_junction", "map_options": {"closed": "N"}}  # arms E, S, W
+
+
+def _program(name: str) -> str:
+    return str(Path(sys.executable).with_name(name))
+
+
+def _env() -> dict[str, str]:
+    path = os.pathsep.join([str(PLUGINS), os.environ.get("PYTHONPATH", "")])
+    return {**os.environ, "PYTHONPATH": path}
+
+
+# --- the registry -------------------------------------------------------------------------------
+
+
+def test_the_builtin_maps_are_registered_and_bad_requests_are_one_clear_error():
+    assert {"four_way", "t_junction"} <= set(map_names())
+    assert build_map("t_junction", closed="E").arms == ("N", "S", "W")
+    with pytest.raises(ValueError, match=r"unknown map 'roundabout'; maps: \[.*'four_way'"):
+        build_map("roundabout")
+    with pytest.raises(ValueError, match=r"map 't_junction': .*'wall'.*its parameters: \["):
+        build_map("t_junction", wall="N")
+
+
+def test_a_map_must_be_a_junction_map_and_a_name_is_registered_once():
+    register_map("test_not_a_junction")(lambda **_kw: object())
+    with pytest.raises(ValueError, match="built a object, not a JunctionMap"):
+        build_map("test_not_a_junction")
+    with pytest.raises(ValueError, match="registered already"):
+        register_map("four_way")(lambda **_kw: single_intersection())
+
+
+# --- the scenario on another map ----------------------------------------------------------------
+
+
+def test_the_default_scenario_keeps_the_order_its_seeds_depend_on():
+    # The background cars are drawn from the candidates in this order: changing it would
+    # change every recorded episode of the default scenario.
+    sc = Scenario()
+    assert sc.tasks == TASKS
+    assert list(sc.paths) == [(arm, task) for arm in ARMS for task in TASKS]
+
+
+def test_a_t_junction_offers_the_maneuvers_of_its_stem_and_runs_them():
+    sc = Scenario(load_scenario({**T_JUNCTION, "n_background": 3}))
+    assert sc.tasks == ("left", "right")
+    team = load_team("night1_colorblind1")
+    hello = hello_for("t", team, sc)
+    assert hello.tasks == ("left", "right")
+    for task in sc.tasks:
+        for seed in range(5):
+            # Fewer candidates than n_background: the missing cars are zero-padded.
+            assert len(Episode(sc, team, task, seed).next_point().obs) == len(hello.obs_names)
+            result = Episode(sc, team, task, seed).run(lambda _p: "ai")
+            assert result.outcome in ("goal", "collision", "timeout")
+    again = Episode(sc, team, "left", 3).run(lambda _p: "human")
+    assert again == Episode(sc, team, "left", 3).run(lambda _p: "human")  # seeded
+
+
+def test_a_task_or_arm_the_map_does_not_offer_is_one_clear_error():
+    sc = Scenario(load_scenario(T_JUNCTION))
+    with pytest.raises(
+        ValueError, match=r"'straight' is not offered from arm S .*\['left', 'right'\]"
+    ):
+        sc.layout("straight", 0)
+    with pytest.raises(
+        ValueError, match=r"team_arm must be one of the map's arms \('E', 'S', 'W'\)"
+    ):
+        Scenario(ScenarioConfig(map="t_junction", team_arm="N"))
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("map = ", "not valid TOML"),
+        ('mapp = "t_junction"', r"unknown scenario parameter\(s\) \['mapp'\]"),
+        ('map_options = "closed N"', "map_options must be a table"),
+        ('plugins = ["no_such_module_here"]', "cannot import plugin 'no_such_module_here'"),
+    ],
+)
+def test_a_bad_scenario_file_is_one_clear_error_naming_the_file(tmp_path, text, message):
+    path = tmp_path / "bad.toml"
+    path.write_text(text + "\n")
+    with pytest.raises(ValueError, match=message) as info:
+        load_scenario(str(path))
+    assert str(path) in str(info.value) and "\n" not in str(info.value)
+    with pytest.raises(ValueError, match="No such file"):
+        load_scenario(str(tmp_path / "missing.toml"))
+
+
+def test_a_scenario_round_trips_through_plain_data():
+    config = load_scenario({**T_JUNCTION, "team_start": [1.0, 5.0]})
+    assert ScenarioConfig.from_mapping(json.loads(json.dumps(config.to_mapping()))) == config
+
+
+# --- the programs -------------------------------------------------------------------------------
+
+
+def test_a_plugin_map_in_a_scenario_file_runs_in_a_real_sim_server(tmp_path):
+    scenario = tmp_path / "long_t.toml"
+    scenario.write_text(
+        'plugins = ["long_t_map"]\nmap = "test_long_t"\nmap_options = { stem = "S" }\n'
+    )
+    results = tmp_path / "solo.jsonl"
+    cmd = [_program("sim-server"), "--scenario", str(scenario), "--team", "night1_none"]
+    cmd += ["--solo", "ai", "--seeds", "0:2", "--results", str(results)]
+    subprocess.run(cmd, check=True, env=_env(), capture_output=True, timeout=120)
+    lines = [json.loads(x) for x in results.read_text().splitlines()]
+    header, episodes = lines[0], lines[1:]
+    assert header["scenario"]["map"] == "test_long_t"
+    assert header["tasks"] == ["left", "right"]  # the map's tasks, by default
+    assert [(e["seed"], e["task"]) for e in episodes] == [
+        (0, "left"),
+        (0, "right"),
+        (1, "left"),
+        (1, "right"),
+    ]
+    described = subprocess.run(
+        [_program("sim-server"), "describe", "--scenario", str(scenario)],
+        check=True,
+        env=_env(),
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert json.loads(described.stdout)["tasks"] == ["left", "right"]
+    # A replay rebuilds the recorded scenario, importing its plugins (no --scenario given).
+    if importlib.util.find_spec("PIL") is not None:
+        png = tmp_path / "ep.png"
+        render = [_program("sim-server"), "render", str(results), "--index", "1", "--out", str(png)]
+        subprocess.run(render, check=True, env=_env(), capture_output=True, timeout=120)
+        assert png.stat().st_size > 1000
+
+
+def test_the_programs_refuse_a_task_the_map_does_not_offer(tmp_path):
+    scenario = tmp_path / "t.toml"
+    scenario.write_text('map = "t_junction"\nmap_options = { closed = "N" }\n')
+    for cmd in (
+        [_program("sim-server"), "--solo", "ai", "--tasks", "straight"],
+        [
+            _program("hybrid-run"),
+            "--tasks",
+            "left,straight",
+            "--results",
+            str(tmp_path / "r.jsonl"),
+        ],
+    ):
+        done = subprocess.run(
+            [*cmd, "--scenario", str(scenario)], capture_output=True, text=True, timeout=60
+        )
+        assert done.returncode == 2, done.stderr
+        assert "['straight'] not offered by map 't_junction'" in done.stderr
+        assert not (tmp_path / "r.jsonl").exists()
+
+
+def test_a_managed_run_on_a_t_junction_over_zenoh(tmp_path):
+    """The real sim-server and manager-agent over Zenoh: the manager learns the tasks from the
+    hello alone."""
+    from experiments.processes import run_cell
+    from sim_server.results import read_results
+
+    scenario = tmp_path / "t.toml"
+    scenario.write_text('map = "t_junction"\nmap_options = { closed = "W" }\nteam_arm = "N"\n')
+    results = tmp_path / "managed.jsonl"
+    code = run_cell(
+        team="night1_colorblind1",
+        seeds="0:3",
+        tasks="left,straight",
+        results=results,
+        manager="random",
+        quiet=True,
+        extra_sim_args=["--scenario", str(scenario)],
+    )
+    assert code == 0
+    runs, episodes = read_results(results)
+    assert runs[0]["scenario"]["team_arm"] == "N" and runs[0]["mode"] == "managed"
+    assert sorted(e["task"] for e in episodes) == ["left"] * 3 + ["straight"] * 3
+    assert all(e["outcome"] != "aborted" and e["decisions"] for e in episodes)
