@@ -52,7 +52,9 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--episodes", type=int, default=200, help="per team, driver and task")
     ap.add_argument("--teams", default=",".join(team_names()))
-    ap.add_argument("--scenario", default=None, metavar="FILE", help="scenario TOML")
+    ap.add_argument(
+        "--scenario", default=None, metavar="SCENARIO", help="built-in scenario name or TOML file"
+    )
     ap.add_argument("--out", default=None)
     args = ap.parse_args(argv)
     scenario = Scenario(load_scenario(args.scenario))

@@ -28,7 +28,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--manager", default="random")
     ap.add_argument("--manager-config", default=None)
     ap.add_argument("--seeds", default="0:10")
-    ap.add_argument("--scenario", default=None, metavar="FILE", help="scenario TOML")
+    ap.add_argument(
+        "--scenario", default=None, metavar="SCENARIO", help="built-in scenario name or TOML file"
+    )
     ap.add_argument("--tasks", default=None, help="comma list (default: the map's tasks)")
     ap.add_argument("--seed", type=int, default=0, help="the manager's seed")
     ap.add_argument("--results", default=None, help="default: results/run-<time>.jsonl")

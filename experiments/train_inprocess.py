@@ -167,7 +167,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--eval-every", type=int, default=0)
     ap.add_argument("--log", default=None, help="JSONL training log")
     ap.add_argument("--save", default=None, help="checkpoint path")
-    ap.add_argument("--scenario", default=None, metavar="FILE", help="scenario TOML")
+    ap.add_argument(
+        "--scenario", default=None, metavar="SCENARIO", help="built-in scenario name or TOML file"
+    )
     args = ap.parse_args(argv)
     team, scenario = load_team(args.team), Scenario(load_scenario(args.scenario))
     manager = SACManager(

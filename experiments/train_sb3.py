@@ -212,7 +212,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--team", default="night1_colorblind1", help="built-in team or a .toml file")
     ap.add_argument("--algo", choices=ALGOS, default="dqn")
     ap.add_argument("--timesteps", type=int, default=50_000, help="decisions to train on")
-    ap.add_argument("--scenario", default=None, metavar="FILE", help="scenario TOML")
+    ap.add_argument(
+        "--scenario", default=None, metavar="SCENARIO", help="built-in scenario name or TOML file"
+    )
     ap.add_argument("--tasks", default=None, help="comma list (default: the map's tasks)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--reward-mode", choices=REWARD_MODES, default="terminal")

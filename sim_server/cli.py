@@ -72,7 +72,10 @@ def run_parser() -> argparse.ArgumentParser:
         "--team", default="night1_colorblind1", help="built-in team name or a .toml file"
     )
     ap.add_argument(
-        "--scenario", default=None, metavar="FILE", help="scenario TOML (default: the paper's)"
+        "--scenario",
+        default=None,
+        metavar="SCENARIO",
+        help="built-in scenario name or TOML file (default: the paper's)",
     )
     ap.add_argument(
         "--tasks", type=parse_tasks, default=None, help="comma list (default: the map's tasks)"
@@ -194,7 +197,7 @@ def describe_main(argv: list[str]) -> int:
 
     ap = argparse.ArgumentParser(prog="sim-server describe", description=describe_main.__doc__)
     ap.add_argument("--team", default="night1_colorblind1")
-    ap.add_argument("--scenario", default=None, metavar="FILE")
+    ap.add_argument("--scenario", default=None, metavar="SCENARIO")
     ap.add_argument("--asking-rule", choices=("every_step", "on_onset"), default="every_step")
     args = ap.parse_args(argv)
     try:

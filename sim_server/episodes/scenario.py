@@ -17,6 +17,7 @@ import math
 import tomllib
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
+from pathlib import Path as FilePath
 from typing import Any
 
 import numpy as np
@@ -81,7 +82,8 @@ class ScenarioConfig:
 
 
 def load_scenario(source: str | Mapping[str, Any] | None) -> ScenarioConfig:
-    """A scenario from a TOML file's path, from a mapping of its keys, or the default (None).
+    """A scenario by built-in name (``sim_server/scenarios``), from a TOML file's path, from a
+    mapping of its keys, or the default (None).
 
     ``plugins = ["my_project.maps"]`` in either is imported here, so a map it registers can be
     named. Every error is a one-line ValueError naming the file."""
@@ -91,6 +93,16 @@ def load_scenario(source: str | Mapping[str, Any] | None) -> ScenarioConfig:
     if isinstance(source, Mapping):
         values = dict(source)
     else:
+        from sim_server.scenarios import builtin_scenario_files
+
+        builtin = builtin_scenario_files()
+        if str(source) in builtin:
+            source = builtin[str(source)]
+        elif not str(source).endswith(".toml") and not FilePath(source).exists():
+            raise ValueError(
+                f"unknown scenario {source!r}; built-in scenarios: {sorted(builtin)} "
+                "(or pass a .toml path)"
+            )
         where = f"scenario file {source}"
         try:
             with open(source, "rb") as f:

@@ -200,3 +200,10 @@ def test_a_managed_run_on_a_t_junction_over_zenoh(tmp_path):
     assert runs[0]["scenario"]["team_arm"] == "N" and runs[0]["mode"] == "managed"
     assert sorted(e["task"] for e in episodes) == ["left"] * 3 + ["straight"] * 3
     assert all(e["outcome"] != "aborted" and e["decisions"] for e in episodes)
+
+
+def test_the_builtin_scenarios_load_by_name():
+    assert load_scenario("four_way") == ScenarioConfig()  # the paper's, spelled out
+    assert Scenario(load_scenario("t_junction")).tasks == ("left", "right")
+    with pytest.raises(ValueError, match=r"unknown scenario 'roundabout'; built-in scenarios: \["):
+        load_scenario("roundabout")
