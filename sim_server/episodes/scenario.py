@@ -70,7 +70,7 @@ class ScenarioConfig:
             raise ValueError(f"unknown scenario parameter(s) {unknown}; known: {sorted(known)}")
         conv = {k: tuple(v) if isinstance(v, list) else v for k, v in values.items()}
         if not isinstance(conv.get("map_options", {}), Mapping):
-            raise ValueError("scenario: map_options must be a table of the map's parameters")
+            raise ValueError("map_options must be a table of the map's parameters")
         return cls(**conv)
 
     def to_mapping(self) -> dict[str, Any]:
