@@ -12,9 +12,7 @@ for a handful of draws); per-step randomness lives in the counter-based detectio
 
 from __future__ import annotations
 
-import importlib
 import math
-import tomllib
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
 from pathlib import Path as FilePath
@@ -24,6 +22,7 @@ import numpy as np
 
 from sim_server.cars.car import Car
 from sim_server.cars.interaction import links_between
+from sim_server.config import import_plugins, read_toml
 from sim_server.drivers.rule_based import speed_keeping_action
 from sim_server.parameters import DrivingParams
 from sim_server.roads import Path, build_map
@@ -104,29 +103,13 @@ def load_scenario(source: str | Mapping[str, Any] | None) -> ScenarioConfig:
                 "(or pass a .toml path)"
             )
         where = f"scenario file {source}"
-        try:
-            with open(source, "rb") as f:
-                values = tomllib.load(f)
-        except OSError as exc:
-            raise ValueError(f"{where}: {exc.strerror}") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise ValueError(f"{where}: not valid TOML: {exc}") from None
+        values = read_toml(source, "scenario file")
     try:
         config = ScenarioConfig.from_mapping(values)
         import_plugins(config.plugins)
         return config
     except (TypeError, ValueError) as exc:
         raise ValueError(f"{where}: {exc}") from None
-
-
-def import_plugins(plugins: object) -> None:
-    if not isinstance(plugins, tuple | list) or not all(isinstance(m, str) for m in plugins):
-        raise ValueError("'plugins' must be a list of module names")
-    for module in plugins:
-        try:
-            importlib.import_module(module)
-        except ImportError as exc:
-            raise ValueError(f"cannot import plugin {module!r}: {exc}") from None
 
 
 @dataclass

@@ -144,11 +144,16 @@ _MAPS: dict[str, MapBuilder] = {}
 
 
 def register_map(name: str) -> Callable[[MapBuilder], MapBuilder]:
-    """Register a junction-map builder under ``name`` (a decorator)."""
+    """Register a junction-map builder under ``name`` (a decorator). A second, different
+    builder under a taken name is an error; the same one again (a reloaded module) replaces it."""
 
     def register(builder: MapBuilder) -> MapBuilder:
-        if name in _MAPS and _MAPS[name] is not builder:
-            raise ValueError(f"map {name!r} is registered already (by {_MAPS[name].__module__})")
+        old = _MAPS.get(name)
+        where = (builder.__module__, builder.__qualname__)
+        if old is not None and (old.__module__, old.__qualname__) != where:  # a reload is fine
+            raise ValueError(
+                f"map {name!r} is registered already (by {old.__module__}.{old.__qualname__})"
+            )
         _MAPS[name] = builder
         return builder
 

@@ -18,12 +18,11 @@ of the team file, and every program that loads the team imports it first.
 
 from __future__ import annotations
 
-import importlib
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from sim_server.config import import_plugins, read_toml
 from sim_server.drivers import Driver, make_policy
 from sim_server.perception import make_context
 
@@ -56,14 +55,10 @@ def build_team(spec: dict[str, Any], default_glance: int = 1) -> Team:
     name = spec.get("name")
     if not isinstance(name, str) or not name:
         raise ValueError("team config: 'name' (a non-empty string) is required")
-    plugins = spec.get("plugins", [])
-    if not isinstance(plugins, list) or not all(isinstance(m, str) for m in plugins):
-        raise ValueError(f"team {name!r}: 'plugins' must be a list of module names")
-    for module in plugins:
-        try:
-            importlib.import_module(module)
-        except ImportError as exc:
-            raise ValueError(f"team {name!r}: cannot import plugin {module!r}: {exc}") from None
+    try:
+        import_plugins(spec.get("plugins", []))
+    except ValueError as exc:
+        raise ValueError(f"team {name!r}: {exc}") from None
     drivers_spec = spec.get("drivers")
     if not isinstance(drivers_spec, dict) or not drivers_spec:
         raise ValueError(f"team {name!r}: a [drivers.<name>] table per driver is required")
@@ -104,13 +99,7 @@ def team_names() -> list[str]:
 
 
 def read_team_file(path: str | Path) -> dict[str, Any]:
-    try:
-        with open(path, "rb") as f:
-            spec = tomllib.load(f)
-    except OSError as exc:
-        raise ValueError(f"team file {path}: {exc.strerror}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"team file {path}: not valid TOML: {exc}") from None
+    spec = read_toml(path, "team file")
     spec.setdefault("name", Path(path).stem)
     return spec
 

@@ -1,0 +1,32 @@
+"""What team and scenario files share: reading TOML with one-line errors, and importing the
+plugin modules a file names (``plugins = ["my_project.rain"]``), where a researcher's own
+contexts, policies and maps register themselves."""
+
+from __future__ import annotations
+
+import importlib
+import tomllib
+from pathlib import Path
+from typing import Any
+
+
+def read_toml(path: str | Path, what: str) -> dict[str, Any]:
+    """The parsed file; a missing or invalid one is a ValueError naming ``what`` and the path."""
+    try:
+        with open(path, "rb") as f:
+            return tomllib.load(f)
+    except OSError as exc:
+        raise ValueError(f"{what} {path}: {exc.strerror}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"{what} {path}: not valid TOML: {exc}") from None
+
+
+def import_plugins(plugins: object) -> None:
+    """Import every module named in ``plugins`` (a list of module names)."""
+    if not isinstance(plugins, tuple | list) or not all(isinstance(m, str) for m in plugins):
+        raise ValueError("'plugins' must be a list of module names")
+    for module in plugins:
+        try:
+            importlib.import_module(module)
+        except ImportError as exc:
+            raise ValueError(f"cannot import plugin {module!r}: {exc}") from None
