@@ -219,11 +219,11 @@ def render_main(argv: list[str]) -> int:
     ap.add_argument("--fps", type=int, default=10)
     args = ap.parse_args(argv)
     from sim_server.render import render_episode
-    from sim_server.results import read_results
+    from sim_server.results import read_episodes_with_runs
     from sim_server.teams import build_team
 
     try:
-        runs, episodes = read_results(args.results)
+        episodes = read_episodes_with_runs(args.results)
     except OSError as exc:
         eprint(f"sim-server render: {args.results}: {exc.strerror}")
         return 2
@@ -232,8 +232,7 @@ def render_main(argv: list[str]) -> int:
             f"sim-server render: {args.results} has {len(episodes)} episodes; no index {args.index}"
         )
         return 2
-    rec = episodes[args.index]
-    run = runs[-1]
+    run, rec = episodes[args.index]  # the episode and the header of the run it belongs to
     try:
         team = build_team(run["team_spec"])
         scenario = Scenario(load_scenario(run.get("scenario")))  # None in older files: the default

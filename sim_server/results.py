@@ -12,6 +12,7 @@ import os
 import platform
 import subprocess
 import sys
+from collections.abc import Iterator
 from dataclasses import asdict
 from importlib import metadata
 from pathlib import Path
@@ -68,14 +69,32 @@ class ResultsWriter:
         self._f.close()
 
 
-def read_results(path: str | Path) -> tuple[list[dict], list[dict]]:
-    """(run headers, episode records); a truncated last line (a killed writer) is skipped."""
-    runs, episodes = [], []
+def _records(path: str | Path) -> Iterator[dict]:
+    """The file's records in order; a truncated last line (a killed writer) is skipped."""
     with open(path, encoding="utf-8") as f:
         for line in f:
             try:
-                rec = json.loads(line)
+                yield json.loads(line)
             except json.JSONDecodeError:
                 continue
-            (runs if rec.get("type") == "run" else episodes).append(rec)
+
+
+def read_results(path: str | Path) -> tuple[list[dict], list[dict]]:
+    """(run headers, episode records)."""
+    runs, episodes = [], []
+    for rec in _records(path):
+        (runs if rec.get("type") == "run" else episodes).append(rec)
     return runs, episodes
+
+
+def read_episodes_with_runs(path: str | Path) -> list[tuple[dict, dict]]:
+    """(run header, episode record) per episode, in file order: the header is the one written
+    before the episode (a file appended to by several runs has several)."""
+    out: list[tuple[dict, dict]] = []
+    run: dict = {}
+    for rec in _records(path):
+        if rec.get("type") == "run":
+            run = rec
+        else:
+            out.append((run, rec))
+    return out

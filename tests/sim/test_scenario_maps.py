@@ -207,3 +207,21 @@ def test_the_builtin_scenarios_load_by_name():
     assert Scenario(load_scenario("t_junction")).tasks == ("left", "right")
     with pytest.raises(ValueError, match=r"unknown scenario 'roundabout'; built-in scenarios: \["):
         load_scenario("roundabout")
+
+
+def test_each_episode_of_an_appended_file_keeps_its_own_run_header(tmp_path):
+    """Two runs into one results file: a replay must use the header of the episode's run."""
+    from sim_server.results import read_episodes_with_runs
+
+    results = tmp_path / "both.jsonl"
+    base = [_program("sim-server"), "--solo", "ai", "--seeds", "0:1", "--results", str(results)]
+    subprocess.run([*base, "--scenario", "t_junction"], check=True, capture_output=True, timeout=60)
+    subprocess.run([*base, "--team", "night1_none"], check=True, capture_output=True, timeout=60)
+    pairs = read_episodes_with_runs(results)
+    assert [(run["scenario"]["map"], run["team"], ep["task"]) for run, ep in pairs] == [
+        ("t_junction", "night1_colorblind1", "left"),
+        ("t_junction", "night1_colorblind1", "right"),
+        ("four_way", "night1_none", "left"),
+        ("four_way", "night1_none", "right"),
+        ("four_way", "night1_none", "straight"),
+    ]
