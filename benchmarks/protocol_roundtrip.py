@@ -8,14 +8,19 @@ in blocks (the order rotates each block) so that machine noise hits every kind a
 
 (a) ``bare`` (``benchmarks.bare``): an intervention-sized payload and a delegation-sized
     reply over the protocol's keys and Zenoh calls, with the same timed lock wait as
-    ``SimulatorLink.request``; nothing is encoded.
+    ``SimulatorLink.request``. Each side reads what it receives as the protocol's links do
+    (the responder the sample's key, which says where the answer goes, and both the payload's
+    bytes); nothing is encoded, validated or matched.
 (b) ``protocol``: ``SimulatorLink.request`` <-> ``ManagerLink`` with a handler that returns
     ``drivers[0]`` (encode, bounded decode, validation and matching on both sides).
 (c) ``msgpack``, for reference: like (a), but each side msgpack-encodes what it sends and
     decodes what it receives, with no validation and no link logic: the floor of any
     msgpack-over-Zenoh protocol written in Python.
+(d) ``bare-noread``, for reference: (a) without reading anything it receives (the responder
+    answers a fixed key): the reference of the project's earlier measurements.
 
-Prints p50/p99 of each and the ratio of the p50s to bare; the target is protocol/bare <= 1.25.
+Prints p50/p99 of each and the ratio of the p50s to bare; the target is protocol/bare <= 1.25
+(protocol/bare-noread is printed beside it).
 ``--check`` makes a missed target the exit status (1).
 """
 
@@ -33,7 +38,6 @@ from collections.abc import Callable
 from pathlib import Path
 
 import msgpack
-import zenoh
 
 from benchmarks.bare import SIM_ID, BareRequester, declare_echo
 from experiments.processes import free_port
@@ -77,9 +81,9 @@ def _event(sim_id: str, seq: int) -> Intervention:
 # --- the responder process -------------------------------------------------------------------
 
 
-def _raw_answer(sample: zenoh.Sample) -> bytes:
+def _raw_answer(data: bytes) -> bytes:
     """The msgpack arm's responder: unpack the event, pack a delegation (no validation)."""
-    m = msgpack.unpackb(sample.payload.to_bytes())
+    m = msgpack.unpackb(data)
     return msgpack.packb(
         {
             "protocol": 1,
@@ -97,6 +101,7 @@ def _serve(prefix: str, connect: str, reply_size: int) -> int:
     stop = threading.Event()
     with open_session(TransportConfig(connect=(connect,))) as session:
         declare_echo(session, KeySpace(f"{prefix}/bare"), b"r" * reply_size)
+        declare_echo(session, KeySpace(f"{prefix}/noread"), b"r" * reply_size, reads=False)
         declare_echo(session, KeySpace(f"{prefix}/raw"), _raw_answer)
         session.declare_subscriber(f"{prefix}/stop", lambda _s: stop.set())
         with ManagerLink(session, KeySpace(prefix), "bench-manager", lambda h, _e: h.drivers[0]):
@@ -139,18 +144,16 @@ def main(argv: list[str]) -> int:
     env = {**os.environ, "PYTHONPATH": f"{root}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
     cmd = [sys.executable, "-m", "benchmarks.protocol_roundtrip", "--serve", prefix]
     cmd += [f"tcp/127.0.0.1:{port}", str(reply_size)]
-    samples: dict[str, list[float]] = {"bare": [], "msgpack": [], "protocol": []}
+    names = ("bare", "msgpack", "protocol", "bare-noread")
+    samples: dict[str, list[float]] = {name: [] for name in names}
     with open_session(TransportConfig(listen=(f"tcp/127.0.0.1:{port}",))) as session:
         child = subprocess.Popen(cmd, cwd=root, env=env, stdout=subprocess.PIPE, text=True)
         try:
             assert child.stdout is not None
             child.stdout.readline()  # "ready"
             bare = BareRequester(session, KeySpace(f"{prefix}/bare"))
-            raw = BareRequester(
-                session,
-                KeySpace(f"{prefix}/raw"),
-                read=lambda sample: msgpack.unpackb(sample.payload.to_bytes()),
-            )
+            noread = BareRequester(session, KeySpace(f"{prefix}/noread"), reads=False)
+            raw = BareRequester(session, KeySpace(f"{prefix}/raw"), read=msgpack.unpackb)
             with SimulatorLink(session, KeySpace(prefix), hello) as link:
                 if not link.wait_for_manager(20.0):
                     print("responder did not come up", file=sys.stderr)
@@ -166,11 +169,14 @@ def main(argv: list[str]) -> int:
                         raise RuntimeError("protocol round trip timed out")
                     return time.perf_counter() - t0
 
-                def bare_once() -> float:
-                    t0 = time.perf_counter()
-                    if not bare.request(event_bytes, 2.0):
-                        raise RuntimeError("bare round trip timed out")
-                    return time.perf_counter() - t0
+                def bare_arm(requester: BareRequester) -> Callable[[], float]:
+                    def once() -> float:
+                        t0 = time.perf_counter()
+                        if not requester.request(event_bytes, 2.0):
+                            raise RuntimeError("bare round trip timed out")
+                        return time.perf_counter() - t0
+
+                    return once
 
                 def msgpack_once() -> float:
                     t0 = time.perf_counter()
@@ -179,9 +185,10 @@ def main(argv: list[str]) -> int:
                     return time.perf_counter() - t0
 
                 kinds: list[tuple[str, Callable[[], float]]] = [
-                    ("bare", bare_once),
+                    ("bare", bare_arm(bare)),
                     ("protocol", protocol_once),
                     ("msgpack", msgpack_once),
+                    ("bare-noread", bare_arm(noread)),
                 ]
                 link.request(_event(sim_id, 0), 2.0)  # the start event: the hello is fetched
                 for _ in range(args.warmup):
@@ -215,20 +222,22 @@ def main(argv: list[str]) -> int:
     bare_p50 = float(res["bare_p50_us"])
     res["p50_ratio"] = float(res["protocol_p50_us"]) / bare_p50
     res["msgpack_p50_ratio"] = float(res["msgpack_p50_us"]) / bare_p50
+    res["p50_ratio_to_noread"] = float(res["protocol_p50_us"]) / float(res["bare-noread_p50_us"])
     ok = res["p50_ratio"] <= TARGET_RATIO
     print(
         f"protocol_roundtrip: {args.n} round trips of each kind, interleaved in blocks of {args.block}"
     )
     print(f"  payloads: event {len(event_bytes)} B, reply {reply_size} B")
-    for name in ("bare", "msgpack", "protocol"):
+    for name in names:
         ratio = float(res[f"{name}_p50_us"]) / bare_p50
         print(
-            f"  {name:9s}: p50 {res[f'{name}_p50_us']:7.1f} us   p99 {res[f'{name}_p99_us']:7.1f} us"
+            f"  {name:11s}: p50 {res[f'{name}_p50_us']:7.1f} us   p99 {res[f'{name}_p99_us']:7.1f} us"
             f"   p50/bare {ratio:.3f}"
         )
     print(
         f"  target protocol/bare <= {TARGET_RATIO}: {'met' if ok else 'MISSED'} "
-        f"({res['p50_ratio']:.3f}); requests accepted {stats.accepted}, timeouts {stats.timeouts}"
+        f"({res['p50_ratio']:.3f}; protocol/bare-noread {res['p50_ratio_to_noread']:.3f}); "
+        f"requests accepted {stats.accepted}, timeouts {stats.timeouts}"
     )
     if args.json:
         print(json.dumps(res))

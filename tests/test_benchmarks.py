@@ -1,0 +1,62 @@
+"""Every benchmark command runs, end to end and small, so none rots between measurements.
+
+These check that the commands work and measure every arm they report, never how fast
+anything is: the figures live in docs/benchmarks.md, measured with the full commands."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+BENCH = str(Path(sys.executable).with_name("hybrid-bench"))
+
+
+def _run(*args: str, codes: tuple[int, ...] = (0,)) -> str:
+    done = subprocess.run([BENCH, *args], capture_output=True, text=True, timeout=180)
+    assert done.returncode in codes, done.stderr[-2000:]
+    return done.stdout
+
+
+def test_protocol_roundtrip_measures_every_arm():
+    res = json.loads(
+        _run(
+            "protocol_roundtrip", "--n", "40", "--block", "20", "--warmup", "10", "--json"
+        ).splitlines()[-1]
+    )
+    for arm in ("bare", "msgpack", "protocol", "bare-noread"):
+        assert 0 < res[f"{arm}_p50_us"] <= res[f"{arm}_p99_us"]
+    assert res["event_bytes"] > res["reply_bytes"] > 0
+    assert res["p50_ratio"] == pytest.approx(res["protocol_p50_us"] / res["bare_p50_us"])
+
+
+def test_managed_episodes_plays_identical_episodes_in_every_pass():
+    out = _run("managed_episodes", "--seeds", "0:2", "--rounds", "1", "--json")
+    res = json.loads(out.splitlines()[-1])
+    assert res["identical_episodes"] is True
+    assert res["link"]["timeouts"] == 0 and res["link"]["accepted"] > 0
+    assert res["decision_p50_ratio"] > 0
+
+
+def test_sac_latency_times_decide_against_a_bare_forward():
+    # Exit 1 says its training target was not reached, as expected with no learning at all.
+    out = _run(
+        "sac_latency", "--decisions", "50", "--max-learn", "0", "--test-per-task", "2", codes=(0, 1)
+    )
+    assert "decide() greedy:  p50" in out and "bare actor forward: p50" in out
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ("sim_steps", "--episodes", "3"),
+        ("scale", "--sims", "1", "--episodes-per-sim", "3"),
+        ("road_queries",),
+    ],
+    ids=lambda a: a[0],
+)
+def test_the_other_benchmarks_run(args):
+    assert _run(*args).strip()
