@@ -3,7 +3,7 @@ on loopback, no router), show progress, print n_g and interventions, stop both c
 
     hybrid-run                                   # the default: a random manager, 10 seeds x 3 tasks
     hybrid-run --team night1_colorblind1 --manager always-ai --seeds 0:100
-    hybrid-run --scenario t_junction.toml --manager sac   # another map (docs/simulator.md)
+    hybrid-run --scenario t_junction --manager sac        # another map (docs/simulator.md)
 """
 
 from __future__ import annotations

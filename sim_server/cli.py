@@ -3,7 +3,7 @@
     sim-server --team night1_none --tasks left,right,straight --seeds 0:50 --results out.jsonl \
                --connect tcp/127.0.0.1:7447                      # managed by a remote manager
     sim-server --team night1_none --solo human --seeds 0:50 --results solo.jsonl   # no Zenoh
-    sim-server --scenario t_junction.toml --team night1_none --solo ai --seeds 0:50 # another map
+    sim-server --scenario t_junction --team night1_none --solo ai --seeds 0:50     # another map
     sim-server render out.jsonl --index 3 --out ep3.gif          # replay a recorded episode
     sim-server describe --team night1_colorblind1                # the hello: drivers, observation layout
 

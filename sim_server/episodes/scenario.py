@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path as FilePath
 from typing import Any
 
@@ -61,16 +61,25 @@ class ScenarioConfig:
     color_jitter: int = 12  # per channel, for cars given a highlighted colour
     highlighted_cars: int = 2  # background cars painted each highlighted (blindness) colour
 
+    def __post_init__(self) -> None:
+        """Check every field by the kind of its default, so that a bad scenario file is one
+        clear error here rather than a TypeError deep in a layout draw."""
+        for f in fields(self):
+            value = getattr(self, f.name)
+            default = ScenarioConfig.__dataclass_fields__[f.name].default
+            problem = _field_problem(f.name, value, default)
+            if problem:
+                raise ValueError(f"{f.name} {problem}, got {value!r}")
+            if isinstance(value, list):  # a range or plugins given as a list: keep it frozen
+                object.__setattr__(self, f.name, tuple(value))
+
     @classmethod
     def from_mapping(cls, values: Mapping[str, Any]) -> ScenarioConfig:
         known = set(cls.__dataclass_fields__)
         unknown = sorted(set(values) - known)
         if unknown:
             raise ValueError(f"unknown scenario parameter(s) {unknown}; known: {sorted(known)}")
-        conv = {k: tuple(v) if isinstance(v, list) else v for k, v in values.items()}
-        if not isinstance(conv.get("map_options", {}), Mapping):
-            raise ValueError("map_options must be a table of the map's parameters")
-        return cls(**conv)
+        return cls(**values)
 
     def to_mapping(self) -> dict[str, Any]:
         """Plain data (for a results file's provenance); ``from_mapping`` reads it back."""
@@ -78,6 +87,35 @@ class ScenarioConfig:
         out["plugins"] = list(self.plugins)
         out["map_options"] = dict(self.map_options)
         return out
+
+
+def _is_number(x: object) -> bool:
+    return isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def _field_problem(name: str, value: object, default: object) -> str | None:
+    """What is wrong with ``value`` for a field whose default is ``default`` (None: nothing)."""
+    if name == "plugins":
+        ok = isinstance(value, tuple | list) and all(isinstance(m, str) for m in value)
+        return None if ok else "must be a list of module names"
+    if name == "map_options":
+        return None if isinstance(value, Mapping) else "must be a table of the map's parameters"
+    if isinstance(default, str):
+        return None if isinstance(value, str) and value else "must be a non-empty string"
+    if isinstance(default, bool | int) and not isinstance(default, float):
+        ok = isinstance(value, int) and not isinstance(value, bool) and value >= 0
+        return None if ok else "must be an integer >= 0"
+    if isinstance(default, float):
+        return None if _is_number(value) and value >= 0 else "must be a number >= 0"
+    if isinstance(default, tuple):  # a range [lo, hi]
+        ok = (
+            isinstance(value, tuple | list)
+            and len(value) == 2
+            and all(_is_number(x) for x in value)
+            and value[0] <= value[1]
+        )
+        return None if ok else "must be a range [lo, hi] of two numbers, lo <= hi"
+    return None
 
 
 def load_scenario(source: str | Mapping[str, Any] | None) -> ScenarioConfig:

@@ -225,3 +225,24 @@ def test_each_episode_of_an_appended_file_keeps_its_own_run_header(tmp_path):
         ("four_way", "night1_none", "right"),
         ("four_way", "night1_none", "straight"),
     ]
+
+
+@pytest.mark.parametrize(
+    ("line", "message"),
+    [
+        ('arm_cells = "two"', "arm_cells must be an integer >= 0, got 'two'"),
+        ("n_background = -1", "n_background must be an integer >= 0"),
+        ("cell_size = -3.0", "cell_size must be a number >= 0"),
+        ("goal_before_end = true", "goal_before_end must be a number >= 0, got True"),
+        ("team_start = 5", r"team_start must be a range \[lo, hi\] of two numbers"),
+        ("team_speed = [9.5, 6.0]", r"team_speed must be a range \[lo, hi\].*lo <= hi"),
+        ("team_arm = 3", "team_arm must be a non-empty string"),
+        ('plugins = "my.maps"', "plugins must be a list of module names"),
+        ('map_options = { closed = "X" }', "unknown edge 'X'"),
+    ],
+)
+def test_a_badly_typed_scenario_value_is_one_clear_error(tmp_path, line, message):
+    path = tmp_path / "bad.toml"
+    path.write_text(f'map = "t_junction"\n{line}\n')
+    with pytest.raises(ValueError, match=message):
+        Scenario(load_scenario(str(path)))
