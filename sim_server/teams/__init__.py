@@ -71,16 +71,20 @@ def build_team(spec: dict[str, Any], default_glance: int = 1) -> Team:
             raise ValueError(
                 f"team {name!r}, driver {dname!r}: unknown key(s) {unknown}; known: {sorted(_DRIVER_KEYS)}"
             )
+        where = f"team {name!r}, driver {dname!r}"
+        context_spec = dspec.get("context", {"kind": "none"})
+        policy_params = dspec.get("policy_params", {})
+        for key, value in (("context", context_spec), ("policy_params", policy_params)):
+            if not isinstance(value, dict):
+                raise ValueError(f"{where}: {key} must be a table, got {value!r}")
         try:
-            context = make_context(dict(dspec.get("context", {"kind": "none"})))
-            policy = make_policy(
-                dspec.get("policy", "rule_based"), **dspec.get("policy_params", {})
-            )
+            context = make_context(dict(context_spec))
+            policy = make_policy(dspec.get("policy", "rule_based"), **policy_params)
         except ValueError as exc:
-            raise ValueError(f"team {name!r}, driver {dname!r}: {exc}") from None
-        glance = int(dspec.get("glance_steps", default_glance))
-        if glance < 1:
-            raise ValueError(f"team {name!r}, driver {dname!r}: glance_steps must be >= 1")
+            raise ValueError(f"{where}: {exc}") from None
+        glance = dspec.get("glance_steps", default_glance)
+        if not isinstance(glance, int) or isinstance(glance, bool) or glance < 1:
+            raise ValueError(f"{where}: glance_steps must be an integer >= 1, got {glance!r}")
         drivers.append(Driver(dname, uid, context, policy, glance))
     return Team(name, tuple(drivers), spec)
 

@@ -64,3 +64,20 @@ def test_a_missing_plugin_is_one_clear_error(tmp_path):
     team_file.write_text(TEAM.replace('"rain_context"', '"no_such_module_here"'))
     with pytest.raises(ValueError, match="cannot import plugin 'no_such_module_here'"):
         load_team(str(team_file))
+
+
+@pytest.mark.parametrize(
+    ("line", "message"),
+    [
+        ('glance_steps = "x"', "glance_steps must be an integer >= 1, got 'x'"),
+        ("glance_steps = 2.5", "glance_steps must be an integer >= 1, got 2.5"),
+        ("context = 5", "context must be a table, got 5"),
+        ("policy_params = 5", "policy_params must be a table, got 5"),
+        ('context = { kind = "fog", y_tau = 2 }', r"fog: y_tau must be in \(0.0, 1.0\)"),
+    ],
+)
+def test_a_badly_typed_driver_is_one_clear_error_naming_it(tmp_path, line, message):
+    team_file = tmp_path / "bad.toml"
+    team_file.write_text(f'name = "bad"\n[drivers.human]\n{line}\n[drivers.ai]\n')
+    with pytest.raises(ValueError, match=f"team 'bad', driver 'human': {message}"):
+        load_team(str(team_file))
