@@ -20,7 +20,7 @@ import subprocess
 import sys
 import time
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import MISSING, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -34,6 +34,7 @@ from sim_server.teams import load_team
 
 HERE = Path(__file__).parent
 QUICK = HERE / "suites" / "quick.toml"
+CONTROLS = ("solo", "random", "sac", "sb3", "oracle")
 NON_INFERIORITY = 0.05  # points: "not worse than the error-free solo driver by more than 5"
 
 
@@ -54,6 +55,44 @@ class Suite:
     scenario: dict[str, Any] = field(default_factory=dict)  # ScenarioConfig keys; {}: the paper's
     source: str = ""
 
+    def __post_init__(self) -> None:
+        """Every field's type and range, so that a bad suite file fails at once, in one line."""
+
+        def is_int(x: object, lo: int = 0) -> bool:
+            return isinstance(x, int) and not isinstance(x, bool) and x >= lo
+
+        def names(x: object) -> bool:
+            return isinstance(x, list) and bool(x) and all(isinstance(v, str) for v in x)
+
+        seeds = self.test_seeds
+        checks = {
+            "name": (isinstance(self.name, str) and bool(self.name), "a non-empty string"),
+            "teams": (names(self.teams), "a non-empty list of team names or files"),
+            "tasks": (names(self.tasks), "a non-empty list of task names"),
+            "controls": (
+                names(self.controls) and set(self.controls) <= set(CONTROLS),
+                f"a non-empty list drawn from {list(CONTROLS)}",
+            ),
+            "test_seeds": (
+                len(seeds) == 2 and all(map(is_int, seeds)) and seeds[0] < seeds[1],
+                "[first, end) with 0 <= first < end",
+            ),
+            "train_seed0": (is_int(self.train_seed0), "an integer >= 0"),
+            "train_episodes": (is_int(self.train_episodes, 1), "an integer >= 1"),
+            "training_seeds": (
+                isinstance(self.training_seeds, list) and all(map(is_int, self.training_seeds)),
+                "a list of integers >= 0",
+            ),
+            "oracle_budget": (is_int(self.oracle_budget, 1), "an integer >= 1"),
+            "sac": (isinstance(self.sac, dict), "a table"),
+            "sb3_algo": (isinstance(self.sb3_algo, str), "a string"),
+            "sb3_timesteps": (is_int(self.sb3_timesteps, 1), "an integer >= 1"),
+            "scenario": (isinstance(self.scenario, dict), "a table"),
+        }
+        for key, (ok, want) in checks.items():
+            if not ok:
+                raise ValueError(f"{key} must be {want}, got {getattr(self, key)!r}")
+
     @classmethod
     def load(cls, path: Path) -> Suite:
         text = path.read_text(encoding="utf-8")
@@ -65,9 +104,23 @@ class Suite:
         unknown = sorted(set(raw) - known)
         if unknown:
             raise ValueError(f"suite {path}: unknown key(s) {unknown}; known: {sorted(known)}")
+        missing = sorted(
+            k
+            for k, f in cls.__dataclass_fields__.items()
+            if k not in raw and f.default is MISSING and f.default_factory is MISSING
+        )
+        if missing:
+            raise ValueError(f"suite {path}: missing key(s) {missing}")
+        seeds = raw["test_seeds"]
         try:
-            suite = cls(**{**raw, "test_seeds": tuple(raw["test_seeds"]), "source": text})
-        except (TypeError, KeyError) as exc:
+            suite = cls(
+                **{
+                    **raw,
+                    "test_seeds": tuple(seeds) if isinstance(seeds, list) else (),
+                    "source": text,
+                }
+            )
+        except ValueError as exc:
             raise ValueError(f"suite {path}: {exc}") from None
         for team in suite.teams:
             load_team(team)  # fail now, not an hour in

@@ -127,3 +127,21 @@ def test_a_suite_on_another_map_with_a_three_driver_team_file(tmp_path):
     suite_file.write_text(text.replace('"straight"]', '"right"]'))
     with pytest.raises(ValueError, match=r"task\(s\) \['right'\] not offered"):
         Suite.load(suite_file)
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "message"),
+    [
+        ("test_seeds = [0, 3]", "test_seeds = [3, 0]", r"test_seeds must be \[first, end\)"),
+        ("train_episodes = 24", 'train_episodes = "many"', "train_episodes must be an integer"),
+        ('"oracle"{extra}]', '"dqn"]', "controls must be a non-empty list drawn from"),
+        ("training_seeds = [0]", "training_seeds = 0", "training_seeds must be a list"),
+        ("oracle_budget = 300", "", r"missing key\(s\) \['oracle_budget'\]"),
+    ],
+)
+def test_a_badly_typed_suite_is_one_clear_error(tmp_path, old, new, message):
+    assert old in TINY
+    path = tmp_path / "bad.toml"
+    path.write_text(TINY.replace(old, new).format(extra=""))
+    with pytest.raises(ValueError, match=message):
+        Suite.load(path)
