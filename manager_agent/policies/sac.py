@@ -67,33 +67,69 @@ class SACConfig:
     grad_clip: float = 10.0  # max gradient norm per network (0: no clipping)
 
     def __post_init__(self) -> None:
-        if self.credit not in ("every", "last"):
-            raise ValueError(f"credit must be 'every' or 'last', got {self.credit!r}")
+        """Every setting's type and range: a bad config is one clear error when it is read,
+        not a torch error (or a silently wrong run) later."""
+
+        def need(ok: bool, name: str, want: str) -> None:
+            if not ok:
+                raise ValueError(f"SAC setting {name} must be {want}, got {getattr(self, name)!r}")
+
+        def integer(x: object, lo: int) -> bool:
+            return isinstance(x, int) and not isinstance(x, bool) and x >= lo
+
+        def number(x: object) -> bool:
+            return isinstance(x, float) and math.isfinite(x)
+
+        for name in ("solo_episodes", "random_episodes", "updates_per_episode"):
+            need(integer(getattr(self, name), 0), name, "an integer >= 0")
+        for name in ("hidden", "batch_size", "buffer_size", "per_beta_steps"):
+            need(integer(getattr(self, name), 1), name, "an integer >= 1")
+        for name in ("actor_lr", "critic_lr", "alpha_lr", "init_alpha", "per_eps"):
+            need(number(v := getattr(self, name)) and v > 0, name, "a number > 0")
+        for name in ("gamma", "per_beta0", "target_entropy_scale"):
+            need(number(v := getattr(self, name)) and 0 <= v <= 1, name, "a number in [0, 1]")
+        for name in ("per_alpha", "grad_clip"):
+            need(number(v := getattr(self, name)) and v >= 0, name, "a number >= 0")
+        need(number(self.tau) and 0 < self.tau <= 1, "tau", "a number in (0, 1]")
+        need(isinstance(self.autotune, bool), "autotune", "true or false")
+        need(self.credit in ("every", "last"), "credit", "'every' or 'last'")
 
     @classmethod
     def from_dict(cls, values: Mapping[str, Any]) -> SACConfig:
-        """A config from a mapping; an unknown key is an error that lists the known ones."""
+        """A config from a mapping; an unknown key is an error that lists the known ones. An
+        integer given for a float setting (``actor_lr = 1``) is taken as that float."""
+        _table(values, "the SAC config")
         known = {f.name: f for f in fields(cls)}
         unknown = sorted(set(values) - set(known))
         if unknown:
             raise ValueError(f"unknown SAC setting(s) {unknown}; known: {sorted(known)}")
+        defaults = cls()
         out: dict[str, Any] = {}
         for k, v in values.items():
-            default = getattr(cls(), k)
-            out[k] = type(default)(v) if isinstance(default, int | float) else v
+            is_int = isinstance(v, int) and not isinstance(v, bool)
+            out[k] = float(v) if is_int and isinstance(getattr(defaults, k), float) else v
         return cls(**out)
 
     @classmethod
     def from_toml(cls, path: str | Path) -> SACConfig:
         """Reads a TOML file; its ``[sac]`` table if it has one, else the top level."""
-        data = tomllib.loads(Path(path).read_text())
-        return cls.from_dict(data.get("sac", data))
+        try:
+            data = tomllib.loads(Path(path).read_text())
+        except (OSError, tomllib.TOMLDecodeError) as exc:
+            raise ValueError(f"SAC config {path}: {exc}") from None
+        return cls.from_dict(_table(data.get("sac", data), "[sac]"))
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
 
     def with_overrides(self, **values: Any) -> SACConfig:
         return SACConfig.from_dict({**self.to_dict(), **values})
+
+
+def _table(value: object, what: str) -> Mapping[str, Any]:
+    if not isinstance(value, Mapping):
+        raise ValueError(f"{what} must be a table of SAC settings, got {value!r}")
+    return value
 
 
 def mlp(inputs: int, hidden: int, outputs: int) -> nn.Sequential:

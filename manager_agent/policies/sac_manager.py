@@ -39,7 +39,7 @@ from typing import Any
 import torch
 
 from manager_agent.managers.base import Decision, Manager
-from manager_agent.policies.sac import SACConfig, SACNets, soft_update, update
+from manager_agent.policies.sac import SACConfig, SACNets, _table, soft_update, update
 from manager_agent.replay.prioritized import PrioritizedReplay
 from protocol import Hello, Intervention
 
@@ -82,9 +82,11 @@ class SACManager(Manager):
             cfg = SACConfig.from_toml(config)
         else:
             cfg = SACConfig()
-        overrides = {**(sac or {}), **overrides}
+        if not isinstance(greedy, bool):
+            raise ValueError(f"greedy must be true or false, got {greedy!r}")
+        overrides = {**_table(sac or {}, "[sac]"), **overrides}
         self.cfg = cfg.with_overrides(**overrides) if overrides else cfg
-        self.seed, self.greedy = int(seed), bool(greedy)
+        self.seed, self.greedy = int(seed), greedy
         self.save_path = Path(save_path) if save_path else None
         self._rng = random.Random(self.seed)
         torch.manual_seed(self.seed)
@@ -318,9 +320,15 @@ class SACManager(Manager):
 
     def load(self, path: str | Path) -> None:
         """Load a checkpoint (weights_only: a checkpoint cannot run code); its config wins."""
-        st = torch.load(path, weights_only=True)
-        if st.get("format") != CHECKPOINT_FORMAT:
-            raise ValueError(f"{path}: checkpoint format {st.get('format')!r} is not supported")
+        try:
+            st = torch.load(path, weights_only=True)
+        except OSError as exc:
+            raise ValueError(f"checkpoint {path}: {exc.strerror}") from None
+        except Exception as exc:  # not a torch file, or one that is not plain data
+            raise ValueError(f"checkpoint {path}: not a SAC checkpoint ({exc})") from None
+        if not isinstance(st, dict) or st.get("format") != CHECKPOINT_FORMAT:
+            found = st.get("format") if isinstance(st, dict) else type(st).__name__
+            raise ValueError(f"checkpoint {path}: format {found!r} is not supported")
         self.cfg = SACConfig.from_dict(st["config"])
         self._build(int(st["obs_dim"]), tuple(st["drivers"]))
         n = self.nets

@@ -187,3 +187,33 @@ def test_mismatched_hello_is_refused() -> None:
     )
     with pytest.raises(ValueError, match="built for"):
         m.episode_start(other, event(1, 0))
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"sac": {"actor_lr": "fast"}}, "SAC setting actor_lr must be a number > 0, got 'fast'"),
+        ({"sac": {"hidden": 2.5}}, "SAC setting hidden must be an integer >= 1, got 2.5"),
+        ({"batch_size": 0}, "SAC setting batch_size must be an integer >= 1"),
+        ({"tau": 1.5}, r"SAC setting tau must be a number in \(0, 1\]"),
+        ({"autotune": "no"}, "SAC setting autotune must be true or false"),
+        ({"sac": 5}, r"\[sac\] must be a table"),
+        ({"greedy": "yes"}, "greedy must be true or false"),
+    ],
+)
+def test_a_bad_setting_is_one_clear_error_naming_it(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        SACManager(**kwargs)
+
+
+def test_an_integer_for_a_float_setting_is_that_float():
+    assert SACManager(sac={"actor_lr": 1}).cfg.actor_lr == 1.0
+
+
+def test_a_missing_or_foreign_checkpoint_is_one_clear_error(tmp_path):
+    with pytest.raises(ValueError, match=r"checkpoint .*missing\.pt: No such file"):
+        SACManager(checkpoint=tmp_path / "missing.pt")
+    junk = tmp_path / "junk.pt"
+    junk.write_bytes(b"not a checkpoint")
+    with pytest.raises(ValueError, match="not a SAC checkpoint"):
+        SACManager(checkpoint=junk)
