@@ -15,6 +15,7 @@ scenario's map offers). A scenario file is TOML with the keys of ``ScenarioConfi
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import uuid
 
@@ -48,6 +49,22 @@ def parse_tasks(text: str) -> list[str]:
     if bad or not tasks:
         raise argparse.ArgumentTypeError(f"tasks must be among {list(TASKS)}, got {text!r}")
     return tasks
+
+
+def positive(kind: type[int] | type[float]):
+    """An argparse type: a finite number > 0 of ``kind``."""
+
+    def parse(text: str) -> int | float:
+        try:
+            value = kind(text)
+        except ValueError:
+            value = None
+        if value is None or not math.isfinite(value) or value <= 0:
+            what = "an integer" if kind is int else "a number"
+            raise argparse.ArgumentTypeError(f"must be {what} > 0, got {text!r}")
+        return value
+
+    return parse
 
 
 def check_tasks(tasks: list[str] | None, scenario: Scenario) -> list[str]:
@@ -93,17 +110,19 @@ def run_parser() -> argparse.ArgumentParser:
     )
     ap.add_argument("--sim-id", default=None, help="key-safe id (default: random)")
     ap.add_argument("--prefix", default="hdt")
-    ap.add_argument("--reply-timeout", type=float, default=2.0, help="s to wait for a delegation")
+    ap.add_argument(
+        "--reply-timeout", type=positive(float), default=2.0, help="s to wait for a delegation"
+    )
     ap.add_argument(
         "--manager-wait",
-        type=float,
+        type=positive(float),
         default=15.0,
         help="s to wait for a manager to (re)appear before giving up",
     )
     ap.add_argument("--accept-from", default=None, help="only this manager id may answer")
     ap.add_argument(
         "--max-attempts",
-        type=int,
+        type=positive(int),
         default=5,
         help="stop (exit 3) after this many aborted attempts in a row of one episode",
     )

@@ -100,3 +100,18 @@ def test_calibration_on_another_map_has_its_tasks(tmp_path):
     text = out.read_text()
     assert "| team | driver | context | left | right | only (L/R) |" in text
     assert f"--scenario {scenario}`" in text
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--reply-timeout", "-1"], "argument --reply-timeout: must be a number > 0, got '-1'"),
+        (["--manager-wait", "nan"], "argument --manager-wait: must be a number > 0, got 'nan'"),
+        (["--max-attempts", "0"], "argument --max-attempts: must be an integer > 0, got '0'"),
+    ],
+)
+def test_sim_server_refuses_a_nonpositive_wait_or_count(args, message):
+    done = subprocess.run(
+        [str(BIN / "sim-server"), *args], capture_output=True, text=True, timeout=60
+    )
+    assert done.returncode == 2 and message in done.stderr
