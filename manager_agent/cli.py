@@ -21,6 +21,13 @@ from protocol import KeySpace, ManagerLink, TransportConfig
 from protocol.transport import StopSignals
 
 
+def _count(text: str) -> int:
+    """An argparse type: an integer >= 0."""
+    if not text.isdigit():
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {text!r}")
+    return int(text)
+
+
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(
         prog="manager-agent",
@@ -49,7 +56,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     )
     ap.add_argument(
         "--episodes",
-        type=int,
+        type=_count,
         default=0,
         help="exit after this many terminal events (0: run until stopped)",
     )
