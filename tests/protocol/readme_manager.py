@@ -1,11 +1,14 @@
 """A manager written from protocol/README.md alone: Zenoh and msgpack, nothing of this project.
 
-    python readme_manager.py PREFIX MANAGER_ID LISTEN_ENDPOINT
+    python readme_manager.py PREFIX MANAGER_ID LISTEN_ENDPOINT [STYLE]
 
 It follows "Writing a manager in another language" step by step, as a manager in another
 language would, and so checks that the README is enough. Its policy is ``drivers[seq % n]``
 (from the hello), so the test can tell from the simulator's results that its answers were the
 ones used. On SIGTERM it prints a JSON tally of what it saw and exits.
+
+STYLE ``other-encoder`` sends what another msgpack library might: the keys in another order,
+an extra field (which the README says receivers ignore), and ints in their widest encoding.
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ MAX_PAYLOAD = 256 * 1024
 
 def main() -> int:
     prefix, manager_id, endpoint = sys.argv[1:4]
+    other_encoder = sys.argv[4:] == ["other-encoder"]
     # 1. A session that reaches the simulator, multicast scouting off.
     config = zenoh.Config()
     config.insert_json5("mode", '"peer"')
@@ -97,19 +101,26 @@ def main() -> int:
                         congestion_control=zenoh.CongestionControl.BLOCK,
                     )
                 # 4. the delegation, echoing episode and seq
-                pub.put(
-                    msgpack.packb(
-                        {
-                            "protocol": 1,
-                            "type": "delegation",
-                            "sim_id": sim_id,
-                            "episode": ev["episode"],
-                            "seq": ev["seq"],
-                            "driver": drivers[ev["seq"] % len(drivers)],
-                            "manager_id": manager_id,
-                        }
+                reply = {
+                    "protocol": 1,
+                    "type": "delegation",
+                    "sim_id": sim_id,
+                    "episode": ev["episode"],
+                    "seq": ev["seq"],
+                    "driver": drivers[ev["seq"] % len(drivers)],
+                    "manager_id": manager_id,
+                }
+                if other_encoder:
+                    reply = dict(reversed([*reply.items(), ("note", "from elsewhere")]))
+                    packer = msgpack.Packer(use_bin_type=True)
+                    body = b"".join(
+                        packer.pack(k)
+                        + (b"\xcf" + v.to_bytes(8, "big") if type(v) is int else packer.pack(v))
+                        for k, v in reply.items()
                     )
-                )
+                    pub.put(bytes([0x80 | len(reply)]) + body)
+                else:
+                    pub.put(msgpack.packb(reply))
                 tally["replies"] += 1
 
         # 2. subscriptions, then the liveliness token

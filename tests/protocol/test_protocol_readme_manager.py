@@ -11,6 +11,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 from protocol_testlib import unique_prefix
 
 from experiments.processes import free_port
@@ -32,10 +33,11 @@ def test_the_readme_manager_imports_nothing_of_the_project():
     assert {"zenoh", "msgpack"} <= imported
 
 
-def test_a_manager_written_from_the_readme_alone_runs_episodes(tmp_path):
+@pytest.mark.parametrize("style", ["msgpack-python", "other-encoder"])
+def test_a_manager_written_from_the_readme_alone_runs_episodes(tmp_path, style):
     prefix, endpoint = unique_prefix(), f"tcp/127.0.0.1:{free_port()}"
     manager = subprocess.Popen(
-        [sys.executable, str(MANAGER), prefix, "readme-manager", endpoint],
+        [sys.executable, str(MANAGER), prefix, "readme-manager", endpoint, style],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
