@@ -58,15 +58,13 @@ def record(
 
 
 class _View:
+    """The whole map, square, with a margin."""
+
     def __init__(self, scenario: Scenario, size: int) -> None:
-        xs, ys = [], []
-        for path in scenario.paths.values():
-            pts = path.sample(2.0)
-            xs += list(pts[:, 0])
-            ys += list(pts[:, 1])
+        x_min, y_min, x_max, y_max = scenario.road_map.bounds
         margin = 6.0
-        self.x0, self.y1 = min(xs) - margin, max(ys) + margin
-        span = max(max(xs) - min(xs), max(ys) - min(ys)) + 2 * margin
+        self.x0, self.y1 = x_min - margin, y_max + margin
+        span = max(x_max - x_min, y_max - y_min) + 2 * margin
         self.k = size / span
         self.size = size
 
@@ -80,10 +78,8 @@ def draw_frame(
     view = _View(scenario, size)
     img = Image.new("RGB", (size, size), GROUND)
     d = ImageDraw.Draw(img, "RGBA")
-    lane_px = max(1, int(3.5 * view.k))
-    for path in scenario.paths.values():
-        pts = [view.px(x, y) for x, y, _ in path.sample(1.0)]
-        d.line(pts, fill=ROAD, width=lane_px + 2)
+    for polygon in scenario.road_map.surface:  # every road of the map, used or not
+        d.polygon([view.px(x, y) for x, y in polygon], fill=ROAD)
     for car in ep.cars[:1]:
         pts = [view.px(x, y) for x, y, _ in car.path.sample(1.0)]
         d.line(pts, fill=(90, 140, 255, 110), width=2)

@@ -1,6 +1,7 @@
 """Ready-made maps: the experiments' single intersection, a T-junction, and grids.
 
-The junction maps are also registered by name (``four_way``, ``t_junction``), which is how a
+The junction maps are also registered by name (``four_way``, ``t_junction``,
+``grid_junction``: one junction of a grid), which is how a
 scenario picks its map (``ScenarioConfig.map``). A map of your own is a function returning a
 :class:`JunctionMap`, registered with ``@register_map("name")`` in a module the scenario file
 names in ``plugins``; it is called with ``cell_size``, ``arm_cells`` and the scenario's
@@ -30,8 +31,10 @@ ArmName = str
 class JunctionMap(RoadMap):
     """A road map around one junction cell, whose arms are addressed by compass name.
 
-    Paths between arms are named "<from arm>-<maneuver>", e.g. "S-left" (the car coming from
-    the south, i.e. driving north, turning left towards the west).
+    Each arm is the straight line of cells from the junction to the map's boundary. Paths
+    between arms are named "<from arm>-<maneuver>", e.g. "S-left" (the car coming from the
+    south, i.e. driving north, turning left towards the west); where an arm crosses another
+    junction (a grid), the path goes straight across it.
     """
 
     def __init__(self, cells: Iterable[Cell], junction: JunctionCell, arm_cells: int) -> None:
@@ -44,15 +47,29 @@ class JunctionMap(RoadMap):
         """The junction's arms in compass order N, E, S, W (those it has)."""
         return tuple(e.name for e in _COMPASS if self.junction.has_arm(e))
 
+    def _arm(self, edge: Edge) -> list[Cell]:
+        """The cells of an arm, from the junction outwards to the boundary."""
+        dx, dy = edge.vector
+        i, j = self.junction.index
+        cells = []
+        while (i + dx, j + dy) in self.cells:
+            i, j = i + dx, j + dy
+            cells.append(self.cells[(i, j)])
+        return cells
+
+    def _crossings(self, edge: Edge, inwards: bool) -> int:
+        """How many cells of an arm offer a choice to a car on it (other junctions), driving
+        towards the junction (``inwards``) or away from it."""
+        entered_by = edge if inwards else edge.opposite
+        return sum(len(cell.pieces_from(entered_by)) > 1 for cell in self._arm(edge))
+
     def arm_entry(self, arm: ArmName | Edge) -> Port:
         """The map entry at the far end of ``arm``: its outermost cell's outer edge."""
         edge = Edge.parse(arm)
         if not self.junction.has_arm(edge):
             raise ValueError(f"the junction has no {edge.name} arm (arms: {self.arms})")
-        dx, dy = edge.vector
-        i, j = self.junction.index
-        k = self.arm_cells
-        return Port((i + k * dx, j + k * dy), edge)
+        cells = self._arm(edge)
+        return Port(cells[-1].index if cells else self.junction.index, edge)
 
     def exit_arm(self, from_arm: ArmName | Edge, maneuver: ManeuverLike) -> ArmName:
         """The arm a car coming from ``from_arm`` leaves by after ``maneuver``."""
@@ -68,7 +85,11 @@ class JunctionMap(RoadMap):
         the far end of the exit arm's outbound lane. Cached: the same Path object each time."""
         edge = Edge.parse(from_arm)
         m = Maneuver.parse(maneuver)
-        return self.path(self.arm_entry(edge), (m,), name=f"{edge.name}-{m.value}")
+        entry = self.arm_entry(edge)
+        exit_edge = Edge.parse(self.exit_arm(edge, m))
+        before = [Maneuver.STRAIGHT] * self._crossings(edge, inwards=True)
+        after = [Maneuver.STRAIGHT] * self._crossings(exit_edge, inwards=False)
+        return self.path(entry, (*before, m, *after), name=f"{edge.name}-{m.value}")
 
     @cached_property
     def intersection_paths(self) -> dict[tuple[ArmName, Maneuver], Path]:
@@ -139,6 +160,42 @@ def grid(
     )
 
 
+def grid_junction(
+    cell_size: float = 40.0,
+    arm_cells: int = 1,
+    *,
+    columns: int = 3,
+    rows: int = 3,
+    focus: tuple[int, int] | list[int] = (1, 1),
+    lane_width: float = 3.5,
+    box_half_width: float = 7.0,
+) -> JunctionMap:
+    """A grid of ``columns`` x ``rows`` adjacent four-way junctions with ``arm_cells``
+    straight cells beyond each outer arm, seen from the junction ``focus`` (column, row), where
+    the team meets its traffic. The other junctions are crossed straight: larger maps of
+    connected cells, with the experiment's question at one of their junctions."""
+    if columns < 1 or rows < 1:
+        raise ValueError(f"a grid needs columns, rows >= 1, got {columns} x {rows}")
+    fi, fj = (int(x) for x in focus)
+    if not (0 <= fi < columns and 0 <= fj < rows):
+        raise ValueError(f"focus {tuple(focus)} is outside the {columns} x {rows} grid")
+    if arm_cells < 0:
+        raise ValueError(f"arm_cells must be >= 0, got {arm_cells}")
+    kw = {"cell_size": cell_size, "lane_width": lane_width}
+    junctions = {
+        (i, j): FourWayCell(i, j, box_half_width=box_half_width, **kw)
+        for i in range(columns)
+        for j in range(rows)
+    }
+    cells: list[Cell] = list(junctions.values())
+    for k in range(1, arm_cells + 1):
+        for j in range(rows):  # east-west arms
+            cells += [StraightCell(-k, j, 0, **kw), StraightCell(columns - 1 + k, j, 0, **kw)]
+        for i in range(columns):  # north-south arms
+            cells += [StraightCell(i, -k, 1, **kw), StraightCell(i, rows - 1 + k, 1, **kw)]
+    return JunctionMap(cells, junctions[(fi, fj)], arm_cells)
+
+
 MapBuilder = Callable[..., JunctionMap]
 _MAPS: dict[str, MapBuilder] = {}
 
@@ -183,6 +240,7 @@ def build_map(name: str, **options: Any) -> JunctionMap:
 
 register_map("four_way")(single_intersection)
 register_map("t_junction")(t_junction)
+register_map("grid_junction")(grid_junction)
 
 
 def _junction_map(junction: JunctionCell, arm_cells: int) -> JunctionMap:
@@ -210,6 +268,7 @@ __all__ = [
     "JunctionMap",
     "build_map",
     "grid",
+    "grid_junction",
     "map_names",
     "register_map",
     "single_intersection",

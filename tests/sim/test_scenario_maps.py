@@ -18,6 +18,7 @@ import pytest
 from sim_server.episodes import TASKS, Episode, Scenario, ScenarioConfig, load_scenario
 from sim_server.episodes.scenario import ARMS
 from sim_server.roads import build_map, map_names, register_map, single_intersection
+from sim_server.scenarios import builtin_scenario_files
 from sim_server.teams import load_team
 from sim_server.wire import hello_for
 
@@ -246,3 +247,18 @@ def test_a_badly_typed_scenario_value_is_one_clear_error(tmp_path, line, message
     path.write_text(f'map = "t_junction"\n{line}\n')
     with pytest.raises(ValueError, match=message):
         Scenario(load_scenario(str(path)))
+
+
+@pytest.mark.parametrize("name", sorted(builtin_scenario_files()))
+def test_every_builtin_scenario_runs_every_task_it_offers(name):
+    sc = Scenario(load_scenario(name))
+    team = load_team("night1_colorblind1")
+    hello = hello_for("s", team, sc)
+    assert sc.tasks and hello.tasks == sc.tasks
+    for task in sc.tasks:
+        ep = Episode(sc, team, task, 11)
+        assert len(ep.next_point().obs) == len(hello.obs_names)
+        ep.delegate("ai")
+        while not (point := ep.next_point()).terminal:
+            ep.delegate("human" if point.seq % 2 else "ai")
+        assert point.outcome in ("goal", "collision", "timeout")

@@ -15,6 +15,7 @@ from sim_server.roads import (
     StraightCell,
     TCell,
     grid,
+    grid_junction,
     single_intersection,
     t_junction,
 )
@@ -164,3 +165,18 @@ def test_duplicate_and_inconsistent_cells_raise() -> None:
         RoadMap([FourWayCell(0, 0), StraightCell(1, 0, cell_size=30.0)])
     with pytest.raises(ValueError, match="at least one"):
         RoadMap([])
+
+
+def test_a_grid_junction_routes_straight_across_the_other_junctions() -> None:
+    world = grid_junction(40.0, 1, columns=2, rows=1, focus=(1, 0))
+    assert world.arms == ("N", "E", "S", "W")
+    assert world.arm_entry("W") == Port((-1, 0), Edge.W)  # beyond the junction at (0, 0)
+    assert world.arm_entry("S") == Port((1, -1), Edge.S)
+    left = world.intersection_path("S", "left")  # exits west, across the junction at (0, 0)
+    assert left.cells == ((1, -1), (1, 0), (0, 0), (-1, 0))
+    assert left.length == pytest.approx(120.0 + LEFT, abs=1e-9)
+    assert world.intersection_path("S", "right").cells == ((1, -1), (1, 0), (2, 0))
+    assert world.intersection_path("W", "straight").cells == ((-1, 0), (0, 0), (1, 0), (2, 0))
+    assert len(world.intersection_paths) == 12
+    with pytest.raises(ValueError, match=r"focus \(2, 0\) is outside the 2 x 1 grid"):
+        grid_junction(columns=2, rows=1, focus=(2, 0))
