@@ -3,8 +3,9 @@
 The same Zenoh calls, entities and key shapes as the protocol, with no encoding, validation
 or link logic: an event put on a simulator's event key, heard by a subscriber on the wildcard
 of every simulator's events (as a manager's); the responder reads what any receiver of that
-subscription must (the sample's key, to know which simulator sent it and so where the answer
-goes, and the payload's bytes) and puts the answer on that simulator's delegation key; the
+subscription must (the sample's key, which says which simulator sent the event: the
+protocol's manager checks it against the event's sim id, this responder routes its answer by
+it; and the payload's bytes) and puts the answer on that simulator's delegation key; the
 requester reads the answer's bytes and wakes, waiting on a lock with a timeout as
 ``SimulatorLink.request`` does. Each benchmark runs it in the same processes and the same run
 as what it measures.

@@ -9,8 +9,8 @@ in blocks (the order rotates each block) so that machine noise hits every kind a
 (a) ``bare`` (``benchmarks.bare``): an intervention-sized payload and a delegation-sized
     reply over the protocol's keys and Zenoh calls, with the same timed lock wait as
     ``SimulatorLink.request``. Each side reads what it receives as the protocol's links do
-    (the responder the sample's key, which says where the answer goes, and both the payload's
-    bytes); nothing is encoded, validated or matched.
+    (the responder the sample's key, which says which simulator sent the event, and both
+    the payload's bytes); nothing is encoded, validated or matched.
 (b) ``protocol``: ``SimulatorLink.request`` <-> ``ManagerLink`` with a handler that returns
     ``drivers[0]`` (encode, bounded decode, validation and matching on both sides).
 (c) ``msgpack``, for reference: like (a), but each side msgpack-encodes what it sends and

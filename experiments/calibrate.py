@@ -64,7 +64,7 @@ def main(argv: list[str] | None = None) -> int:
     lines = [
         f"Solo n_g per task on {args.episodes} calibration seeds per cell "
         f"({CALIBRATION_SEED0}..{CALIBRATION_SEED0 + args.episodes - 1}); 95 % Wilson intervals. "
-        "'only' = share of seeds where this driver reaches the goal and the other does not.",
+        "'only' = share of seeds where this driver reaches the goal and every other driver fails.",
         "",
         "| team | driver | context | "
         + " | ".join(tasks)

@@ -28,7 +28,8 @@ from tqdm import tqdm
 
 from experiments.processes import run_cell
 from experiments.stats import mcnemar, wilson
-from sim_server.episodes import Scenario, load_scenario
+from sim_server.config import is_int
+from sim_server.episodes import Scenario, ScenarioConfig, load_scenario
 from sim_server.results import provenance, read_results
 from sim_server.teams import load_team
 
@@ -57,9 +58,6 @@ class Suite:
 
     def __post_init__(self) -> None:
         """Every field's type and range, so that a bad suite file fails at once, in one line."""
-
-        def is_int(x: object, lo: int = 0) -> bool:
-            return isinstance(x, int) and not isinstance(x, bool) and x >= lo
 
         def names(x: object) -> bool:
             return isinstance(x, list) and bool(x) and all(isinstance(v, str) for v in x)
@@ -143,6 +141,24 @@ class Suite:
 
 
 # ---------------------------------------------------------------------- running cells
+def claim_scenario(out: Path, suite: Suite) -> str | None:
+    """Resuming reuses every finished cell, checkpoint and model in ``out``: they must all
+    be of this suite's scenario. Records it in ``out/scenario.json`` (a folder written before
+    scenarios were recorded holds the default's). Returns what is wrong, or None."""
+    record = out / "scenario.json"
+    mine = json.loads(json.dumps(suite.build_scenario().config.to_mapping()))
+    if record.exists():
+        theirs = json.loads(record.read_text(encoding="utf-8"))
+    elif (out / "cells").exists():
+        theirs = json.loads(json.dumps(ScenarioConfig().to_mapping()))
+    else:
+        theirs = mine
+    if theirs != mine:
+        return f"{out} holds the results of another scenario ({record}); use another --out"
+    record.write_text(json.dumps(mine, indent=1), encoding="utf-8")
+    return None
+
+
 def cell_complete(path: Path, expected: int) -> bool:
     if not path.exists():
         return False
@@ -296,7 +312,14 @@ def run_oracle(team_name: str, suite: Suite, path: Path, bar: tqdm) -> None:
     with open(path, "w", encoding="utf-8") as f:
         f.write(
             json.dumps(
-                {"type": "run", "team": team.name, "mode": "oracle", "budget": suite.oracle_budget}
+                {
+                    "type": "run",
+                    "team": team.name,
+                    "team_spec": team.spec,
+                    "mode": "oracle",
+                    "budget": suite.oracle_budget,
+                    "scenario": scenario.config.to_mapping(),
+                }
             )
             + "\n"
         )
@@ -566,6 +589,10 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     out = Path(args.out or f"results/{suite.name}")
     out.mkdir(parents=True, exist_ok=True)
+    problem = claim_scenario(out, suite)
+    if problem:
+        print(f"hybrid-suite: {problem}")
+        return 2
 
     def episodes_of(team: str) -> int:  # for the progress bar
         n_cells = (

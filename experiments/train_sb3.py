@@ -229,6 +229,7 @@ def main(argv: list[str] | None = None) -> int:
         hp = parse_hp(args.hp)
         kwargs = env_kwargs_from(args)
         env = ManagerEnv(**kwargs)  # fail fast on a bad team, task or setting
+        kwargs["scenario"] = env.scenario.config.to_mapping()  # the contents, not a file name
     except (ValueError, argparse.ArgumentTypeError) as exc:
         print(f"train_sb3: {exc}", file=sys.stderr)
         return 2

@@ -18,6 +18,7 @@ import argparse
 import math
 import sys
 import uuid
+from collections.abc import Callable
 
 from protocol import KeySpace, SimulatorLink, TransportConfig
 from protocol.transport import StopSignals
@@ -51,7 +52,7 @@ def parse_tasks(text: str) -> list[str]:
     return tasks
 
 
-def positive(kind: type[int] | type[float]):
+def positive(kind: type[int] | type[float]) -> Callable[[str], int | float]:
     """An argparse type: a finite number > 0 of ``kind``."""
 
     def parse(text: str) -> int | float:
@@ -252,6 +253,9 @@ def render_main(argv: list[str]) -> int:
         )
         return 2
     run, rec = episodes[args.index]  # the episode and the header of the run it belongs to
+    if "team_spec" not in run:
+        eprint(f"sim-server render: {args.results}: no run header before episode {args.index}")
+        return 2
     try:
         team = build_team(run["team_spec"])
         scenario = Scenario(load_scenario(run.get("scenario")))  # None in older files: the default

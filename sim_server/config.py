@@ -1,13 +1,24 @@
-"""What team and scenario files share: reading TOML with one-line errors, and importing the
-plugin modules a file names (``plugins = ["my_project.rain"]``), where a researcher's own
-contexts, policies and maps register themselves."""
+"""What team, scenario and suite files share: reading TOML with one-line errors, the type
+checks of their values, and importing the plugin modules a file names (``plugins =
+["my_project.rain"]``), where a researcher's own contexts, policies and maps register."""
 
 from __future__ import annotations
 
 import importlib
+import math
 import tomllib
 from pathlib import Path
 from typing import Any
+
+
+def is_int(x: object, lo: int = 0) -> bool:
+    """An integer (not a bool) >= ``lo``: what a count in a config file must be."""
+    return isinstance(x, int) and not isinstance(x, bool) and x >= lo
+
+
+def is_number(x: object) -> bool:
+    """A finite int or float (not a bool)."""
+    return isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
 
 
 def read_toml(path: str | Path, what: str) -> dict[str, Any]:

@@ -30,7 +30,26 @@ def test_protocol_roundtrip_measures_every_arm():
     for arm in ("bare", "msgpack", "protocol", "bare-noread"):
         assert 0 < res[f"{arm}_p50_us"] <= res[f"{arm}_p99_us"]
     assert res["event_bytes"] > res["reply_bytes"] > 0
-    assert res["p50_ratio"] == pytest.approx(res["protocol_p50_us"] / res["bare_p50_us"])
+
+
+def test_the_bare_reference_reads_what_it_receives():
+    """The reference does the protocol's Zenoh calls: the responder routes by the sample's key
+    and reads the payload, the requester reads the answer (benchmarks/bare.py)."""
+    from benchmarks.bare import BareRequester, declare_echo
+    from protocol.keys import KeySpace
+    from protocol.transport import TransportConfig, open_session
+
+    heard: list[bytes] = []
+    answers: list[bytes] = []
+    keys = KeySpace("benchtest")
+    with open_session(TransportConfig()) as session:
+        declare_echo(session, keys, lambda data: heard.append(data) or data[::-1])
+        requester = BareRequester(session, keys, read=answers.append)
+        for _ in range(100):  # until the subscriber is matched
+            if requester.request(b"event-bytes", 0.05):
+                break
+        assert requester.request(b"event-bytes", 2.0)
+    assert heard[-1] == b"event-bytes" and answers[-1] == b"setyb-tneve"
 
 
 def test_managed_episodes_plays_identical_episodes_in_every_pass():

@@ -98,7 +98,7 @@ class SACConfig:
     def from_dict(cls, values: Mapping[str, Any]) -> SACConfig:
         """A config from a mapping; an unknown key is an error that lists the known ones. An
         integer given for a float setting (``actor_lr = 1``) is taken as that float."""
-        _table(values, "the SAC config")
+        settings_table(values, "the SAC config")
         known = {f.name: f for f in fields(cls)}
         unknown = sorted(set(values) - set(known))
         if unknown:
@@ -117,7 +117,7 @@ class SACConfig:
             data = tomllib.loads(Path(path).read_text())
         except (OSError, tomllib.TOMLDecodeError) as exc:
             raise ValueError(f"SAC config {path}: {exc}") from None
-        return cls.from_dict(_table(data.get("sac", data), "[sac]"))
+        return cls.from_dict(settings_table(data.get("sac", data), "[sac]"))
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -126,7 +126,8 @@ class SACConfig:
         return SACConfig.from_dict({**self.to_dict(), **values})
 
 
-def _table(value: object, what: str) -> Mapping[str, Any]:
+def settings_table(value: object, what: str) -> Mapping[str, Any]:
+    """``value`` if it is a table (a mapping); else a one-line error naming ``what``."""
     if not isinstance(value, Mapping):
         raise ValueError(f"{what} must be a table of SAC settings, got {value!r}")
     return value

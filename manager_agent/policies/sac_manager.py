@@ -39,7 +39,7 @@ from typing import Any
 import torch
 
 from manager_agent.managers.base import Decision, Manager
-from manager_agent.policies.sac import SACConfig, SACNets, _table, soft_update, update
+from manager_agent.policies.sac import SACConfig, SACNets, settings_table, soft_update, update
 from manager_agent.replay.prioritized import PrioritizedReplay
 from protocol import Hello, Intervention
 
@@ -84,7 +84,7 @@ class SACManager(Manager):
             cfg = SACConfig()
         if not isinstance(greedy, bool):
             raise ValueError(f"greedy must be true or false, got {greedy!r}")
-        overrides = {**_table(sac or {}, "[sac]"), **overrides}
+        overrides = {**settings_table(sac or {}, "[sac]"), **overrides}
         self.cfg = cfg.with_overrides(**overrides) if overrides else cfg
         self.seed, self.greedy = int(seed), greedy
         self.save_path = Path(save_path) if save_path else None

@@ -22,7 +22,7 @@ import numpy as np
 
 from sim_server.cars.car import Car
 from sim_server.cars.interaction import links_between
-from sim_server.config import import_plugins, read_toml
+from sim_server.config import import_plugins, is_int, is_number, read_toml
 from sim_server.drivers.rule_based import speed_keeping_action
 from sim_server.parameters import DrivingParams
 from sim_server.roads import Path, build_map
@@ -89,10 +89,6 @@ class ScenarioConfig:
         return out
 
 
-def _is_number(x: object) -> bool:
-    return isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
-
-
 def _field_problem(name: str, value: object, default: object) -> str | None:
     """What is wrong with ``value`` for a field whose default is ``default`` (None: nothing)."""
     if name == "plugins":
@@ -100,25 +96,28 @@ def _field_problem(name: str, value: object, default: object) -> str | None:
         return None if ok else "must be a list of module names"
     if name == "map_options":
         return None if isinstance(value, Mapping) else "must be a table of the map's parameters"
+    if name == "time_limit_factor":
+        return None if is_number(value) and value > 0 else "must be a number > 0"
     if isinstance(default, str):
         return None if isinstance(value, str) and value else "must be a non-empty string"
-    if isinstance(default, bool | int) and not isinstance(default, float):
-        ok = isinstance(value, int) and not isinstance(value, bool) and value >= 0
-        return None if ok else "must be an integer >= 0"
+    if isinstance(default, bool):
+        return None if isinstance(value, bool) else "must be true or false"
+    if isinstance(default, int):
+        return None if is_int(value) else "must be an integer >= 0"
     if isinstance(default, float):
-        return None if _is_number(value) and value >= 0 else "must be a number >= 0"
+        return None if is_number(value) and value >= 0 else "must be a number >= 0"
     if isinstance(default, tuple):  # a range [lo, hi]
         ok = (
             isinstance(value, tuple | list)
             and len(value) == 2
-            and all(_is_number(x) for x in value)
+            and all(is_number(x) for x in value)
             and value[0] <= value[1]
         )
         return None if ok else "must be a range [lo, hi] of two numbers, lo <= hi"
     return None
 
 
-def load_scenario(source: str | Mapping[str, Any] | None) -> ScenarioConfig:
+def load_scenario(source: str | FilePath | Mapping[str, Any] | None) -> ScenarioConfig:
     """A scenario by built-in name (``sim_server/scenarios``), from a TOML file's path, from a
     mapping of its keys, or the default (None).
 
@@ -212,6 +211,14 @@ class Scenario:
             (arm, m): offered[(arm, m)] for arm in ARMS for m in TASKS if (arm, m) in offered
         }
         self.tasks: tuple[str, ...] = tuple(t for t in TASKS if (c.team_arm, t) in self.paths)
+        for task in self.tasks:  # the team must start before its goal, whatever the draw
+            goal = self.paths[(c.team_arm, task)].length - c.goal_before_end
+            if c.team_start[1] >= goal:
+                raise ValueError(
+                    f"the {task} path from arm {c.team_arm} puts the goal at {goal:.1f} m, not "
+                    f"beyond team_start {list(c.team_start)}: shorten goal_before_end or "
+                    "team_start, or lengthen the arms"
+                )
         # Background candidates per task: routes from the other arms that cross or merge with
         # the team's path ahead of its start.
         self.candidates: dict[str, list[tuple[str, Path, float, float]]] = {}

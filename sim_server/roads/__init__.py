@@ -13,8 +13,9 @@ Typical use::
     x, y, heading = team.pose(30.0)
     conflict_points(team, other)                 # [Conflict(s_a, s_b, "cross", None)]
 
-Where to add things: a new cell type in :mod:`.cells`, a new ready-made map in :mod:`.maps` (``@register_map`` makes a scenario able to use it),
-a new segment type in :mod:`.geometry` (plus its intersection routines in :mod:`.conflicts`).
+Where to add things: a new cell type in :mod:`.cells`; a new ready-made map in :mod:`.maps`
+(``@register_map`` makes a scenario able to use it); a new segment type in :mod:`.geometry`
+(plus its intersection routines in :mod:`.conflicts`).
 """
 
 from .cells import (

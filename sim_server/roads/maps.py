@@ -20,6 +20,8 @@ from collections.abc import Callable, Iterable
 from functools import cached_property
 from typing import Any
 
+from sim_server.config import is_int
+
 from .cells import Cell, Edge, FourWayCell, JunctionCell, Maneuver, StraightCell, TCell
 from .network import ManeuverLike, Port, RoadMap
 from .path import Path
@@ -40,7 +42,7 @@ class JunctionMap(RoadMap):
     def __init__(self, cells: Iterable[Cell], junction: JunctionCell, arm_cells: int) -> None:
         super().__init__(cells)
         self.junction = junction
-        self.arm_cells = arm_cells
+        self.arm_cells = arm_cells  # the builder's straight cells per outer arm (provenance)
 
     @property
     def arms(self) -> tuple[ArmName, ...]:
@@ -174,10 +176,12 @@ def grid_junction(
     straight cells beyond each outer arm, seen from the junction ``focus`` (column, row), where
     the team meets its traffic. The other junctions are crossed straight: larger maps of
     connected cells, with the experiment's question at one of their junctions."""
-    if columns < 1 or rows < 1:
-        raise ValueError(f"a grid needs columns, rows >= 1, got {columns} x {rows}")
-    fi, fj = (int(x) for x in focus)
-    if not (0 <= fi < columns and 0 <= fj < rows):
+    if not all(is_int(x, 1) for x in (columns, rows)):
+        raise ValueError(f"columns and rows must be integers >= 1, got {columns!r} x {rows!r}")
+    if not (isinstance(focus, tuple | list) and len(focus) == 2 and all(map(is_int, focus))):
+        raise ValueError(f"focus must be [column, row], two integers >= 0, got {focus!r}")
+    fi, fj = focus
+    if not (fi < columns and fj < rows):
         raise ValueError(f"focus {tuple(focus)} is outside the {columns} x {rows} grid")
     if arm_cells < 0:
         raise ValueError(f"arm_cells must be >= 0, got {arm_cells}")
@@ -232,7 +236,10 @@ def build_map(name: str, **options: Any) -> JunctionMap:
     except TypeError as exc:
         params = [p for p in inspect.signature(builder).parameters]
         raise ValueError(f"map {name!r}: {exc}; its parameters: {params}") from None
-    road_map = builder(**options)
+    try:
+        road_map = builder(**options)
+    except (TypeError, ValueError) as exc:  # a badly typed option, or one out of range
+        raise ValueError(f"map {name!r}: {exc}") from None
     if not isinstance(road_map, JunctionMap):
         raise ValueError(f"map {name!r} built a {type(road_map).__name__}, not a JunctionMap")
     return road_map

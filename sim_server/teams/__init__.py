@@ -22,7 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from sim_server.config import import_plugins, read_toml
+from sim_server.config import import_plugins, is_int, read_toml
 from sim_server.drivers import Driver, make_policy
 from sim_server.perception import make_context
 
@@ -83,7 +83,7 @@ def build_team(spec: dict[str, Any], default_glance: int = 1) -> Team:
         except ValueError as exc:
             raise ValueError(f"{where}: {exc}") from None
         glance = dspec.get("glance_steps", default_glance)
-        if not isinstance(glance, int) or isinstance(glance, bool) or glance < 1:
+        if not is_int(glance, 1):
             raise ValueError(f"{where}: glance_steps must be an integer >= 1, got {glance!r}")
         drivers.append(Driver(dname, uid, context, policy, glance))
     return Team(name, tuple(drivers), spec)

@@ -101,7 +101,7 @@ context = { kind = "fog" }
 """
 
 
-def test_a_suite_on_another_map_with_a_three_driver_team_file(tmp_path):
+def test_a_suite_on_another_map_with_a_three_driver_team_file(tmp_path, capsys):
     """No built-in team, not the paper's map: the suite follows the scenario and the team."""
     team_file = tmp_path / "three.toml"
     team_file.write_text(THREE_DRIVERS)
@@ -123,6 +123,11 @@ def test_a_suite_on_another_map_with_a_three_driver_team_file(tmp_path):
     # The cells ran on the suite's map.
     head = (out / "cells" / "three_on_a_t" / "random.jsonl").read_text().splitlines()[0]
     assert json.loads(head)["scenario"]["map"] == "t_junction"
+
+    # Resuming into the same folder with another scenario would reuse the old map's cells.
+    suite_file.write_text(text + "arm_cells = 2\n")
+    assert main([str(suite_file), "--out", str(out)]) == 2
+    assert "holds the results of another scenario" in capsys.readouterr().out
 
     suite_file.write_text(text.replace('"straight"]', '"right"]'))
     with pytest.raises(ValueError, match=r"task\(s\) \['right'\] not offered"):

@@ -206,8 +206,8 @@ def test_the_env_follows_a_scenario_on_another_map():
     t_junction = {"map": "t_junction", "map_options": {"closed": "N"}}  # from S: left, right
     env = ManagerEnv(team=TEAM, scenario=t_junction, seed=1)
     assert env.tasks == env.scenario.tasks == ("left", "right")
-    _obs, _a, _r, infos, *_ = rollout(env, lambda k, _o: k % 2)
-    assert infos[0]["task"] in ("left", "right")
+    seen = {rollout(env, lambda k, _o: k % 2)[3][0]["task"] for _ in range(12)}
+    assert seen == {"left", "right"}
     with pytest.raises(ValueError, match="straight"):
         env.reset(options={"task": "straight"})
     with pytest.raises(ValueError, match=r"subset of the scenario's \['left', 'right'\]"):

@@ -6,6 +6,7 @@ are what the map offers, the hello says so, the results file records the scenari
 
 from __future__ import annotations
 
+import hashlib
 import importlib.util
 import json
 import os
@@ -58,12 +59,25 @@ def test_a_map_must_be_a_junction_map_and_a_name_is_registered_once():
 # --- the scenario on another map ----------------------------------------------------------------
 
 
-def test_the_default_scenario_keeps_the_order_its_seeds_depend_on():
-    # The background cars are drawn from the candidates in this order: changing it would
-    # change every recorded episode of the default scenario.
+def test_the_default_scenario_keeps_its_episodes():
+    """Maps became configurable without changing one episode of the default scenario: the
+    hash below was computed with the code before that change (commit 370b4a4). The recorded
+    results in docs/ depend on it; so does the order the background draws use."""
     sc = Scenario()
     assert sc.tasks == TASKS
     assert list(sc.paths) == [(arm, task) for arm in ARMS for task in TASKS]
+    h = hashlib.sha256()
+    for seed in range(30):
+        for task in TASKS:
+            lay = sc.layout(task, seed, highlight=((200, 30, 30),))
+            cars = [(c.path.name, round(c.s, 6), round(c.v, 6), c.color) for c in lay.cars]
+            h.update(repr(cars).encode())
+            h.update(repr((round(lay.s_goal, 6), lay.max_steps)).encode())
+    team = load_team("night1_colorblind1")
+    for seed in range(5):
+        r = Episode(sc, team, "left", seed).run(lambda p: "human" if p.seq % 2 else "ai")
+        h.update(repr((r.outcome, r.onset_counts, r.decisions)).encode())
+    assert h.hexdigest() == "2f4f76315b2d37d82264357c9c0872238ab4dee1678acc2529c18baa1a8985a9"
 
 
 def test_a_t_junction_offers_the_maneuvers_of_its_stem_and_runs_them():
@@ -240,11 +254,17 @@ def test_each_episode_of_an_appended_file_keeps_its_own_run_header(tmp_path):
         ("team_arm = 3", "team_arm must be a non-empty string"),
         ('plugins = "my.maps"', "plugins must be a list of module names"),
         ('map_options = { closed = "X" }', "unknown edge 'X'"),
+        ("time_limit_factor = 0.0", "time_limit_factor must be a number > 0"),
+        ("goal_before_end = 1000.0", "puts the goal at -88.*not beyond team_start"),
+        ("team_start = [130.0, 140.0]", r"not beyond team_start \[130.0, 140.0\]"),
+        ('map = "grid_junction"\nmap_options = { columns = 2.5 }', "columns and rows must be"),
+        ('map = "grid_junction"\nmap_options = { focus = [1.7, 1] }', "focus must be"),
     ],
 )
 def test_a_badly_typed_scenario_value_is_one_clear_error(tmp_path, line, message):
     path = tmp_path / "bad.toml"
-    path.write_text(f'map = "t_junction"\n{line}\n')
+    head = "" if line.startswith("map =") else 'map = "t_junction"\n'
+    path.write_text(f"{head}{line}\n")
     with pytest.raises(ValueError, match=message):
         Scenario(load_scenario(str(path)))
 
