@@ -26,14 +26,27 @@ def register_manager(name: str, factory: Callable[..., Manager]) -> None:
 
 
 def _construct(factory: Callable[..., Manager], what: str, **kwargs: Any) -> Manager:
-    """Pass only the keyword arguments the factory accepts (seed, config, ...)."""
+    """Build the manager with ``kwargs`` (its config file's keys, and ``seed``, which a
+    manager that takes none simply does not get). A key it does not take is an error: a
+    misspelt setting must not be ignored in silence."""
     try:
-        params = inspect.signature(factory).parameters
+        params = dict(inspect.signature(factory).parameters)
     except (TypeError, ValueError):
-        params = {}
-    if not any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()):
-        kwargs = {k: v for k, v in kwargs.items() if k in params}
-    manager = factory(**kwargs)
+        params = None  # no signature to check against: pass everything
+    if params is not None and not any(
+        p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()
+    ):
+        if "seed" not in params:
+            kwargs.pop("seed", None)
+        unknown = sorted(set(kwargs) - set(params))
+        if unknown:
+            raise ValueError(
+                f"manager {what!r} takes no setting(s) {unknown}; it takes: {sorted(params)}"
+            )
+    try:
+        manager = factory(**kwargs)
+    except TypeError as exc:
+        raise ValueError(f"manager {what!r}: {exc}") from None
     if not isinstance(manager, Manager) and not callable(getattr(manager, "decide", None)):
         raise ValueError(f"manager {what!r} built {type(manager).__name__}, which has no decide()")
     return manager

@@ -217,3 +217,12 @@ def test_a_missing_or_foreign_checkpoint_is_one_clear_error(tmp_path):
     junk.write_bytes(b"not a checkpoint")
     with pytest.raises(ValueError, match="not a SAC checkpoint"):
         SACManager(checkpoint=junk)
+
+
+def test_a_setting_a_manager_does_not_take_is_an_error_not_ignored():
+    spec = "manager_agent.examples.my_manager:CautiousManager"
+    assert load_manager(spec, seed=3, careful="human").careful == "human"  # no seed: dropped
+    with pytest.raises(ValueError, match=r"takes no setting\(s\) \['carefull'\]; it takes: \["):
+        load_manager(spec, seed=3, carefull="human")
+    with pytest.raises(ValueError, match=r"manager 'random' takes no setting\(s\) \['sede'\]"):
+        load_manager("random", seed=0, sede=3)
