@@ -53,7 +53,8 @@ class Suite:
     sac: dict[str, Any] = field(default_factory=dict)
     sb3_algo: str = "dqn"  # the optional "sb3" control: a Stable-Baselines3 manager
     sb3_timesteps: int = 20_000  # decisions it trains on, in-process through ManagerEnv
-    scenario: dict[str, Any] = field(default_factory=dict)  # ScenarioConfig keys; {}: the paper's
+    # ScenarioConfig keys, or a built-in scenario's name ("grid"); {}: the paper's
+    scenario: dict[str, Any] | str = field(default_factory=dict)
     source: str = ""
 
     def __post_init__(self) -> None:
@@ -85,7 +86,10 @@ class Suite:
             "sac": (isinstance(self.sac, dict), "a table"),
             "sb3_algo": (isinstance(self.sb3_algo, str), "a string"),
             "sb3_timesteps": (is_int(self.sb3_timesteps, 1), "an integer >= 1"),
-            "scenario": (isinstance(self.scenario, dict), "a table"),
+            "scenario": (
+                isinstance(self.scenario, dict | str),
+                "a table of ScenarioConfig keys or a built-in scenario's name",
+            ),
         }
         for key, (ok, want) in checks.items():
             if not ok:
@@ -172,7 +176,9 @@ def run_team(suite: Suite, team_name: str, out: Path, bar: tqdm) -> None:
     cells.mkdir(parents=True, exist_ok=True)
     tasks = ",".join(suite.tasks)
     scenario_args: list[str] = []
-    if suite.scenario:
+    if isinstance(suite.scenario, str):
+        scenario_args = ["--scenario", suite.scenario]
+    elif suite.scenario:
         scenario_file = out / "scenario.toml"
         scenario_file.write_text(_toml(suite.scenario, {}), encoding="utf-8")
         scenario_args = ["--scenario", str(scenario_file)]
