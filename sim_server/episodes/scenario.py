@@ -26,6 +26,7 @@ from sim_server.config import import_plugins, is_int, is_number, read_toml
 from sim_server.drivers.rule_based import speed_keeping_action
 from sim_server.parameters import DrivingParams
 from sim_server.roads import Path, build_map
+from sim_server.scenarios import builtin_scenario_files
 
 TASKS = ("left", "right", "straight")
 ARMS = ("N", "E", "S", "W")
@@ -129,8 +130,6 @@ def load_scenario(source: str | FilePath | Mapping[str, Any] | None) -> Scenario
     if isinstance(source, Mapping):
         values = dict(source)
     else:
-        from sim_server.scenarios import builtin_scenario_files
-
         builtin = builtin_scenario_files()
         if str(source) in builtin:
             source = builtin[str(source)]

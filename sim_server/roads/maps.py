@@ -1,11 +1,11 @@
 """Ready-made maps: the experiments' single intersection, a T-junction, and grids.
 
-The junction maps are also registered by name (``four_way``, ``t_junction``,
-``grid_junction``: one junction of a grid), which is how a
-scenario picks its map (``ScenarioConfig.map``). A map of your own is a function returning a
-:class:`JunctionMap`, registered with ``@register_map("name")`` in a module the scenario file
-names in ``plugins``; it is called with ``cell_size``, ``arm_cells`` and the scenario's
-``map_options`` as keyword arguments.
+The junction maps are also registered by name (``four_way``, ``t_junction``, and
+``grid_junction``, one junction of a grid), which is how a scenario picks its map
+(``ScenarioConfig.map``). A map of your own is a function returning a :class:`JunctionMap`,
+registered with ``@register_map("name")`` in a module the scenario file names in ``plugins``;
+it is called with ``cell_size``, ``arm_cells`` and the scenario's ``map_options`` as keyword
+arguments.
 
 In :func:`single_intersection` and :func:`t_junction` the junction is cell (0, 0), centred on
 the origin, with ``arm_cells`` straight cells on each arm; arms are named by compass ("N",
@@ -234,7 +234,7 @@ def build_map(name: str, **options: Any) -> JunctionMap:
     try:
         inspect.signature(builder).bind(**options)
     except TypeError as exc:
-        params = [p for p in inspect.signature(builder).parameters]
+        params = list(inspect.signature(builder).parameters)
         raise ValueError(f"map {name!r}: {exc}; its parameters: {params}") from None
     try:
         road_map = builder(**options)
