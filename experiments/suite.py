@@ -478,6 +478,13 @@ def markdown(report: dict[str, Any]) -> str:
         f"oracle's upper and lower bound. Wall time {report['wall_s'] / 60:.1f} min.",
         "",
     ]
+    scenario = suite.get("scenario")
+    if scenario and scenario != json.loads(json.dumps(ScenarioConfig().to_mapping())):
+        lines += [
+            f"Scenario: map `{scenario['map']}` with options {scenario['map_options']}, the team "
+            f"from arm {scenario['team_arm']} (every setting is in results.json).",
+            "",
+        ]
     for t in report["teams"]:
         lines += [f"## {t['team']} ({t['kind']}: {', '.join(t['drivers'])})", ""]
         tasks = suite["tasks"]

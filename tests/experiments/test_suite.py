@@ -114,6 +114,10 @@ def test_a_suite_on_another_map_with_a_three_driver_team_file(tmp_path, capsys):
     assert main([str(suite_file), "--out", str(out)]) == 0
     report = json.loads((out / "results.json").read_text())
     assert report["suite"]["scenario"]["map_options"] == {"closed": "E"}
+    assert (
+        "Scenario: map `t_junction` with options {'closed': 'E'}"
+        in (out / "results.md").read_text()
+    )
     team = report["teams"][0]
     assert team["team"] == "three_on_a_t" and team["drivers"] == ["human", "ai", "copilot"]
     assert set(team["controls"]) == {"solo-human", "solo-ai", "solo-copilot", "random"}
