@@ -163,6 +163,19 @@ def claim_scenario(out: Path, suite: Suite) -> str | None:
     return None
 
 
+def add_wall_time(out: Path, seconds: float) -> dict[str, float | int]:
+    """The wall time of every invocation that ran in ``out``, this one included: a resumed
+    suite reports what all its cells took, not only the last (often empty) invocation."""
+    record = out / "wall_time.json"
+    past = json.loads(record.read_text(encoding="utf-8")) if record.exists() else {}
+    total = {
+        "wall_s": past.get("wall_s", 0.0) + seconds,
+        "invocations": past.get("invocations", 0) + 1,
+    }
+    record.write_text(json.dumps(total), encoding="utf-8")
+    return total
+
+
 def cell_complete(path: Path, expected: int) -> bool:
     if not path.exists():
         return False
@@ -475,7 +488,8 @@ def markdown(report: dict[str, Any]) -> str:
         f"(the same for every control case); n_g with 95 % Wilson intervals; decisions = "
         "the manager's decisions per episode (solo: the would-be interventions); onsets per "
         "episode. Oracle: bounds [known / N, (known + unknown) / N]; `/oracle` = n_g over the "
-        f"oracle's upper and lower bound. Wall time {report['wall_s'] / 60:.1f} min.",
+        f"oracle's upper and lower bound. Wall time {report['wall_s'] / 60:.1f} min"
+        f" ({report.get('invocations', 1)} invocation(s) of the command).",
         "",
     ]
     scenario = suite.get("scenario")
@@ -640,7 +654,7 @@ def main(argv: list[str] | None = None) -> int:
             "scenario": suite.build_scenario().config.to_mapping(),
         },
         "provenance": provenance(),
-        "wall_s": time.perf_counter() - t0,
+        **add_wall_time(out, time.perf_counter() - t0),
         "teams": [analyse_team(suite, team, out) for team in suite.teams],
     }
     (out / "results.json").write_text(json.dumps(report, indent=1), encoding="utf-8")

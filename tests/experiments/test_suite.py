@@ -57,6 +57,8 @@ def test_tiny_suite_runs_every_control_on_the_same_seeds_and_resumes(tmp_path):
     assert main([str(suite_file), "--out", str(out)]) == 0  # resumed: nothing runs again
     after = {p.name: p.stat().st_mtime_ns for p in cells.glob("*.jsonl")}
     assert before == after
+    resumed = json.loads((out / "results.json").read_text())
+    assert resumed["invocations"] == 2 and resumed["wall_s"] >= report["wall_s"]
 
 
 def test_a_bad_suite_file_is_one_clear_error(tmp_path, capsys):
