@@ -10,6 +10,7 @@ import hashlib
 import importlib.util
 import json
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -106,25 +107,6 @@ def test_a_task_or_arm_the_map_does_not_offer_is_one_clear_error():
         ValueError, match=r"team_arm must be one of the map's arms \('E', 'S', 'W'\)"
     ):
         Scenario(ScenarioConfig(map="t_junction", team_arm="N"))
-
-
-@pytest.mark.parametrize(
-    ("text", "message"),
-    [
-        ("map = ", "not valid TOML"),
-        ('mapp = "t_junction"', r"unknown scenario parameter\(s\) \['mapp'\]"),
-        ('map_options = "closed N"', "map_options must be a table"),
-        ('plugins = ["no_such_module_here"]', "cannot import plugin 'no_such_module_here'"),
-    ],
-)
-def test_a_bad_scenario_file_is_one_clear_error_naming_the_file(tmp_path, text, message):
-    path = tmp_path / "bad.toml"
-    path.write_text(text + "\n")
-    with pytest.raises(ValueError, match=message) as info:
-        load_scenario(str(path))
-    assert str(path) in str(info.value) and "\n" not in str(info.value)
-    with pytest.raises(ValueError, match="No such file"):
-        load_scenario(str(tmp_path / "missing.toml"))
 
 
 def test_a_scenario_round_trips_through_plain_data():
@@ -245,6 +227,10 @@ def test_each_episode_of_an_appended_file_keeps_its_own_run_header(tmp_path):
 @pytest.mark.parametrize(
     ("line", "message"),
     [
+        ("map = ", "not valid TOML"),
+        ('mapp = "t_junction"', r"unknown scenario parameter\(s\) \['mapp'\]"),
+        ('map_options = "closed N"', "map_options must be a table"),
+        ('plugins = ["no_such_module_here"]', "cannot import plugin 'no_such_module_here'"),
         ('arm_cells = "two"', "arm_cells must be an integer >= 0, got 'two'"),
         ("n_background = -1", "n_background must be an integer >= 0"),
         ("cell_size = -3.0", "cell_size must be a number >= 0"),
@@ -261,12 +247,26 @@ def test_each_episode_of_an_appended_file_keeps_its_own_run_header(tmp_path):
         ('map = "grid_junction"\nmap_options = { focus = [1.7, 1] }', "focus must be"),
     ],
 )
-def test_a_badly_typed_scenario_value_is_one_clear_error(tmp_path, line, message):
+def test_a_bad_scenario_file_is_one_clear_error(tmp_path, line, message):
+    """Read (load_scenario) or built (Scenario): one line, never a TypeError from deeper in."""
     path = tmp_path / "bad.toml"
     head = "" if line.startswith("map =") else 'map = "t_junction"\n'
     path.write_text(f"{head}{line}\n")
-    with pytest.raises(ValueError, match=message):
-        Scenario(load_scenario(str(path)))
+    try:
+        config = load_scenario(str(path))
+    except ValueError as exc:
+        error = str(exc)
+        assert str(path) in error  # an error in reading the file names it
+    else:
+        with pytest.raises(ValueError) as info:  # an error in building the map
+            Scenario(config)
+        error = str(info.value)
+    assert re.search(message, error) and "\n" not in error
+
+
+def test_a_missing_scenario_file_is_one_clear_error(tmp_path):
+    with pytest.raises(ValueError, match=r"scenario file .*missing\.toml: No such file"):
+        load_scenario(str(tmp_path / "missing.toml"))
 
 
 @pytest.mark.parametrize("name", sorted(builtin_scenario_files()))
