@@ -84,6 +84,11 @@ class KeySpace:
         return f"{self.prefix}/sim/*/event"
 
     @property
+    def all_delegations(self) -> str:
+        """Every simulator's delegations: what a passive observer of the decisions hears."""
+        return f"{self.prefix}/sim/*/delegation"
+
+    @property
     def all_hellos(self) -> str:
         return f"{self.prefix}/sim/*/hello"
 
