@@ -612,13 +612,13 @@ def main(argv: list[str] | None = None) -> int:
     try:
         suite = Suite.load(path)
     except (OSError, ValueError) as exc:
-        print(f"hybrid-suite: {exc}")
+        print(f"hybrid-suite: {exc}", file=sys.stderr)
         return 2
     out = Path(args.out or f"results/{suite.name}")
     out.mkdir(parents=True, exist_ok=True)
     problem = claim_scenario(out, suite)
     if problem:
-        print(f"hybrid-suite: {problem}")
+        print(f"hybrid-suite: {problem}", file=sys.stderr)
         return 2
 
     def episodes_of(team: str) -> int:  # for the progress bar

@@ -65,7 +65,7 @@ def test_a_bad_suite_file_is_one_clear_error(tmp_path, capsys):
     bad = tmp_path / "bad.toml"
     bad.write_text(TINY.format(extra="").replace("oracle_budget", "oracle_budgte"))
     assert main([str(bad)]) == 2
-    assert "unknown key(s) ['oracle_budgte']" in capsys.readouterr().out
+    assert "unknown key(s) ['oracle_budgte']" in capsys.readouterr().err
     with pytest.raises(ValueError, match="unknown team"):
         p = write_suite(tmp_path)
         p.write_text(p.read_text().replace("distracted_none", "nobody"))
@@ -133,7 +133,7 @@ def test_a_suite_on_another_map_with_a_three_driver_team_file(tmp_path, capsys):
     # Resuming into the same folder with another scenario would reuse the old map's cells.
     suite_file.write_text(text + "arm_cells = 2\n")
     assert main([str(suite_file), "--out", str(out)]) == 2
-    assert "holds the results of another scenario" in capsys.readouterr().out
+    assert "holds the results of another scenario" in capsys.readouterr().err
 
     suite_file.write_text(text.replace('"straight"]', '"right"]'))
     with pytest.raises(ValueError, match=r"task\(s\) \['right'\] not offered"):
