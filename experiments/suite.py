@@ -150,11 +150,11 @@ def claim_scenario(out: Path, suite: Suite) -> str | None:
     be of this suite's scenario. Records it in ``out/scenario.json`` (a folder written before
     scenarios were recorded holds the default's). Returns what is wrong, or None."""
     record = out / "scenario.json"
-    mine = json.loads(json.dumps(suite.build_scenario().config.to_mapping()))
+    mine = suite.build_scenario().config.to_mapping()
     if record.exists():
         theirs = json.loads(record.read_text(encoding="utf-8"))
     elif (out / "cells").exists():
-        theirs = json.loads(json.dumps(ScenarioConfig().to_mapping()))
+        theirs = ScenarioConfig().to_mapping()
     else:
         theirs = mine
     if theirs != mine:
@@ -493,7 +493,7 @@ def markdown(report: dict[str, Any]) -> str:
         "",
     ]
     scenario = suite.get("scenario")
-    if scenario and scenario != json.loads(json.dumps(ScenarioConfig().to_mapping())):
+    if scenario and scenario != ScenarioConfig().to_mapping():
         lines += [
             f"Scenario: map `{scenario['map']}` with options {scenario['map_options']}, the team "
             f"from arm {scenario['team_arm']} (every setting is in results.json).",

@@ -12,6 +12,7 @@ for a handful of draws); per-step randomness lives in the counter-based detectio
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field, fields
@@ -83,11 +84,9 @@ class ScenarioConfig:
         return cls(**values)
 
     def to_mapping(self) -> dict[str, Any]:
-        """Plain data (for a results file's provenance); ``from_mapping`` reads it back."""
-        out = asdict(self)
-        out["plugins"] = list(self.plugins)
-        out["map_options"] = dict(self.map_options)
-        return out
+        """Plain JSON data (lists, not tuples), so it compares equal to the same scenario read
+        back from a results file; ``from_mapping`` reads it back."""
+        return json.loads(json.dumps({**asdict(self), "map_options": dict(self.map_options)}))
 
 
 def _field_problem(name: str, value: object, default: object) -> str | None:

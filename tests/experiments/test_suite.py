@@ -51,6 +51,7 @@ def test_tiny_suite_runs_every_control_on_the_same_seeds_and_resumes(tmp_path):
     assert report["provenance"]["versions"]["eclipse-zenoh"]
     md = (out / "results.md").read_text()
     assert "Wilson" in md and "McNemar" in md and "**target**" in md
+    assert "Scenario:" not in md  # only a suite on another map names its scenario
     assert (out / "figures" / "distracted_none.png").stat().st_size > 1000
     cells = out / "cells" / "distracted_none"
     before = {p.name: p.stat().st_mtime_ns for p in cells.glob("*.jsonl")}
