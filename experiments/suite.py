@@ -183,18 +183,23 @@ def cell_complete(path: Path, expected: int) -> bool:
     return sum(e["outcome"] != "aborted" for e in eps) >= expected
 
 
-def run_team(suite: Suite, team_name: str, out: Path, bar: tqdm) -> None:
+def scenario_arguments(suite: Suite, out: Path) -> list[str]:
+    """The ``--scenario`` arguments of every cell's programs: a built-in name as it is, a
+    table written once to ``out/scenario.toml``; none for the paper's scenario."""
+    if isinstance(suite.scenario, str):
+        return ["--scenario", suite.scenario]
+    if not suite.scenario:
+        return []
+    scenario_file = out / "scenario.toml"
+    scenario_file.write_text(_toml(suite.scenario, {}), encoding="utf-8")
+    return ["--scenario", str(scenario_file)]
+
+
+def run_team(suite: Suite, team_name: str, out: Path, bar: tqdm, scenario_args: list[str]) -> None:
     team = load_team(team_name)  # a built-in name or a team file
     cells = out / "cells" / team.name
     cells.mkdir(parents=True, exist_ok=True)
     tasks = ",".join(suite.tasks)
-    scenario_args: list[str] = []
-    if isinstance(suite.scenario, str):
-        scenario_args = ["--scenario", suite.scenario]
-    elif suite.scenario:
-        scenario_file = out / "scenario.toml"
-        scenario_file.write_text(_toml(suite.scenario, {}), encoding="utf-8")
-        scenario_args = ["--scenario", str(scenario_file)]
 
     def cell(name: str, expected: int, **kw: Any) -> None:
         path = cells / f"{name}.jsonl"
@@ -637,8 +642,9 @@ def main(argv: list[str] | None = None) -> int:
     with tqdm(
         total=sum(map(episodes_of, suite.teams)), desc=f"suite {suite.name}", unit="ep"
     ) as bar:
+        scenario_args = scenario_arguments(suite, out)
         for team in suite.teams:
-            run_team(suite, team, out, bar)
+            run_team(suite, team, out, bar, scenario_args)
     report = {
         "suite": {
             "name": suite.name,
