@@ -329,7 +329,7 @@ def _toml(top: dict[str, Any], sac: dict[str, Any]) -> str:
 def run_oracle(team_name: str, suite: Suite, path: Path, bar: tqdm) -> None:
     """The oracle runs in-process: it branches the simulation itself (it is no manager)."""
     from sim_server.episodes import Episode
-    from sim_server.episodes.oracle import oracle
+    from sim_server.references.oracle import oracle
 
     team, scenario = load_team(team_name), suite.build_scenario()
     path.unlink(missing_ok=True)

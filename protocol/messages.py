@@ -42,14 +42,16 @@ from protocol.version import PROTOCOL_VERSION
 CUES: Final = ("speed", "proximity", "collision", "start", "goal", "timeout")
 #: How an episode can end. ``aborted``: stopped by the simulator (e.g. no manager left).
 OUTCOMES: Final = ("goal", "collision", "timeout", "aborted")
-#: When the simulator asks: at every violating step, or only when a violation starts.
-ASKING_RULES: Final = ("every_step", "on_onset")
+#: When the simulator asks: at every violating step, only when a violation starts, or at every
+#: violating step and also once a second ("periodic": earlier questions, beyond the paper; a
+#: point it adds carries no cue).
+ASKING_RULES: Final = ("every_step", "on_onset", "periodic")
 #: Cues that end the episode; they appear only in terminal events.
 TERMINAL_CUES: Final = ("collision", "goal", "timeout")
 
 Cue: TypeAlias = Literal["speed", "proximity", "collision", "start", "goal", "timeout"]
 Outcome: TypeAlias = Literal["goal", "collision", "timeout", "aborted"]
-AskingRule: TypeAlias = Literal["every_step", "on_onset"]
+AskingRule: TypeAlias = Literal["every_step", "on_onset", "periodic"]
 
 _CUE_SET: Final = frozenset(CUES)
 _OUTCOME_SET: Final = frozenset(OUTCOMES)

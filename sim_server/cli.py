@@ -20,7 +20,7 @@ import sys
 import uuid
 from collections.abc import Callable
 
-from protocol import KeySpace, SimulatorLink, TransportConfig
+from protocol import ASKING_RULES, KeySpace, SimulatorLink, TransportConfig
 from protocol.transport import StopSignals
 from sim_server.episodes import TASKS, Scenario, load_scenario
 from sim_server.server import ManagerUnavailable, Runner
@@ -103,7 +103,7 @@ def run_parser() -> argparse.ArgumentParser:
     ap.add_argument(
         "--solo", default=None, metavar="DRIVER", help="no manager: this driver throughout"
     )
-    ap.add_argument("--asking-rule", choices=("every_step", "on_onset"), default="every_step")
+    ap.add_argument("--asking-rule", choices=ASKING_RULES, default="every_step")
     ap.add_argument(
         "--no-context-estimate",
         action="store_true",
@@ -218,7 +218,7 @@ def describe_main(argv: list[str]) -> int:
     ap = argparse.ArgumentParser(prog="sim-server describe", description=describe_main.__doc__)
     ap.add_argument("--team", default="night1_colorblind1")
     ap.add_argument("--scenario", default=None, metavar="SCENARIO")
-    ap.add_argument("--asking-rule", choices=("every_step", "on_onset"), default="every_step")
+    ap.add_argument("--asking-rule", choices=ASKING_RULES, default="every_step")
     args = ap.parse_args(argv)
     try:
         team = load_team(args.team)

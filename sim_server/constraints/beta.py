@@ -4,13 +4,20 @@
 when s is the start or terminal. Read literally this asks again at every step a violation lasts
 (``every_step``, the default); ``on_onset`` asks only when a violation begins. Either way an
 onset is counted once per violation, since the manager's reward counts onsets.
+
+``periodic`` is beyond the paper: ``every_step``, and also every ``ASK_PERIOD_STEPS`` steps
+(once a simulated second) whatever the cues. At the paper's points most failures never reach a
+later point where the other driver could still save them (the proximity cue fires at 10 m);
+asking earlier lets a manager hand over before the conflict. A point it adds carries no cue.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-ASKING_RULES = ("every_step", "on_onset")
+from protocol import ASKING_RULES
+
+ASK_PERIOD_STEPS = 10  # the periodic rule's period: 1 s at the paper's 0.1 s step
 
 
 @dataclass(slots=True)
@@ -23,13 +30,15 @@ class CueTracker:
         if self.rule not in ASKING_RULES:
             raise ValueError(f"unknown asking rule {self.rule!r}; known: {list(ASKING_RULES)}")
 
-    def update(self, fired: frozenset[str]) -> tuple[frozenset[str], bool]:
-        """Record this step's fired cues; return (onsets, whether β asks for a violation)."""
+    def update(self, fired: frozenset[str], step: int = 0) -> tuple[frozenset[str], bool]:
+        """Record step ``step``'s fired cues; return (onsets, whether β asks)."""
         onsets = fired - self._active
         self._active = fired
         for cue in onsets:
             self.onset_counts[cue] = self.onset_counts.get(cue, 0) + 1
-        ask = bool(fired) if self.rule == "every_step" else bool(onsets)
+        if self.rule == "on_onset":
+            return onsets, bool(onsets)
+        ask = bool(fired) or (self.rule == "periodic" and step % ASK_PERIOD_STEPS == 0)
         return onsets, ask
 
     @property

@@ -30,7 +30,7 @@ from sim_server.constraints import (
 from sim_server.drivers import Neighbour, RuleBasedPolicy
 from sim_server.episodes.observation import Observer
 from sim_server.episodes.scenario import Layout, Scenario
-from sim_server.perception import CarView, make_context
+from sim_server.perception import CarView, make_context, stream_seed
 from sim_server.teams import Team
 
 PARKED = 1.0e4  # where finished background cars wait, far from everything
@@ -87,6 +87,7 @@ class _State:
     switches: int = 0
     bg_collisions: int = 0
     cue_steps: dict[str, int] = field(default_factory=dict)
+    draw_seed: int | None = None  # the seed of the detection draws, once re-keyed (None: own)
 
     def copy(self) -> _State:
         """Every list and dict anew (their items are immutable), so a branch cannot alter the
@@ -181,9 +182,25 @@ class Episode:
     def state_key(self) -> tuple:
         """What decides the future from a decision point: the physical state, the step and the
         cues active (for onsets and asking); not who drove before. Equal keys, equal futures
-        under equal delegations (the oracle merges branches with it)."""
+        under equal delegations and draws (the oracle merges branches with it)."""
         st = self._state
-        return (st.step, tuple(st.s), tuple(st.v), tuple(st.active), self.tracker.active)
+        return (
+            st.step,
+            tuple(st.s),
+            tuple(st.v),
+            tuple(st.active),
+            self.tracker.active,
+            st.draw_seed,
+        )
+
+    def rekey_draws(self, stream: int) -> None:
+        """From the current step on, draw every detection from independent stream ``stream``
+        (>= 1) instead of the episode's own: a branch that knows the present but not the
+        future draws (the lookahead reference). Draws already made, the layout and the
+        background cars are unchanged; a glance in progress is drawn afresh for its remaining
+        steps (what the drivers currently detect is not part of the present that is known).
+        The stream is state: a snapshot carries it and ``restore`` brings the old one back."""
+        self._state.draw_seed = stream_seed(self.seed, stream)
 
     def next_point(self) -> DecisionPoint:
         """Run the world until β = 1 (the start, a violated constraint, or the end)."""
@@ -269,7 +286,7 @@ class Episode:
     def _evaluate(self) -> DecisionPoint | None:
         st, p = self._state, self.params
         violations = self._violations()
-        onsets, ask = self.tracker.update(violations)
+        onsets, ask = self.tracker.update(violations, st.step)
         for cue in violations:
             st.cue_steps[cue] = st.cue_steps.get(cue, 0) + 1
         outcome = None
@@ -327,10 +344,11 @@ class Episode:
         team = self.team_car
         driver = self.team.drivers[st.ctrl]
         me = views[0]
+        seed = self.seed if st.draw_seed is None else st.draw_seed
         neighbours = [
             Neighbour(car, links, False, False)
             for car, links in self._team_links
-            if st.active[car.id] and driver.sees(me, views[car.id], self.seed, st.step)
+            if st.active[car.id] and driver.sees(me, views[car.id], seed, st.step)
         ]
         actions[0] = driver.policy.act(team, neighbours, p)
         bg_ctx = self._background_sight

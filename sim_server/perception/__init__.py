@@ -63,7 +63,7 @@ from sim_server.perception.contexts import (
     NightContext,
     NoneContext,
 )
-from sim_server.perception.draws import detects, uniform
+from sim_server.perception.draws import detects, stream_seed, uniform
 from sim_server.perception.features import (
     BUILTIN_KINDS,
     CONTEXT_FEATURE_NAMES,
@@ -135,6 +135,7 @@ __all__ = [
     "require_positive",
     "require_range",
     "sector_from_spec",
+    "stream_seed",
     "tau_from_severity",
     "uniform",
 ]

@@ -51,6 +51,21 @@ def _fold_seed(seed: int) -> int:
     return fmix64(h) & _M32
 
 
+def stream_seed(seed: int, stream: int) -> int:
+    """The draw seed of independent stream ``stream`` >= 1 of episode ``seed``.
+
+    A branch of an episode uses it from its branch step on (``Episode.rekey_draws``): its future
+    detection draws are fresh while the layout, and every draw before the branch, stay the
+    episode's own. A 32-bit value, so ``uniform`` takes it at full speed; that it may equal
+    another episode's own seed is harmless (draws are independent of the layout), and that it
+    equals ``seed`` itself has probability 2^-32.
+    """
+    if stream < 1:
+        raise ValueError(f"a draw stream is an integer >= 1, got {stream}")
+    h = fmix64((seed & _M64) ^ _OFFSET) ^ (((stream & _M64) * _GOLDEN) & _M64)
+    return fmix64(h) & _M32
+
+
 def uniform(seed: int, step: int, observer: int, target: int) -> float:
     """The detection uniform in [0, 1) for one (seed, step, observer driver, target car)."""
     if seed < 0 or seed > _M32:

@@ -28,6 +28,36 @@ def test_on_onset_asks_only_when_a_violation_begins():
     assert tr.onset_counts == {"proximity": 1, "speed": 1}
 
 
+def test_periodic_asks_at_every_violating_step_and_once_a_period():
+    from sim_server.constraints.beta import ASK_PERIOD_STEPS as K
+
+    tr = CueTracker("periodic")
+    seq = [NONE] * (2 * K + 1)
+    seq[3] = P
+    asks = [step for step, f in enumerate(seq) if tr.update(f, step)[1]]
+    assert asks == [0, 3, K, 2 * K]
+    assert tr.onset_counts == {"proximity": 1}
+
+
+def test_periodic_points_carry_no_cue_and_episodes_ask_more():
+    from sim_server.episodes import Episode, Scenario
+    from sim_server.teams import load_team
+
+    sc, team = Scenario(), load_team("night1_colorblind1")
+    plain = Episode(sc, team, "left", 3).run(lambda _p: "ai")
+    seen = []
+
+    def decide(p):
+        seen.append(p)
+        return "ai"
+
+    periodic = Episode(sc, team, "left", 3, asking_rule="periodic").run(decide)
+    assert periodic.outcome == plain.outcome and periodic.steps == plain.steps
+    assert periodic.onset_counts == plain.onset_counts  # asking more changes no onset
+    assert periodic.points > plain.points
+    assert any(p.cues == () and p.step % 10 == 0 for p in seen)
+
+
 def test_unknown_rule_is_a_clear_error():
     with pytest.raises(ValueError, match="asking rule"):
         CueTracker("sometimes")

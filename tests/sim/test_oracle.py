@@ -2,7 +2,7 @@
 replay to the goal, and whose budget makes an unknown, never a verdict."""
 
 from sim_server.episodes import Episode, Scenario
-from sim_server.episodes.oracle import oracle
+from sim_server.references.oracle import oracle
 from sim_server.teams import load_team
 
 SC = Scenario()

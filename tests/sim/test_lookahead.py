@@ -1,0 +1,86 @@
+"""The lookahead, a causal bound: branches re-keyed to fresh draws, a choice that leaves the
+episode as it was, per-task choice on a biased team, and never above what the oracle allows."""
+
+import pytest
+
+from sim_server.episodes import Episode, Scenario
+from sim_server.perception import stream_seed
+from sim_server.references import LookaheadBudget, lookahead, oracle
+from sim_server.references.lookahead import choose
+from sim_server.teams import load_team
+
+SC = Scenario()
+MIXED = load_team("night1_colorblind1")
+BIASED = load_team("none_colorblind1")
+SEEDS = range(710_000, 710_012)  # outside every test, training and calibration range
+
+
+def test_stream_seeds_are_distinct_and_never_the_episodes_own():
+    seeds = {stream_seed(s, j) for s in range(50) for j in range(1, 50)}
+    assert len(seeds) == 50 * 49
+    assert not seeds & set(range(50))
+    with pytest.raises(ValueError, match="stream"):
+        stream_seed(3, 0)
+
+
+def test_rekeyed_draws_change_the_future_and_restore_brings_the_own_draws_back():
+    """From the branch on, fresh draws: some episodes end otherwise; restoring the snapshot
+    replays the episode's own future exactly."""
+    changed = 0
+    for seed in SEEDS:
+        own = Episode(SC, MIXED, "left", seed).run(lambda _p: "ai")
+        ep = Episode(SC, MIXED, "left", seed)
+        ep.next_point()
+        snap = ep.snapshot()
+        ep.delegate("ai")
+        ep.rekey_draws(1)
+        point = ep.next_point()
+        while not point.terminal:
+            ep.delegate("ai")
+            point = ep.next_point()
+        changed += ep.result().steps != own.steps or ep.result().outcome != own.outcome
+        ep.restore(snap)
+        ep.delegate("ai")
+        point = ep.next_point()
+        while not point.terminal:
+            ep.delegate("ai")
+            point = ep.next_point()
+        replay = ep.result()
+        assert (replay.outcome, replay.steps) == (own.outcome, own.steps)
+    assert changed > 0
+
+
+def test_choose_leaves_the_episode_as_it_found_it():
+    ep = Episode(SC, MIXED, "straight", SEEDS[0])
+    ep.next_point()
+    key = ep.state_key()
+    pick, n, _ = choose(ep, "ai", LookaheadBudget(rollouts=4, screen=2))
+    assert pick in MIXED.driver_names and n >= 2 * 2
+    assert ep.state_key() == key
+
+
+def test_lookahead_is_reproducible_and_under_the_oracle():
+    budget = LookaheadBudget(rollouts=6, screen=2)
+    for seed in SEEDS[:6]:
+        a = lookahead(Episode(SC, MIXED, "left", seed), {"left": "ai"}, budget)
+        b = lookahead(Episode(SC, MIXED, "left", seed), "ai", budget)
+        assert a.result == b.result and a.rollouts == b.rollouts
+        if a.result.outcome == "goal":
+            assert oracle(Episode(SC, MIXED, "left", seed), budget=20_000).verdict == "success"
+
+
+def test_on_a_biased_team_it_keeps_the_error_free_driver():
+    """Ties go to the base rule, and the error-free driver is never beaten on the same draws."""
+    budget = LookaheadBudget(rollouts=6, screen=2)
+    for task in ("left", "straight"):
+        for seed in SEEDS[:6]:
+            res = lookahead(Episode(SC, BIASED, task, seed), "human", budget).result
+            solo = Episode(SC, BIASED, task, seed).run(lambda _p: "human")
+            assert res.outcome == solo.outcome or res.outcome == "goal"
+
+
+def test_a_base_driver_not_in_the_team_is_a_clear_error():
+    with pytest.raises(ValueError, match="no driver 'bob'"):
+        lookahead(Episode(SC, MIXED, "left", 1), "bob")
+    with pytest.raises(ValueError, match="screen"):
+        LookaheadBudget(rollouts=2, screen=3)
