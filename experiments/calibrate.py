@@ -1,6 +1,7 @@
 """Solo success rates of every built-in team's drivers, on calibration seeds only.
 
     python -m experiments.calibrate [--episodes 200] [--scenario FILE] [--out docs/calibration.md]
+    python -m experiments.calibrate --teams night1_colorblind1 --lookahead-episodes 100
 
 Calibration seeds start at 900,000 and are never test seeds (the suite's test seeds are below
 100,000). For mixed teams it also reports how often each driver reaches the goal where every
@@ -8,7 +9,11 @@ other fails, on the same seed: delegation can only beat them all where those set
 That is necessary, not sufficient: which driver fails may be luck that no manager can see. The
 second table is a check a manager can pass: the better driver *per task* (the task is in the
 manager's observation) against the best single driver. Where it gains nothing, a manager must
-find the complementarity within episodes, from what it observes.
+find the complementarity within episodes, from what it observes. With ``--lookahead-episodes``
+it also runs the lookahead (the causal bound: sim_server/references/lookahead.py) over the
+per-task choice on the first of those seeds, for the mixed teams: what full knowledge of the
+present adds to the task alone. A team meant to show delegation within the episode must show
+a clear gain there before any manager is trained.
 """
 
 from __future__ import annotations
@@ -16,7 +21,9 @@ from __future__ import annotations
 import argparse
 import time
 
+from experiments.references import run_reference
 from experiments.stats import wilson
+from protocol import ASKING_RULES
 from sim_server.episodes import Episode, Scenario, load_scenario
 from sim_server.teams import load_team, team_names
 
@@ -29,22 +36,57 @@ def solo_outcomes(scenario, team, driver: str, task: str, seeds) -> list[bool]:
     ]
 
 
+def _rate(outcomes: list[bool]) -> float:
+    return sum(outcomes) / len(outcomes)
+
+
+def task_best(res: dict[str, dict[str, list[bool]]]) -> dict[str, str]:
+    """The per-task choice: for each task the driver with the higher n_g (ties: team order)."""
+    tasks = list(next(iter(res.values())))
+    return {t: max(res, key=lambda d, t=t: _rate(res[d][t])) for t in tasks}
+
+
 def per_task_check(team: str, res: dict[str, dict[str, list[bool]]]) -> str:
     """One table row: the best single driver's n_g over all tasks, and that of choosing the
     better driver for each task (what a manager gets from the task alone)."""
-
-    def rate(outcomes: list[bool]) -> float:
-        return sum(outcomes) / len(outcomes)
-
     tasks = list(next(iter(res.values())))
-    single = {d: sum(rate(res[d][t]) for t in tasks) / len(tasks) for d in res}
+    single = {d: sum(_rate(res[d][t]) for t in tasks) / len(tasks) for d in res}
     best = max(single, key=lambda d: single[d])
-    picks = {t: max(res, key=lambda d, t=t: rate(res[d][t])) for t in tasks}
-    per_task = sum(rate(res[picks[t]][t]) for t in tasks) / len(tasks)
+    picks = task_best(res)
+    per_task = sum(_rate(res[picks[t]][t]) for t in tasks) / len(tasks)
     choice = ", ".join(f"{t}: {picks[t]}" for t in tasks)
     return (
         f"| {team} | {best} {single[best]:.3f} | {per_task:.3f} ({choice}) | "
         f"{per_task - single[best]:+.3f} |"
+    )
+
+
+def lookahead_check(
+    team: str, scenario, res: dict[str, dict[str, list[bool]]], n: int, args
+) -> str:
+    """One table row: the lookahead over the per-task choice on the first ``n`` seeds."""
+    picks = task_best(res)
+    tasks = list(picks)
+    jobs = [(t, s) for t in tasks for s in range(CALIBRATION_SEED0, CALIBRATION_SEED0 + n)]
+    settings = {
+        "base": picks,
+        "rollouts": args.rollouts,
+        "screen": args.screen,
+        "asking_rule": args.asking_rule,
+    }
+    records = list(run_reference("lookahead", team, scenario.config.to_mapping(), jobs, settings))
+    goals = {
+        t: [r["result"].outcome == "goal" for r in records if r["result"].task == t] for t in tasks
+    }
+    base = {t: res[picks[t]][t][:n] for t in tasks}
+    look_all = [g for t in tasks for g in goals[t]]
+    lo, hi = wilson(sum(look_all), len(look_all))
+    per = " / ".join(f"{_rate(goals[t]):.2f}" for t in tasks)
+    base_all = _rate([g for t in tasks for g in base[t]])
+    decisions = sum(len(r["result"].decisions) for r in records) / len(records)
+    return (
+        f"| {team} | {args.asking_rule} | {base_all:.3f} | {_rate(look_all):.3f} [{lo:.2f}, {hi:.2f}] "
+        f"({per}) | {_rate(look_all) - base_all:+.3f} | {decisions:.1f} |"
     )
 
 
@@ -56,7 +98,18 @@ def main(argv: list[str] | None = None) -> int:
         "--scenario", default=None, metavar="SCENARIO", help="built-in scenario name or TOML file"
     )
     ap.add_argument("--out", default=None)
+    ap.add_argument(
+        "--lookahead-episodes",
+        type=int,
+        default=0,
+        help="per task: run the lookahead on the first N calibration seeds (mixed teams)",
+    )
+    ap.add_argument("--rollouts", type=int, default=16, help="the lookahead's K")
+    ap.add_argument("--screen", type=int, default=4, help="the lookahead's first rollouts")
+    ap.add_argument("--asking-rule", choices=ASKING_RULES, default="every_step")
     args = ap.parse_args(argv)
+    if not 0 <= args.lookahead_episodes <= args.episodes:
+        ap.error("--lookahead-episodes must be in [0, --episodes]")
     scenario = Scenario(load_scenario(args.scenario))
     tasks = scenario.tasks
     seeds = range(CALIBRATION_SEED0, CALIBRATION_SEED0 + args.episodes)
@@ -71,7 +124,7 @@ def main(argv: list[str] | None = None) -> int:
         + f" | only ({'/'.join(t[0].upper() for t in tasks)}) |",
         "|---|---|---|" + "---|" * len(tasks) + "---|",
     ]
-    per_task_rows = []
+    per_task_rows, lookahead_rows = [], []
     for name in args.teams.split(","):
         team = load_team(name)
         res = {
@@ -100,6 +153,10 @@ def main(argv: list[str] | None = None) -> int:
                 + " |"
             )
         per_task_rows.append(per_task_check(name, res))
+        if args.lookahead_episodes and all(d.context.kind != "none" for d in team.drivers):
+            lookahead_rows.append(
+                lookahead_check(name, scenario, res, args.lookahead_episodes, args)
+            )
     lines += [
         "",
         "The better driver per task against the best single driver (n_g over all tasks):",
@@ -108,11 +165,24 @@ def main(argv: list[str] | None = None) -> int:
         "|---|---|---|---|",
         *per_task_rows,
     ]
+    if lookahead_rows:
+        lines += [
+            "",
+            f"The lookahead over the per-task choice (its base rule), on the first "
+            f"{args.lookahead_episodes} of those seeds per task (K = {args.rollouts}, screen "
+            f"{args.screen}); decisions per episode under the asking rule:",
+            "",
+            "| team | asking rule | per-task choice | lookahead (per task) | gain | decisions/ep |",
+            "|---|---|---|---|---|---|",
+            *lookahead_rows,
+        ]
     lines.append("")
     lines.append(
         f"Measured in {time.perf_counter() - t0:.0f} s with `python -m experiments.calibrate "
         f"--episodes {args.episodes}"
         + (f" --scenario {args.scenario}" if args.scenario else "")
+        + (f" --lookahead-episodes {args.lookahead_episodes}" if args.lookahead_episodes else "")
+        + (f" --asking-rule {args.asking_rule}" if args.asking_rule != "every_step" else "")
         + "`."
     )
     text = "\n".join(lines)

@@ -8,7 +8,10 @@ Schedule (SPEC "Training", counted in finished episodes; one manager per team, a
    gradient steps on batches from the prioritized replay, then a soft target update.
 
 Every finished episode, of every phase, goes into the replay. ``greedy=True`` is evaluation: the
-argmax of pi, no schedule, no learning.
+argmax of pi, no schedule, no learning. ``first_choice=True`` (with ``greedy``) keeps the
+policy's first decision of each episode for the whole episode: the same trained policy with
+its switching removed, so that what a manager gains by delegating *within* the episode can be
+told apart from what its choice at the start gives (the suite's ``sac-first`` control).
 
 Credit of the episodic reward R (SPEC "The manager's reward"), ``SACConfig.credit``:
 
@@ -53,6 +56,7 @@ class _Trace:
     phase: str
     obs: list[tuple[float, ...]] = field(default_factory=list)
     actions: list[int] = field(default_factory=list)
+    first: int | None = None  # the episode's first action (kept throughout with first_choice)
 
 
 class SACManager(Manager):
@@ -63,6 +67,7 @@ class SACManager(Manager):
         seed: int = 0,
         config: str | Path | Mapping[str, Any] | SACConfig | None = None,
         greedy: bool = False,
+        first_choice: bool = False,
         checkpoint: str | Path | None = None,
         save_path: str | Path | None = None,
         log_path: str | Path | None = None,
@@ -84,6 +89,11 @@ class SACManager(Manager):
             cfg = SACConfig()
         if not isinstance(greedy, bool):
             raise ValueError(f"greedy must be true or false, got {greedy!r}")
+        if not isinstance(first_choice, bool) or (first_choice and not greedy):
+            raise ValueError(
+                f"first_choice must be true or false and needs greedy, got {first_choice!r}"
+            )
+        self.first_choice = first_choice
         overrides = {**settings_table(sac or {}, "[sac]"), **overrides}
         self.cfg = cfg.with_overrides(**overrides) if overrides else cfg
         self.seed, self.greedy = int(seed), greedy
@@ -164,6 +174,8 @@ class SACManager(Manager):
                 actions[i] = a
         out = []
         for decision, trace, action in zip(decisions, traces, actions, strict=True):
+            if trace.first is None:
+                trace.first = action
             if trace.phase != "greedy":
                 trace.obs.append(decision.event.obs)
                 trace.actions.append(action)
@@ -179,6 +191,8 @@ class SACManager(Manager):
             self._ensure(decision.hello)
             trace = self._open[key] = _Trace("partial" if not self.greedy else "greedy")
         phase = trace.phase
+        if self.first_choice and trace.first is not None:
+            return trace, trace.first
         if phase.startswith("solo:"):
             return trace, self.drivers.index(phase[5:])
         if phase == "random":

@@ -19,7 +19,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field, fields
 
 from sim_server.cars.car import Car
-from sim_server.cars.interaction import Link
+from sim_server.cars.interaction import Link, closest_contact
 from sim_server.cars.physics import CarBodies
 from sim_server.constraints import (
     CueTracker,
@@ -65,6 +65,9 @@ class EpisodeResult:
     switches: int
     background_collisions: int = 0
     cue_steps: dict[str, int] = field(default_factory=dict)  # steps each violation lasted
+    # where each switch of driver happened: step, task progress, the nearest interacting car's
+    # interaction distance (m; None: no car interacts) and the cues of its decision point
+    switch_points: list[dict] = field(default_factory=list)
 
 
 @dataclass
@@ -88,6 +91,8 @@ class _State:
     bg_collisions: int = 0
     cue_steps: dict[str, int] = field(default_factory=dict)
     draw_seed: int | None = None  # the seed of the detection draws, once re-keyed (None: own)
+    point_cues: tuple[str, ...] = ()  # the cues of the point that awaits its delegation
+    switch_points: list[dict] = field(default_factory=list)
 
     def copy(self) -> _State:
         """Every list and dict anew (their items are immutable), so a branch cannot alter the
@@ -226,6 +231,7 @@ class Episode:
             raise ValueError(f"driver index {idx} out of range for team {self.team.name!r}")
         if st.ctrl is not None and idx != st.ctrl:
             st.switches += 1
+            st.switch_points.append(self._where())
         st.ctrl = idx
         st.decisions.append(self.team.drivers[idx].name)
         st.awaiting = False
@@ -258,6 +264,7 @@ class Episode:
             switches=st.switches,
             background_collisions=st.bg_collisions,
             cue_steps=dict(st.cue_steps),
+            switch_points=[dict(w) for w in st.switch_points],
         )
 
     def snapshot(self) -> Snapshot:
@@ -272,6 +279,22 @@ class Episode:
         self.bodies.place()  # Box2D re-evaluates contacts from these poses at the next step
 
     # ------------------------------------------------------------------ internals
+    def _where(self) -> dict:
+        """Where the team is at the pending point: what a switch is recorded with."""
+        st, team = self._state, self.team_car
+        near = [
+            c.distance
+            for car, links in self._team_links
+            if st.active[car.id]
+            and (c := closest_contact(links, team.s, car.s, self.params.clear_distance))
+        ]
+        return {
+            "step": st.step,
+            "progress": round(min(1.0, max(0.0, team.s / self.s_goal)), 4),
+            "nearest_m": round(min(near), 3) if near else None,
+            "cues": list(st.point_cues),
+        }
+
     def _violations(self) -> frozenset[str]:
         p, team = self.params, self.team_car
         fired = []
@@ -330,6 +353,7 @@ class Episode:
         )
         st.seq += 1
         st.onsets_since = {}
+        st.point_cues = point.cues
         return point
 
     def _advance(self) -> None:

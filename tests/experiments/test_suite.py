@@ -14,12 +14,16 @@ TINY = """
 name = "tiny"
 teams = ["distracted_none"]
 tasks = ["left", "straight"]
-controls = ["solo", "random", "sac", "oracle"{extra}]
+controls = ["solo", "task-best", "random", "sac", "sac-first", "lookahead", "oracle"{extra}]
 test_seeds = [0, 3]
 train_seed0 = 100_000
 train_episodes = 24
 training_seeds = [0]
 oracle_budget = 300
+calibration_seeds = [900_000, 900_010]
+lookahead_rollouts = 4
+lookahead_screen = 2
+workers = 2
 sb3_timesteps = 300
 
 [sac]
@@ -40,7 +44,15 @@ def test_tiny_suite_runs_every_control_on_the_same_seeds_and_resumes(tmp_path):
     assert main([str(suite_file), "--out", str(out)]) == 0
     report = json.loads((out / "results.json").read_text())
     team = report["teams"][0]
-    assert set(team["controls"]) == {"solo-human", "solo-ai", "random", "sac-s0"}
+    assert set(team["controls"]) == {
+        "solo-human",
+        "solo-ai",
+        "task-best",
+        "random",
+        "sac-s0",
+        "sac-s0-first",
+        "lookahead",
+    }
     for per in team["controls"].values():
         assert per["all"]["n"] == 6  # 3 seeds x 2 tasks, the same for every control
         lo, hi = per["all"]["ci95"]
@@ -48,12 +60,23 @@ def test_tiny_suite_runs_every_control_on_the_same_seeds_and_resumes(tmp_path):
     assert team["oracle"]["all"]["n"] == 6
     assert team["oracle"]["all"]["upper"] >= team["controls"]["solo-ai"]["all"]["n_g"]
     assert "sac-s0 vs solo-ai / all" in team["paired"]
+    assert "sac-s0 vs task-best / all" in team["paired"]
+    assert "lookahead vs task-best / all" in team["paired"]
+    # task-best is, task by task, the episodes of the driver picked on calibration seeds
+    cells = out / "cells" / "distracted_none"
+    choice = json.loads((cells / "task-best.choice.json").read_text())
+    assert choice["calibration_seeds"] == [900_000, 900_010]
+    for task, driver in choice["choice"].items():
+        assert team["controls"]["task-best"][task] == team["controls"][f"solo-{driver}"][task]
+    # the lookahead keeps the error-free driver of this biased team whenever it matters
+    assert team["controls"]["lookahead"]["all"]["n_g"] >= team["controls"]["solo-ai"]["all"]["n_g"]
+    assert set(team["decomposition"]["sac-s0"]) == {"total", "first_choice", "switching"}
     assert report["provenance"]["versions"]["eclipse-zenoh"]
     md = (out / "results.md").read_text()
     assert "Wilson" in md and "McNemar" in md and "**target**" in md
+    assert "**decomposition** (sac-s0" in md and "Asking rule: `every_step`" in md
     assert "Scenario:" not in md  # only a suite on another map names its scenario
     assert (out / "figures" / "distracted_none.png").stat().st_size > 1000
-    cells = out / "cells" / "distracted_none"
     before = {p.name: p.stat().st_mtime_ns for p in cells.glob("*.jsonl")}
     assert main([str(suite_file), "--out", str(out)]) == 0  # resumed: nothing runs again
     after = {p.name: p.stat().st_mtime_ns for p in cells.glob("*.jsonl")}
@@ -109,7 +132,10 @@ def test_a_suite_on_another_map_with_a_three_driver_team_file(tmp_path, capsys):
     team_file = tmp_path / "three.toml"
     team_file.write_text(THREE_DRIVERS)
     text = TINY.format(extra="").replace('["distracted_none"]', json.dumps([str(team_file)]))
-    text = text.replace('["solo", "random", "sac", "oracle"]', '["solo", "random", "oracle"]')
+    text = text.replace(
+        '["solo", "task-best", "random", "sac", "sac-first", "lookahead", "oracle"]',
+        '["solo", "task-best", "random", "lookahead", "oracle"]',
+    )
     text += '\n[scenario]\nmap = "t_junction"\nmap_options = { closed = "E" }\n'  # arms N, S, W
     suite_file = tmp_path / "t.toml"
     suite_file.write_text(text)
@@ -123,7 +149,10 @@ def test_a_suite_on_another_map_with_a_three_driver_team_file(tmp_path, capsys):
     )
     team = report["teams"][0]
     assert team["team"] == "three_on_a_t" and team["drivers"] == ["human", "ai", "copilot"]
-    assert set(team["controls"]) == {"solo-human", "solo-ai", "solo-copilot", "random"}
+    assert set(team["controls"]) == {
+        *("solo-human", "solo-ai", "solo-copilot", "task-best", "random", "lookahead")
+    }
+    assert "lookahead vs solo-copilot / all" in team["paired"]
     for per in team["controls"].values():
         assert per["all"]["n"] == 6 and set(per) == {"left", "straight", "all"}
     assert (out / "cells" / "three_on_a_t" / "oracle.jsonl").exists()
@@ -134,7 +163,7 @@ def test_a_suite_on_another_map_with_a_three_driver_team_file(tmp_path, capsys):
     # Resuming into the same folder with another scenario would reuse the old map's cells.
     suite_file.write_text(text + "arm_cells = 2\n")
     assert main([str(suite_file), "--out", str(out)]) == 2
-    assert "holds the results of another scenario" in capsys.readouterr().err
+    assert "holds the results of another scenario or asking rule" in capsys.readouterr().err
 
     suite_file.write_text(text.replace('"straight"]', '"right"]'))
     with pytest.raises(ValueError, match=r"task\(s\) \['right'\] not offered"):
@@ -149,6 +178,13 @@ def test_a_suite_on_another_map_with_a_three_driver_team_file(tmp_path, capsys):
         ('"oracle"{extra}]', '"dqn"]', "controls must be a non-empty list drawn from"),
         ("training_seeds = [0]", "training_seeds = 0", "training_seeds must be a list"),
         ("oracle_budget = 300", "", r"missing key\(s\) \['oracle_budget'\]"),
+        ('"solo", ', "", "controls: 'task-best' needs 'solo'"),
+        ("workers = 2", 'asking_rule = "sometimes"', "asking_rule must be one of"),
+        (
+            "calibration_seeds = [900_000, 900_010]",
+            "calibration_seeds = [0, 10]",
+            "calibration_seeds must be .* disjoint from test_seeds",
+        ),
     ],
 )
 def test_a_badly_typed_suite_is_one_clear_error(tmp_path, old, new, message):

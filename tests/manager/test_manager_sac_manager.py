@@ -107,6 +107,34 @@ def test_greedy_does_not_learn_or_store() -> None:
     assert m.episodes_done == 0 and m.replay is not None and len(m.replay) == 0
 
 
+def test_first_choice_keeps_the_policys_first_decision_all_episode() -> None:
+    """The same nets: its first decision is the greedy one, every later one repeats it, where
+    the plain greedy policy would switch on some of these observations."""
+    torch.manual_seed(0)
+    free, frozen = small(greedy=True), small(greedy=True, first_choice=True)
+    play(free, 0)
+    with torch.no_grad():  # an actor that is not ~uniform, as a trained one is not
+        for p in free.nets.actor.parameters():
+            p.normal_()
+    frozen._build(OBS_DIM, HELLO.drivers)
+    frozen.nets.load_state_dict(free.nets.state_dict())
+    switching = None
+    for ep in range(40):
+        obs = [event(ep, k, value=(-1) ** k * 20.0 * (ep + 1)).obs for k in range(4)]
+        greedy = [free.act(o, greedy=True) for o in obs]
+        frozen.episode_start(HELLO, event(ep, 0))
+        got = [
+            frozen.decide(Decision(HELLO, event(ep, k, value=(-1) ** k * 20.0 * (ep + 1))))
+            for k in range(4)
+        ]
+        frozen.episode_end(HELLO, event(ep, 4, terminal=True), 1.0)
+        assert got == [HELLO.drivers[greedy[0]]] * 4
+        switching = switching or len(set(greedy)) > 1
+    assert switching, "no observation made the greedy policy switch: the test shows nothing"
+    with pytest.raises(ValueError, match="needs greedy"):
+        small(first_choice=True)
+
+
 def test_dropped_and_partial_episodes_are_not_learned() -> None:
     m = small()
     m.episode_start(HELLO, event(0, 0))

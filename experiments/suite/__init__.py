@@ -1,0 +1,116 @@
+"""`hybrid-suite`: the paper's experiments end to end, through the real processes.
+
+    hybrid-suite experiments/suites/paper.toml --out results/paper
+    hybrid-suite --quick --out results/quick          # the smoke version (experiments/suites/quick.toml)
+
+For every team of the suite: each driver solo, the per-task choice, the random manager, a SAC
+manager trained per training seed (over Zenoh, from the events it receives) and evaluated
+greedily (and frozen after its first decision), all on the same test seeds; and the references
+that bound delegation, in-process on every core: the lookahead (causal) and the oracle
+(clairvoyant). Writes ``results.json`` (everything, with provenance), ``results.md`` (tables
+with Wilson intervals, paired McNemar tests, target verdicts, switches within episodes) and
+``figures/``. Resumable: a finished cell (a results file with every test episode) is not run
+again; an unfinished one is run again from scratch.
+
+The package: ``spec`` (the suite file), ``cells`` (running them), ``analysis``, ``report``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import sys
+import time
+from pathlib import Path
+
+from tqdm import tqdm
+
+from experiments.suite.analysis import analyse_team
+from experiments.suite.cells import add_wall_time, claim_scenario, run_team, scenario_arguments
+from experiments.suite.report import figures, markdown
+from experiments.suite.spec import Suite
+from sim_server.results import provenance
+from sim_server.teams import load_team
+
+HERE = Path(__file__).parents[1]
+QUICK = HERE / "suites" / "quick.toml"
+
+__all__ = ["Suite", "main"]
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(
+        prog="hybrid-suite",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    ap.add_argument("suite", nargs="?", default=None, help="suite TOML (default: the paper's)")
+    ap.add_argument("--quick", action="store_true", help="the smoke suite (suites/quick.toml)")
+    ap.add_argument("--out", default=None, help="output folder (default: results/<suite name>)")
+    args = ap.parse_args(argv)
+    path = QUICK if args.quick else Path(args.suite or HERE / "suites" / "paper.toml")
+    try:
+        suite = Suite.load(path)
+    except (OSError, ValueError) as exc:
+        print(f"hybrid-suite: {exc}", file=sys.stderr)
+        return 2
+    out = Path(args.out or f"results/{suite.name}")
+    out.mkdir(parents=True, exist_ok=True)
+    problem = claim_scenario(out, suite)
+    if problem:
+        print(f"hybrid-suite: {problem}", file=sys.stderr)
+        return 2
+
+    def episodes_of(team: str) -> int:  # for the progress bar
+        n_cells = (
+            len(load_team(team).drivers) * ("solo" in suite.controls)
+            + sum(c in suite.controls for c in ("task-best", "random", "lookahead", "oracle"))
+            + len(suite.training_seeds)
+            * sum(c in suite.controls for c in ("sac", "sac-first", "sb3"))
+        )
+        n_train = -(-suite.train_episodes // len(suite.tasks)) * len(suite.tasks)
+        return (
+            suite.n_test * n_cells + ("sac" in suite.controls) * len(suite.training_seeds) * n_train
+        )
+
+    t0 = time.perf_counter()
+    with tqdm(
+        total=sum(map(episodes_of, suite.teams)), desc=f"suite {suite.name}", unit="ep"
+    ) as bar:
+        scenario_args = scenario_arguments(suite, out)
+        for team in suite.teams:
+            run_team(suite, team, out, bar, scenario_args)
+    report = {
+        "suite": {
+            "name": suite.name,
+            "file": str(path),
+            "sha256": hashlib.sha256(suite.source.encode()).hexdigest(),
+            "tasks": suite.tasks,
+            "test_seeds": list(suite.test_seeds),
+            "train_seed0": suite.train_seed0,
+            "train_episodes": suite.train_episodes,
+            "training_seeds": suite.training_seeds,
+            "oracle_budget": suite.oracle_budget,
+            "asking_rule": suite.asking_rule,
+            "calibration_seeds": list(suite.calibration_seeds),
+            "lookahead": {"rollouts": suite.lookahead_rollouts, "screen": suite.lookahead_screen},
+            "sac": suite.sac,
+            "scenario": suite.build_scenario().config.to_mapping(),
+        },
+        "provenance": provenance(),
+        **add_wall_time(out, time.perf_counter() - t0),
+        "teams": [analyse_team(suite, team, out) for team in suite.teams],
+    }
+    (out / "results.json").write_text(json.dumps(report, indent=1), encoding="utf-8")
+    figures(report, out)
+    (out / "results.md").write_text(markdown(report), encoding="utf-8")
+    print(f"hybrid-suite: {out / 'results.md'} ({report['wall_s'] / 60:.1f} min)")
+    for t in report["teams"]:
+        for sac, v in t["targets"].items():
+            print(f"  {t['team']} {sac}: target {'met' if v['met'] else 'NOT met'}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,154 @@
+"""The suite file: which teams, tasks, control cases and seeds; checked whole at load.
+
+A control case is a way of choosing the driver, run on the same test seeds as every other:
+``solo`` (each driver alone), ``task-best`` (per-task choice: the better solo driver for each
+task, picked on calibration seeds), ``random``, ``sac`` (trained per training seed, evaluated
+greedily), ``sac-first`` (the same trained SAC policy frozen after its first decision of each
+episode), ``sb3``, and the in-process references ``lookahead`` (causal bound) and ``oracle``
+(clairvoyant bound).
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import MISSING, dataclass, field
+from pathlib import Path
+from typing import Any
+
+from protocol import ASKING_RULES
+from sim_server.config import is_int
+from sim_server.episodes import Scenario, load_scenario
+from sim_server.teams import load_team
+
+CONTROLS = ("solo", "task-best", "random", "sac", "sac-first", "sb3", "lookahead", "oracle")
+NON_INFERIORITY = 0.05  # points: "not worse than the error-free solo driver by more than 5"
+CALIBRATION_SEEDS = (900_000, 900_200)  # the per-task choice's seeds: never test seeds
+
+
+@dataclass
+class Suite:
+    name: str
+    teams: list[str]
+    tasks: list[str]
+    controls: list[str]
+    test_seeds: tuple[int, int]
+    train_seed0: int
+    train_episodes: int
+    training_seeds: list[int]
+    oracle_budget: int
+    sac: dict[str, Any] = field(default_factory=dict)
+    asking_rule: str = (
+        "every_step"  # the simulator's, and the references' (sim-server --asking-rule)
+    )
+    calibration_seeds: tuple[int, int] = CALIBRATION_SEEDS  # [first, end): picks task-best
+    lookahead_rollouts: int = 16  # K paired rollouts per driver at a contested point
+    lookahead_screen: int = 4  # rollouts first at every point
+    workers: int = 0  # processes for the in-process references; 0: every core
+    sb3_algo: str = "dqn"  # the optional "sb3" control: a Stable-Baselines3 manager
+    sb3_timesteps: int = 20_000  # decisions it trains on, in-process through ManagerEnv
+    # ScenarioConfig keys, or a built-in scenario's name ("grid"); {}: the paper's
+    scenario: dict[str, Any] | str = field(default_factory=dict)
+    source: str = ""
+
+    def __post_init__(self) -> None:
+        """Every field's type and range, so that a bad suite file fails at once, in one line."""
+
+        def names(x: object) -> bool:
+            return isinstance(x, list) and bool(x) and all(isinstance(v, str) for v in x)
+
+        seeds, cal = self.test_seeds, self.calibration_seeds
+        checks = {
+            "name": (isinstance(self.name, str) and bool(self.name), "a non-empty string"),
+            "teams": (names(self.teams), "a non-empty list of team names or files"),
+            "tasks": (names(self.tasks), "a non-empty list of task names"),
+            "controls": (
+                names(self.controls) and set(self.controls) <= set(CONTROLS),
+                f"a non-empty list drawn from {list(CONTROLS)}",
+            ),
+            "test_seeds": (
+                len(seeds) == 2 and all(map(is_int, seeds)) and seeds[0] < seeds[1],
+                "[first, end) with 0 <= first < end",
+            ),
+            "train_seed0": (is_int(self.train_seed0), "an integer >= 0"),
+            "train_episodes": (is_int(self.train_episodes, 1), "an integer >= 1"),
+            "training_seeds": (
+                isinstance(self.training_seeds, list) and all(map(is_int, self.training_seeds)),
+                "a list of integers >= 0",
+            ),
+            "oracle_budget": (is_int(self.oracle_budget, 1), "an integer >= 1"),
+            "asking_rule": (self.asking_rule in ASKING_RULES, f"one of {list(ASKING_RULES)}"),
+            "calibration_seeds": (
+                len(cal) == 2
+                and all(map(is_int, cal))
+                and cal[0] < cal[1]
+                and (len(seeds) != 2 or cal[1] <= seeds[0] or cal[0] >= seeds[1]),
+                "[first, end) with 0 <= first < end, disjoint from test_seeds",
+            ),
+            "lookahead_rollouts": (is_int(self.lookahead_rollouts, 1), "an integer >= 1"),
+            "lookahead_screen": (
+                is_int(self.lookahead_screen, 1)
+                and self.lookahead_screen <= self.lookahead_rollouts,
+                "an integer in [1, lookahead_rollouts]",
+            ),
+            "workers": (is_int(self.workers), "an integer >= 0"),
+            "sac": (isinstance(self.sac, dict), "a table"),
+            "sb3_algo": (isinstance(self.sb3_algo, str), "a string"),
+            "sb3_timesteps": (is_int(self.sb3_timesteps, 1), "an integer >= 1"),
+            "scenario": (
+                isinstance(self.scenario, dict | str),
+                "a table of ScenarioConfig keys or a built-in scenario's name",
+            ),
+        }
+        for key, (ok, want) in checks.items():
+            if not ok:
+                raise ValueError(f"{key} must be {want}, got {getattr(self, key)!r}")
+        needs = {"task-best": "solo", "sac-first": "sac", "lookahead": "solo"}
+        for control, needed in needs.items():
+            if control in self.controls and needed not in self.controls:
+                raise ValueError(f"controls: {control!r} needs {needed!r}")
+
+    @classmethod
+    def load(cls, path: Path) -> Suite:
+        text = path.read_text(encoding="utf-8")
+        try:
+            raw = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise ValueError(f"suite {path}: not valid TOML: {exc}") from None
+        known = set(cls.__dataclass_fields__) - {"source"}
+        unknown = sorted(set(raw) - known)
+        if unknown:
+            raise ValueError(f"suite {path}: unknown key(s) {unknown}; known: {sorted(known)}")
+        missing = sorted(
+            k
+            for k, f in cls.__dataclass_fields__.items()
+            if k not in raw and f.default is MISSING and f.default_factory is MISSING
+        )
+        if missing:
+            raise ValueError(f"suite {path}: missing key(s) {missing}")
+        pairs = {
+            k: tuple(raw[k]) if isinstance(raw[k], list) else ()
+            for k in ("test_seeds", "calibration_seeds")
+            if k in raw
+        }
+        try:
+            suite = cls(**{**raw, **pairs, "source": text})
+        except ValueError as exc:
+            raise ValueError(f"suite {path}: {exc}") from None
+        for team in suite.teams:
+            load_team(team)  # fail now, not an hour in
+        offered = suite.build_scenario().tasks
+        missing = [t for t in suite.tasks if t not in offered]
+        if missing:
+            raise ValueError(f"suite {path}: task(s) {missing} not offered by its map: {offered}")
+        return suite
+
+    def build_scenario(self) -> Scenario:
+        return Scenario(load_scenario(self.scenario or None))
+
+    @property
+    def seeds_arg(self) -> str:
+        return f"{self.test_seeds[0]}:{self.test_seeds[1]}"
+
+    @property
+    def n_test(self) -> int:
+        return (self.test_seeds[1] - self.test_seeds[0]) * len(self.tasks)
