@@ -39,7 +39,9 @@ def _episode(job: tuple[str, str, str, str, int, dict[str, Any]]) -> dict[str, A
     if kind == "oracle":
         res = oracle(ep, settings["budget"])
         return {"seed": seed, "task": task, "outcome": res.verdict, "expansions": res.expansions}
-    budget = LookaheadBudget(settings["rollouts"], settings["screen"])
+    budget = LookaheadBudget(
+        settings["rollouts"], settings["screen"], settings.get("keep_glance", False)
+    )
     out = lookahead(ep, settings["base"], budget)
     return {
         "result": out.result,
@@ -57,7 +59,8 @@ def run_reference(
     workers: int | None = None,
 ) -> Iterator[dict[str, Any]]:
     """One record per (task, seed) of ``jobs``, in that order. ``kind`` is "oracle" (settings:
-    budget) or "lookahead" (settings: base, rollouts, screen); both take ``asking_rule``.
+    budget) or "lookahead" (settings: base, rollouts, screen, keep_glance); both take
+    ``asking_rule``.
     The lookahead's record holds its ``EpisodeResult`` under "result"."""
     if kind not in ("oracle", "lookahead"):
         raise ValueError(f"unknown reference {kind!r}: oracle or lookahead")

@@ -109,6 +109,11 @@ def run_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="zero the drivers' context features in the observation (ablation)",
     )
+    ap.add_argument(
+        "--observe-detections",
+        action="store_true",
+        help="add what each driver detects now to the observation (beyond the paper)",
+    )
     ap.add_argument("--sim-id", default=None, help="key-safe id (default: random)")
     ap.add_argument("--prefix", default="hdt")
     ap.add_argument(
@@ -155,6 +160,7 @@ def main(argv: list[str] | None = None) -> int:
         "solo_driver": args.solo,
         "asking_rule": args.asking_rule,
         "observe_contexts": not args.no_context_estimate,
+        "observe_detections": args.observe_detections,
         "scenario": scenario.config.to_mapping(),
         "tasks": args.tasks,
         "seeds": args.seeds,
@@ -168,6 +174,7 @@ def main(argv: list[str] | None = None) -> int:
         writer,
         asking_rule=args.asking_rule,
         observe_contexts=not args.no_context_estimate,
+        observe_detections=args.observe_detections,
         log=eprint,
     )
 
@@ -178,7 +185,14 @@ def main(argv: list[str] | None = None) -> int:
         if args.solo:
             runner.run_solo(episodes, args.solo)
         else:
-            hello = hello_for(sim_id, team, scenario, args.asking_rule, args.reply_timeout)
+            hello = hello_for(
+                sim_id,
+                team,
+                scenario,
+                args.asking_rule,
+                args.reply_timeout,
+                observe_detections=args.observe_detections,
+            )
             link = SimulatorLink.open(
                 TransportConfig.from_namespace(args),
                 KeySpace(args.prefix),

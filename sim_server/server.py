@@ -65,17 +65,25 @@ class Runner:
         *,
         asking_rule: str = "every_step",
         observe_contexts: bool = True,
+        observe_detections: bool = False,
         log: Callable[[str], None] = lambda m: print(m, file=sys.stderr, flush=True),
     ) -> None:
         self.scenario, self.team, self.writer = scenario, team, writer
         self.asking_rule, self.observe_contexts = asking_rule, observe_contexts
+        self.observe_detections = observe_detections
         self.stats = RunStats()
         self.log = log
         self._episode_counter = 0
 
     def _episode(self, task: str, seed: int) -> Episode:
         return Episode(
-            self.scenario, self.team, task, seed, self.asking_rule, self.observe_contexts
+            self.scenario,
+            self.team,
+            task,
+            seed,
+            self.asking_rule,
+            self.observe_contexts,
+            observe_detections=self.observe_detections,
         )
 
     def _record(self, result: EpisodeResult, mode: str, **extra) -> None:

@@ -15,9 +15,12 @@ def hello_for(
     scenario: Scenario,
     asking_rule: str = "every_step",
     reply_timeout_s: float = 2.0,
+    observe_detections: bool = False,
 ) -> Hello:
     """The hello of a simulator running ``team`` in ``scenario`` (the observation's layout)."""
-    observer = Episode(scenario, team, scenario.tasks[0], 0).observer
+    observer = Episode(
+        scenario, team, scenario.tasks[0], 0, observe_detections=observe_detections
+    ).observer
     return make_hello(
         sim_id,
         team=team.name,

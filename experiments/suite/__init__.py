@@ -93,6 +93,7 @@ def main(argv: list[str] | None = None) -> int:
             "training_seeds": suite.training_seeds,
             "oracle_budget": suite.oracle_budget,
             "asking_rule": suite.asking_rule,
+            "observe_detections": suite.observe_detections,
             "calibration_seeds": list(suite.calibration_seeds),
             "lookahead": {"rollouts": suite.lookahead_rollouts, "screen": suite.lookahead_screen},
             "sac": suite.sac,

@@ -95,6 +95,7 @@ def analyse_team(suite: Suite, team_name: str, out: Path) -> dict[str, Any]:
     return {
         "team": team.name,
         "kind": team_kind(team),
+        "car_colours": car_colours(suite, team),
         "drivers": list(team.driver_names),
         "controls": by_task,
         "oracle": oracle,
@@ -158,6 +159,21 @@ def _bins(values) -> dict[str, int]:
 
 def _share(flags: list[bool]) -> float | None:
     return sum(flags) / len(flags) if flags else None
+
+
+def car_colours(suite: Suite, team) -> str:
+    """Who chose the background cars' colours, in words for the report."""
+    blind = [d.name for d in team.drivers if getattr(d.context, "blind_color", None) is not None]
+    if not blind:
+        return "the scenario's palette (no driver is colour-blind)"
+    n = team.highlighted_cars
+    who = "the team's choice" if n is not None else "the scenario's default"
+    n = suite.build_scenario().config.highlighted_cars if n is None else n
+    return (
+        f"{n} background car(s) painted in the blindness colour of {', '.join(blind)} ({who})"
+        if n
+        else "left as the scenario's palette draws them (the team's choice)"
+    )
 
 
 def team_kind(team) -> str:

@@ -36,6 +36,8 @@ def claim_scenario(out: Path, suite: Suite) -> str | None:
     mine = suite.build_scenario().config.to_mapping()
     if suite.asking_rule != "every_step":  # a folder of the default rule has no such key
         mine["asking_rule"] = suite.asking_rule
+    if suite.observe_detections:
+        mine["observe_detections"] = True
     if record.exists():
         theirs = json.loads(record.read_text(encoding="utf-8"))
     elif (out / "cells").exists():
@@ -44,7 +46,8 @@ def claim_scenario(out: Path, suite: Suite) -> str | None:
         theirs = mine
     if theirs != mine:
         return (
-            f"{out} holds the results of another scenario or asking rule ({record}); "
+            f"{out} holds the results of another scenario, asking rule or observation "
+            f"({record}); "
             "use another --out"
         )
     record.write_text(json.dumps(mine, indent=1), encoding="utf-8")
@@ -76,6 +79,7 @@ def scenario_arguments(suite: Suite, out: Path) -> list[str]:
     built-in name as it is, a table written once to ``out/scenario.toml``; none for the paper's
     scenario and rule."""
     rule = ["--asking-rule", suite.asking_rule] if suite.asking_rule != "every_step" else []
+    rule += ["--observe-detections"] if suite.observe_detections else []
     if isinstance(suite.scenario, str):
         return ["--scenario", suite.scenario, *rule]
     if not suite.scenario:
@@ -214,6 +218,7 @@ def run_team(suite: Suite, team_name: str, out: Path, bar: tqdm, scenario_args: 
             "base": choice["choice"],
             "rollouts": suite.lookahead_rollouts,
             "screen": suite.lookahead_screen,
+            "keep_glance": suite.observe_detections,
         }
         run_reference_cell(suite, team_name, "lookahead", settings, cells, bar)
     if "oracle" in suite.controls:

@@ -23,7 +23,17 @@ def markdown(report: dict[str, Any]) -> str:
         "",
     ]
     rule = suite.get("asking_rule", "every_step")
-    lines += [f"Asking rule: `{rule}`" + (" (the paper's)." if rule == "every_step" else "."), ""]
+    lines += [
+        f"Asking rule: `{rule}`"
+        + (" (the paper's)" if rule == "every_step" else "")
+        + (
+            "; the observation includes the drivers' detections (beyond the paper's "
+            "external-observation assumption)."
+            if suite.get("observe_detections")
+            else "; the observation is the paper's (no driver detections)."
+        ),
+        "",
+    ]
     scenario = suite.get("scenario")
     if scenario and scenario != ScenarioConfig().to_mapping():
         lines += [
@@ -33,6 +43,8 @@ def markdown(report: dict[str, Any]) -> str:
         ]
     for t in report["teams"]:
         lines += [f"## {t['team']} ({t['kind']}: {', '.join(t['drivers'])})", ""]
+        if "car_colours" in t:
+            lines += [f"Car colours: {t['car_colours']}.", ""]
         tasks = suite["tasks"]
         lines.append(
             "| control | "

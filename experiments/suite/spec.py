@@ -37,9 +37,10 @@ class Suite:
     training_seeds: list[int]
     oracle_budget: int
     sac: dict[str, Any] = field(default_factory=dict)
-    asking_rule: str = (
-        "every_step"  # the simulator's, and the references' (sim-server --asking-rule)
-    )
+    asking_rule: str = "every_step"  # the simulator's and the references' (--asking-rule)
+    # the drivers' detections in the observation (beyond the paper); the lookahead then knows
+    # them too (its glances in progress keep their draws)
+    observe_detections: bool = False
     calibration_seeds: tuple[int, int] = CALIBRATION_SEEDS  # [first, end): picks task-best
     lookahead_rollouts: int = 16  # K paired rollouts per driver at a contested point
     lookahead_screen: int = 4  # rollouts first at every point
@@ -77,6 +78,7 @@ class Suite:
             ),
             "oracle_budget": (is_int(self.oracle_budget, 1), "an integer >= 1"),
             "asking_rule": (self.asking_rule in ASKING_RULES, f"one of {list(ASKING_RULES)}"),
+            "observe_detections": (isinstance(self.observe_detections, bool), "true or false"),
             "calibration_seeds": (
                 len(cal) == 2
                 and all(map(is_int, cal))

@@ -91,6 +91,8 @@ class _State:
     bg_collisions: int = 0
     cue_steps: dict[str, int] = field(default_factory=dict)
     draw_seed: int | None = None  # the seed of the detection draws, once re-keyed (None: own)
+    rekey_step: int = 0  # the step the re-keying took effect
+    keep_glance: bool = False  # a glance in progress at the re-keying keeps its own draw
     point_cues: tuple[str, ...] = ()  # the cues of the point that awaits its delegation
     switch_points: list[dict] = field(default_factory=list)
 
@@ -124,6 +126,7 @@ class Episode:
         asking_rule: str = "every_step",
         observe_contexts: bool = True,
         layout: Layout | None = None,
+        observe_detections: bool = False,
         on_step: Callable[[Episode, tuple[str, ...]], None] | None = None,
     ) -> None:
         """``layout`` replaces the scenario's draw (tests build exact situations with it);
@@ -134,14 +137,14 @@ class Episode:
         highlight = tuple(
             c for d in team.drivers if (c := getattr(d.context, "blind_color", None)) is not None
         )
-        layout = layout or scenario.layout(task, self.seed, highlight)
+        layout = layout or scenario.layout(task, self.seed, highlight, team.highlighted_cars)
         self.cars: list[Car] = layout.cars
         self.team_car = self.cars[0]
         self.s_goal, self.max_steps = layout.s_goal, layout.max_steps
         self.links: dict[tuple[int, int], tuple[Link, ...]] = layout.links
         self.bodies = CarBodies(self.cars)
         self.tracker = CueTracker(asking_rule)
-        self.observer = Observer(scenario, team, observe_contexts)
+        self.observer = Observer(scenario, team, observe_contexts, observe_detections)
         self._state = _State(
             [c.s for c in self.cars],
             [c.v for c in self.cars],
@@ -198,14 +201,38 @@ class Episode:
             st.draw_seed,
         )
 
-    def rekey_draws(self, stream: int) -> None:
+    def rekey_draws(self, stream: int, keep_glance: bool = False) -> None:
         """From the current step on, draw every detection from independent stream ``stream``
         (>= 1) instead of the episode's own: a branch that knows the present but not the
         future draws (the lookahead reference). Draws already made, the layout and the
-        background cars are unchanged; a glance in progress is drawn afresh for its remaining
-        steps (what the drivers currently detect is not part of the present that is known).
-        The stream is state: a snapshot carries it and ``restore`` brings the old one back."""
-        self._state.draw_seed = stream_seed(self.seed, stream)
+        background cars are unchanged. A glance in progress is drawn afresh for its remaining
+        steps, since what the drivers detect now is not part of the known present; with
+        ``keep_glance`` it keeps its draw (the present includes the drivers' detections, as
+        with ``observe_detections``). The stream is state: a snapshot carries it and
+        ``restore`` brings the old one back."""
+        st = self._state
+        st.draw_seed, st.rekey_step, st.keep_glance = (
+            stream_seed(self.seed, stream),
+            st.step,
+            keep_glance,
+        )
+
+    def detections(self, n_cars: int) -> list[float]:
+        """For each driver and each of the first ``n_cars`` background cars, 1.0 when that
+        driver detects it at this step (0.0 when it does not or the car has gone)."""
+        st = self._state
+        views = self._views()
+        out = []
+        for driver in self.team.drivers:
+            seed = self._draw_seed(driver.glance_steps)
+            out += [
+                1.0
+                if st.active[car.id] and driver.sees(views[0], views[car.id], seed, st.step)
+                else 0.0
+                for car in self.cars[1 : 1 + n_cars]
+            ]
+        out += [0.0] * (len(self.team.drivers) * n_cars - len(out))
+        return out
 
     def next_point(self) -> DecisionPoint:
         """Run the world until β = 1 (the start, a violated constraint, or the end)."""
@@ -361,14 +388,12 @@ class Episode:
         vehicle number), then all actions apply and Box2D reports contacts."""
         st, p = self._state, self.params
         cars = self.cars
-        views = [
-            CarView(*car.path.pose(car.s), car.length, car.width, car.color, car.id) for car in cars
-        ]
+        views = self._views()
         actions = [0.0] * len(cars)
         team = self.team_car
         driver = self.team.drivers[st.ctrl]
         me = views[0]
-        seed = self.seed if st.draw_seed is None else st.draw_seed
+        seed = self._draw_seed(driver.glance_steps)
         neighbours = [
             Neighbour(car, links, False, False)
             for car, links in self._team_links
@@ -397,6 +422,18 @@ class Episode:
             st.s[i], st.v[i] = car.s, car.v
         self._park()
         self._touch(p.dt)
+
+    def _views(self) -> list[CarView]:
+        return [CarView(*c.path.pose(c.s), c.length, c.width, c.color, c.id) for c in self.cars]
+
+    def _draw_seed(self, glance_steps: int) -> int:
+        """The seed of this step's draws for a driver of this glance length."""
+        st = self._state
+        if st.draw_seed is None or (
+            st.keep_glance and st.step // glance_steps == st.rekey_step // glance_steps
+        ):
+            return self.seed
+        return st.draw_seed
 
     def _touch(self, dt: float) -> None:
         """Place the bodies and let Box2D report contacts: the team car's end the episode,

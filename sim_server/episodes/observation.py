@@ -4,7 +4,10 @@ for every entry (sent once in the protocol's hello).
 It is the manager's own error-free view (SPEC "What the manager observes"): the team car, every
 other car with its colour and how its path meets the team's, the estimate of how each driver
 perceives (context kind and severity; zeros when switched off, the ablation), the cues that
-fired and the current driver. Never the drivers' detections or actions.
+fired and the current driver. Never the drivers' actions; their detections only with
+``observe_detections``, an option beyond the paper's external-observation assumption: for
+each driver and car, whether that driver detects it at this step (its draw, held for its
+glance, which a causal manager otherwise cannot know).
 Scales keep entries near [-1, 1]: distances over ``DIST`` m, speeds over the straight limit.
 """
 
@@ -57,8 +60,15 @@ def _eta(ahead: float, v: float) -> float:
 
 
 class Observer:
-    def __init__(self, scenario: Scenario, team: Team, observe_contexts: bool = True) -> None:
+    def __init__(
+        self,
+        scenario: Scenario,
+        team: Team,
+        observe_contexts: bool = True,
+        observe_detections: bool = False,
+    ) -> None:
         self.scenario, self.team, self.observe_contexts = scenario, team, observe_contexts
+        self.observe_detections = observe_detections
         self.n_others = scenario.config.n_background
         names: list[tuple[str, str]] = [
             ("team.progress", "fraction of the way to the goal"),
@@ -79,6 +89,12 @@ class Observer:
             ]
         names += [(f"cue.{c}", "bool") for c in CUES]
         names += [(f"driver.{d.name}", "bool (all 0 at the start)") for d in team.drivers]
+        if observe_detections:
+            names += [
+                (f"detects.{d.name}.car{k}", "bool: this driver detects car k now (0: absent)")
+                for d in team.drivers
+                for k in range(1, self.n_others + 1)
+            ]
         self.names = tuple(n for n, _ in names)
         self.units = tuple(u for _, u in names)
         ctx: list[float] = []
@@ -141,4 +157,6 @@ class Observer:
         out += [1.0 if c in fired else 0.0 for c in CUES]
         ctrl = ep.controller_index
         out += [1.0 if ctrl == i else 0.0 for i in range(len(ep.team.drivers))]
+        if self.observe_detections:
+            out += ep.detections(self.n_others)
         return tuple(out)

@@ -233,8 +233,14 @@ class Scenario:
             self.candidates[task] = options
 
     def layout(
-        self, task: str, seed: int, highlight: tuple[tuple[int, int, int], ...] = ()
+        self,
+        task: str,
+        seed: int,
+        highlight: tuple[tuple[int, int, int], ...] = (),
+        highlighted_cars: int | None = None,
     ) -> Layout:
+        """One episode's start; ``highlight``: colours to paint ``highlighted_cars`` background
+        cars each in (default: the config's ``highlighted_cars``)."""
         if task not in self.tasks:
             raise ValueError(
                 f"task {task!r} is not offered from arm {self.config.team_arm} of map "
@@ -274,8 +280,9 @@ class Scenario:
             PALETTE[int(i)] for i in paint.choice(len(PALETTE), size=len(chosen), replace=False)
         ]
         slots = paint.permutation(len(chosen))
+        per = c.highlighted_cars if highlighted_cars is None else highlighted_cars
         for k, hl in enumerate(highlight):
-            for slot in slots[k * c.highlighted_cars : (k + 1) * c.highlighted_cars]:
+            for slot in slots[k * per : (k + 1) * per]:
                 jitter = paint.integers(-c.color_jitter, c.color_jitter + 1, size=3)
                 colors[int(slot)] = tuple(
                     int(min(255, max(0, ch + j))) for ch, j in zip(hl, jitter, strict=True)

@@ -22,6 +22,8 @@ it is causal, so it is no better than the oracle, which also knows the draws.
 Budget: ``screen`` paired rollouts first; if every driver's outcomes agree on all of them (the
 common case: everybody reaches the goal), the choice cannot matter much and the base rule's is
 kept; otherwise ``rollouts`` paired rollouts in all. A rollout runs to the episode's end.
+With ``keep_glance`` the known present includes what the drivers detect now (their glances in
+progress keep their draws): the bound that goes with the ``observe_detections`` observation.
 The result is a pure function of (scenario, team, task, seed, base, budget): rollout streams
 are keyed by the decision's step and the rollout's index.
 """
@@ -45,6 +47,7 @@ class LookaheadBudget:
 
     rollouts: int = DEFAULT_ROLLOUTS
     screen: int = DEFAULT_SCREEN
+    keep_glance: bool = False  # the present known includes the drivers' current detections
 
     def __post_init__(self) -> None:
         if not 1 <= self.rollouts < _STREAMS_PER_STEP:
@@ -60,10 +63,10 @@ class LookaheadResult:
     contested: int  # points where the screen disagreed and the full budget ran
 
 
-def _rollout(ep: Episode, driver: str, base: str, stream: int) -> bool:
+def _rollout(ep: Episode, driver: str, base: str, stream: int, keep_glance: bool) -> bool:
     """From a pending point: ``driver`` now, fresh draws, the base rule at every later point."""
     ep.delegate(driver)
-    ep.rekey_draws(stream)
+    ep.rekey_draws(stream, keep_glance)
     point = ep.next_point()
     while not point.terminal:
         ep.delegate(base)
@@ -84,7 +87,7 @@ def choose(ep: Episode, base: str, budget: LookaheadBudget) -> tuple[str, int, b
             stream = step * _STREAMS_PER_STEP + j + 1
             for d in drivers:
                 ep.restore(snap)
-                wins[d].append(_rollout(ep, d, base, stream))
+                wins[d].append(_rollout(ep, d, base, stream, budget.keep_glance))
 
     run(0, budget.screen)
     contested = len({tuple(w) for w in wins.values()}) > 1

@@ -14,6 +14,11 @@ teams are the ``*.toml`` files beside this module; ``load_team`` also takes a pa
 of your own, and ``register_team`` a spec built in code. Contexts and policies of your own are
 registered by importing their module: name it in ``plugins = ["my_project.rain"]`` at the top
 of the team file, and every program that loads the team imports it first.
+
+Car colours belong to the scenario: by default it paints ``highlighted_cars`` background cars
+in each colour-blind driver's blindness colour (or the context would do nothing). A team may
+set ``highlighted_cars = N`` at its top level to paint N instead, or 0 to leave the colours
+alone; ``Team.highlighted_cars`` is then N, else None (the scenario's choice).
 """
 
 from __future__ import annotations
@@ -36,6 +41,7 @@ class Team:
     name: str
     drivers: tuple[Driver, ...]
     spec: dict[str, Any]  # the config it was built from, for provenance
+    highlighted_cars: int | None = None  # cars painted per blindness colour; None: the scenario's
 
     @property
     def driver_names(self) -> tuple[str, ...]:
@@ -86,7 +92,12 @@ def build_team(spec: dict[str, Any], default_glance: int = 1) -> Team:
         if not is_int(glance, 1):
             raise ValueError(f"{where}: glance_steps must be an integer >= 1, got {glance!r}")
         drivers.append(Driver(dname, uid, context, policy, glance))
-    return Team(name, tuple(drivers), spec)
+    highlighted = spec.get("highlighted_cars")
+    if highlighted is not None and not is_int(highlighted):
+        raise ValueError(
+            f"team {name!r}: highlighted_cars must be an integer >= 0, got {highlighted!r}"
+        )
+    return Team(name, tuple(drivers), spec, highlighted)
 
 
 def register_team(spec: dict[str, Any]) -> None:

@@ -74,7 +74,7 @@ def test_tiny_suite_runs_every_control_on_the_same_seeds_and_resumes(tmp_path):
     assert report["provenance"]["versions"]["eclipse-zenoh"]
     md = (out / "results.md").read_text()
     assert "Wilson" in md and "McNemar" in md and "**target**" in md
-    assert "**decomposition** (sac-s0" in md and "Asking rule: `every_step`" in md
+    assert "**decomposition** (sac-s0" in md and "Asking rule: `every_step` (the paper's)" in md
     assert "Scenario:" not in md  # only a suite on another map names its scenario
     assert (out / "figures" / "distracted_none.png").stat().st_size > 1000
     before = {p.name: p.stat().st_mtime_ns for p in cells.glob("*.jsonl")}
@@ -163,7 +163,10 @@ def test_a_suite_on_another_map_with_a_three_driver_team_file(tmp_path, capsys):
     # Resuming into the same folder with another scenario would reuse the old map's cells.
     suite_file.write_text(text + "arm_cells = 2\n")
     assert main([str(suite_file), "--out", str(out)]) == 2
-    assert "holds the results of another scenario or asking rule" in capsys.readouterr().err
+    assert (
+        "holds the results of another scenario, asking rule or observation"
+        in capsys.readouterr().err
+    )
 
     suite_file.write_text(text.replace('"straight"]', '"right"]'))
     with pytest.raises(ValueError, match=r"task\(s\) \['right'\] not offered"):

@@ -84,3 +84,43 @@ def test_a_base_driver_not_in_the_team_is_a_clear_error():
         lookahead(Episode(SC, MIXED, "left", 1), "bob")
     with pytest.raises(ValueError, match="screen"):
         LookaheadBudget(rollouts=2, screen=3)
+
+
+def test_the_detection_observation_shows_what_each_driver_detects_now():
+    from sim_server.wire import hello_for
+
+    hello = hello_for("s", MIXED, SC, observe_detections=True)
+    names = [n for n in hello.obs_names if n.startswith("detects.")]
+    assert names == [f"detects.{d}.car{k}" for d in ("human", "ai") for k in (1, 2)]
+    plain = len(hello_for("s", MIXED, SC).obs_names)
+    assert len(hello.obs_names) == plain + 4
+    seen_miss = False
+    for seed in SEEDS:
+        ep = Episode(SC, MIXED, "left", seed, observe_detections=True)
+        point = ep.next_point()
+        while not point.terminal:
+            flags = point.obs[plain:]
+            assert set(flags) <= {0.0, 1.0}
+            seen_miss = seen_miss or 0.0 in flags
+            ep.delegate("ai")
+            point = ep.next_point()
+    assert seen_miss
+
+
+def test_keep_glance_keeps_the_draws_of_the_glance_in_progress():
+    """Re-keyed with keep_glance, the steps left in the current glance see what the episode's
+    own draws saw; without it they may not."""
+    ai = MIXED.drivers[MIXED.index("ai")]
+    for seed in SEEDS:
+        own = Episode(SC, MIXED, "left", seed, observe_detections=True)
+        own.next_point()
+        step = own.step_count
+        assert step == 0 and ai.glance_steps > 1
+        kept = Episode(SC, MIXED, "left", seed, observe_detections=True)
+        kept.next_point()
+        kept.rekey_draws(5, keep_glance=True)
+        assert kept.detections(2) == own.detections(2)
+        fresh = Episode(SC, MIXED, "left", seed)
+        fresh.next_point()
+        fresh.rekey_draws(5)
+        assert fresh._draw_seed(ai.glance_steps) != own._draw_seed(ai.glance_steps)
