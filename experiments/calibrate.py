@@ -73,6 +73,8 @@ def lookahead_check(
         "rollouts": args.rollouts,
         "screen": args.screen,
         "asking_rule": args.asking_rule,
+        "keep_glance": args.observe_detections,
+        "holds": args.holds,
     }
     records = list(run_reference("lookahead", team, scenario.config.to_mapping(), jobs, settings))
     goals = {
@@ -107,6 +109,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rollouts", type=int, default=16, help="the lookahead's K")
     ap.add_argument("--screen", type=int, default=4, help="the lookahead's first rollouts")
     ap.add_argument("--asking-rule", choices=ASKING_RULES, default="every_step")
+    ap.add_argument(
+        "--observe-detections",
+        action="store_true",
+        help="the lookahead knows the drivers' current detections (beyond the paper)",
+    )
+    ap.add_argument(
+        "--holds",
+        type=lambda s: [int(x) for x in s.split(",")],
+        default=[0],
+        help="the lookahead's continuations, steps to keep the judged driver (e.g. 0,30)",
+    )
     args = ap.parse_args(argv)
     if not 0 <= args.lookahead_episodes <= args.episodes:
         ap.error("--lookahead-episodes must be in [0, --episodes]")
@@ -183,6 +196,8 @@ def main(argv: list[str] | None = None) -> int:
         + (f" --scenario {args.scenario}" if args.scenario else "")
         + (f" --lookahead-episodes {args.lookahead_episodes}" if args.lookahead_episodes else "")
         + (f" --asking-rule {args.asking_rule}" if args.asking_rule != "every_step" else "")
+        + (" --observe-detections" if args.observe_detections else "")
+        + (f" --holds {','.join(map(str, args.holds))}" if args.holds != [0] else "")
         + "`."
     )
     text = "\n".join(lines)

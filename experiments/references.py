@@ -40,7 +40,10 @@ def _episode(job: tuple[str, str, str, str, int, dict[str, Any]]) -> dict[str, A
         res = oracle(ep, settings["budget"])
         return {"seed": seed, "task": task, "outcome": res.verdict, "expansions": res.expansions}
     budget = LookaheadBudget(
-        settings["rollouts"], settings["screen"], settings.get("keep_glance", False)
+        settings["rollouts"],
+        settings["screen"],
+        settings.get("keep_glance", False),
+        tuple(settings.get("holds", (0,))),
     )
     out = lookahead(ep, settings["base"], budget)
     return {

@@ -95,7 +95,11 @@ def main(argv: list[str] | None = None) -> int:
             "asking_rule": suite.asking_rule,
             "observe_detections": suite.observe_detections,
             "calibration_seeds": list(suite.calibration_seeds),
-            "lookahead": {"rollouts": suite.lookahead_rollouts, "screen": suite.lookahead_screen},
+            "lookahead": {
+                "rollouts": suite.lookahead_rollouts,
+                "screen": suite.lookahead_screen,
+                "holds": suite.lookahead_holds,
+            },
             "sac": suite.sac,
             "scenario": suite.build_scenario().config.to_mapping(),
         },

@@ -219,6 +219,7 @@ def run_team(suite: Suite, team_name: str, out: Path, bar: tqdm, scenario_args: 
             "rollouts": suite.lookahead_rollouts,
             "screen": suite.lookahead_screen,
             "keep_glance": suite.observe_detections,
+            "holds": suite.lookahead_holds,
         }
         run_reference_cell(suite, team_name, "lookahead", settings, cells, bar)
     if "oracle" in suite.controls:

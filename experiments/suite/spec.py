@@ -44,6 +44,7 @@ class Suite:
     calibration_seeds: tuple[int, int] = CALIBRATION_SEEDS  # [first, end): picks task-best
     lookahead_rollouts: int = 16  # K paired rollouts per driver at a contested point
     lookahead_screen: int = 4  # rollouts first at every point
+    lookahead_holds: list[int] = field(default_factory=lambda: [0])  # continuations (steps)
     workers: int = 0  # processes for the in-process references; 0: every core
     sb3_algo: str = "dqn"  # the optional "sb3" control: a Stable-Baselines3 manager
     sb3_timesteps: int = 20_000  # decisions it trains on, in-process through ManagerEnv
@@ -91,6 +92,12 @@ class Suite:
                 is_int(self.lookahead_screen, 1)
                 and self.lookahead_screen <= self.lookahead_rollouts,
                 "an integer in [1, lookahead_rollouts]",
+            ),
+            "lookahead_holds": (
+                isinstance(self.lookahead_holds, list)
+                and bool(self.lookahead_holds)
+                and all(map(is_int, self.lookahead_holds)),
+                "a non-empty list of integers >= 0 (steps)",
             ),
             "workers": (is_int(self.workers), "an integer >= 0"),
             "sac": (isinstance(self.sac, dict), "a table"),

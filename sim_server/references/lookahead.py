@@ -48,12 +48,17 @@ class LookaheadBudget:
     rollouts: int = DEFAULT_ROLLOUTS
     screen: int = DEFAULT_SCREEN
     keep_glance: bool = False  # the present known includes the drivers' current detections
+    # continuations: keep the judged driver for h steps (0: until the next point), then the
+    # base rule; several make it a parallel rollout (the best continuation counts)
+    holds: tuple[int, ...] = (0,)
 
     def __post_init__(self) -> None:
         if not 1 <= self.rollouts < _STREAMS_PER_STEP:
             raise ValueError(f"rollouts must be in [1, {_STREAMS_PER_STEP}), got {self.rollouts}")
         if not 1 <= self.screen <= self.rollouts:
             raise ValueError(f"screen must be in [1, rollouts], got {self.screen}")
+        if not self.holds or any(not isinstance(h, int) or h < 0 for h in self.holds):
+            raise ValueError(f"holds must be a non-empty list of integers >= 0, got {self.holds}")
 
 
 @dataclass
@@ -63,13 +68,17 @@ class LookaheadResult:
     contested: int  # points where the screen disagreed and the full budget ran
 
 
-def _rollout(ep: Episode, driver: str, base: str, stream: int, keep_glance: bool) -> bool:
-    """From a pending point: ``driver`` now, fresh draws, the base rule at every later point."""
+def _rollout(
+    ep: Episode, driver: str, base: str, stream: int, keep_glance: bool, hold: int
+) -> bool:
+    """From a pending point: ``driver`` now and at every point of the next ``hold`` steps,
+    fresh draws, the base rule at every later point."""
+    until = ep.step_count + hold
     ep.delegate(driver)
     ep.rekey_draws(stream, keep_glance)
     point = ep.next_point()
     while not point.terminal:
-        ep.delegate(base)
+        ep.delegate(driver if point.step < until else base)
         point = ep.next_point()
     return point.outcome == "goal"
 
@@ -80,22 +89,24 @@ def choose(ep: Episode, base: str, budget: LookaheadBudget) -> tuple[str, int, b
     drivers = ep.team.driver_names
     snap = ep.snapshot()
     step = ep.step_count
-    wins: dict[str, list[bool]] = {d: [] for d in drivers}
+    arms = [(d, h) for d in drivers for h in budget.holds]
+    wins: dict[tuple[str, int], list[bool]] = {a: [] for a in arms}
 
     def run(first: int, end: int) -> None:
         for j in range(first, end):
             stream = step * _STREAMS_PER_STEP + j + 1
-            for d in drivers:
+            for d, h in arms:
                 ep.restore(snap)
-                wins[d].append(_rollout(ep, d, base, stream, budget.keep_glance))
+                wins[(d, h)].append(_rollout(ep, d, base, stream, budget.keep_glance, h))
 
     run(0, budget.screen)
     contested = len({tuple(w) for w in wins.values()}) > 1
     if contested:
         run(budget.screen, budget.rollouts)
     ep.restore(snap)
-    best = max(sum(w) for w in wins.values())
-    pick = base if sum(wins[base]) == best else next(d for d in drivers if sum(wins[d]) == best)
+    value = {d: max(sum(wins[(d, h)]) for h in budget.holds) for d in drivers}
+    best = max(value.values())
+    pick = base if value[base] == best else next(d for d in drivers if value[d] == best)
     return pick, sum(map(len, wins.values())), contested
 
 

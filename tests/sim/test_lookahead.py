@@ -84,6 +84,33 @@ def test_a_base_driver_not_in_the_team_is_a_clear_error():
         lookahead(Episode(SC, MIXED, "left", 1), "bob")
     with pytest.raises(ValueError, match="screen"):
         LookaheadBudget(rollouts=2, screen=3)
+    with pytest.raises(ValueError, match="holds"):
+        LookaheadBudget(holds=())
+
+
+def test_parallel_continuations_judge_every_driver_under_each_and_hold_the_driver():
+    """Each (driver, hold) is judged on the same K streams; a hold to the end is a solo run of
+    the judged driver from the branch, so its wins match running that driver to the end."""
+    ep = Episode(SC, MIXED, "straight", SEEDS[1])
+    ep.next_point()
+    budget = LookaheadBudget(rollouts=3, screen=3, holds=(0, 10_000))
+    _, n, _ = choose(ep, "ai", budget)
+    assert n == 2 * 2 * 3
+    snap = ep.snapshot()
+    from sim_server.references.lookahead import _rollout
+
+    for d in MIXED.driver_names:
+        ep.restore(snap)
+        held = _rollout(ep, d, "ai", 7, False, 10_000)
+        assert set(ep.result().decisions[1:]) <= {d}
+        ep.restore(snap)
+        ep.delegate(d)
+        ep.rekey_draws(7)
+        point = ep.next_point()
+        while not point.terminal:
+            ep.delegate(d)
+            point = ep.next_point()
+        assert held == (point.outcome == "goal")
 
 
 def test_the_detection_observation_shows_what_each_driver_detects_now():
