@@ -74,6 +74,7 @@ def test_sac_latency_times_decide_against_a_bare_forward():
         ("sim_steps", "--episodes", "3"),
         ("scale", "--sims", "1", "--episodes-per-sim", "3"),
         ("road_queries",),
+        ("lookahead", "--seeds", "1", "--rollouts", "2", "--screen", "1", "--holds", "0,30"),
     ],
     ids=lambda a: a[0],
 )

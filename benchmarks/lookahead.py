@@ -1,0 +1,68 @@
+"""The lookahead's cost: episodes under it against solo episodes of the same seeds, in the same
+run, on one core; and the wall time it projects for a suite cell on every core.
+
+    hybrid-bench lookahead [--team night1_colorblind1] [--seeds 20] [--rollouts 16]
+                           [--screen 4] [--holds 0] [--asking-rule every_step]
+
+Target: the suite's lookahead cell <= 10 min per team at 250 seeds per task on 2 cores. The
+projection assumes the episodes spread evenly over the cores (they do: each is independent).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+from experiments.references import default_workers
+from protocol import ASKING_RULES
+from sim_server.episodes import Episode, Scenario
+from sim_server.references import LookaheadBudget, lookahead
+from sim_server.teams import load_team
+
+SEED0 = 720_000  # outside every test, training, validation and calibration range
+
+
+def main(argv: list[str]) -> int:
+    ap = argparse.ArgumentParser(prog="hybrid-bench lookahead", description=__doc__)
+    ap.add_argument("--team", default="night1_colorblind1")
+    ap.add_argument("--seeds", type=int, default=20, help="per task")
+    ap.add_argument("--rollouts", type=int, default=16)
+    ap.add_argument("--screen", type=int, default=4)
+    ap.add_argument("--holds", default="0", help="comma-separated continuations, in steps")
+    ap.add_argument("--asking-rule", choices=ASKING_RULES, default="every_step")
+    args = ap.parse_args(argv)
+    scenario, team = Scenario(), load_team(args.team)
+    holds = tuple(int(h) for h in args.holds.split(","))
+    budget = LookaheadBudget(args.rollouts, args.screen, holds=holds)
+    jobs = [(t, s) for t in scenario.tasks for s in range(SEED0, SEED0 + args.seeds)]
+    base = team.driver_names[0]
+
+    def solo() -> float:
+        t0 = time.perf_counter()
+        for task, seed in jobs:
+            Episode(scenario, team, task, seed, args.asking_rule).run(lambda _p: base)
+        return time.perf_counter() - t0
+
+    t_solo = solo()
+    t0 = time.perf_counter()
+    rollouts = contested = points = 0
+    for task, seed in jobs:
+        res = lookahead(Episode(scenario, team, task, seed, args.asking_rule), base, budget)
+        rollouts, contested = rollouts + res.rollouts, contested + res.contested
+        points += len(res.result.decisions)
+    t_look = time.perf_counter() - t0
+    n = len(jobs)
+    cores = default_workers()
+    cell_min = t_look / n * 250 * len(scenario.tasks) / cores / 60
+    print(
+        f"team {args.team}, {n} episodes ({args.seeds} per task), rule {args.asking_rule}, "
+        f"K = {args.rollouts}, screen {args.screen}, holds {list(holds)}, base {base}"
+    )
+    print(f"solo episode:      {t_solo / n * 1e3:8.1f} ms")
+    print(
+        f"lookahead episode: {t_look / n * 1e3:8.1f} ms  ({rollouts / n:.0f} rollouts, "
+        f"{points / n:.1f} decisions, {contested / n:.2f} contested per episode)"
+    )
+    print(f"ratio lookahead / solo: {t_look / t_solo:.0f}x")
+    print(f"projected suite cell (250 seeds per task, {cores} cores): {cell_min:.1f} min")
+    return 0
