@@ -23,7 +23,7 @@ from dataclasses import dataclass
 from manager_agent.learning.reward import EpisodeTally, episodic_reward
 from manager_agent.managers.base import Decision, Manager
 from manager_agent.policies.sac_manager import SACManager
-from protocol import Hello, Intervention
+from protocol import ASKING_RULES, Hello, Intervention
 from sim_server import wire
 from sim_server.episodes import TASKS, DecisionPoint, Episode, Scenario, load_scenario
 from sim_server.teams import Team, load_team
@@ -32,8 +32,26 @@ TEST_SEED0 = 1_000_000
 SIM_ID = "inprocess"
 
 
-def hello_for(team: Team, scenario: Scenario) -> Hello:
-    return wire.hello_for(SIM_ID, team, scenario)
+@dataclass(frozen=True)
+class Rules:
+    """How episodes ask and what they show: the paper's by default."""
+
+    asking_rule: str = "every_step"
+    observe_detections: bool = False
+
+    def episode(self, scenario: Scenario, team: Team, task: str, seed: int) -> Episode:
+        return Episode(
+            scenario, team, task, seed, self.asking_rule, observe_detections=self.observe_detections
+        )
+
+
+PAPER = Rules()
+
+
+def hello_for(team: Team, scenario: Scenario, rules: Rules = PAPER) -> Hello:
+    return wire.hello_for(
+        SIM_ID, team, scenario, rules.asking_rule, observe_detections=rules.observe_detections
+    )
 
 
 def to_event(index: int, ep: Episode, point: DecisionPoint) -> Intervention:
@@ -41,10 +59,17 @@ def to_event(index: int, ep: Episode, point: DecisionPoint) -> Intervention:
 
 
 def play(
-    manager: Manager, hello: Hello, team: Team, scenario: Scenario, task: str, seed: int, index: int
+    manager: Manager,
+    hello: Hello,
+    team: Team,
+    scenario: Scenario,
+    task: str,
+    seed: int,
+    index: int,
+    rules: Rules = PAPER,
 ) -> tuple[bool, float, int]:
     """One episode through the Manager interface, as the agent drives it: (goal, R, decisions)."""
-    ep = Episode(scenario, team, task, seed)
+    ep = rules.episode(scenario, team, task, seed)
     tally = EpisodeTally()
     point = ep.next_point()
     event = to_event(index, ep, point)
@@ -76,10 +101,15 @@ def solo_goals(team: Team, scenario: Scenario, driver: str, seeds: Sequence[tupl
 
 
 def manager_goals(
-    manager: Manager, hello: Hello, team: Team, scenario: Scenario, seeds: Sequence
+    manager: Manager,
+    hello: Hello,
+    team: Team,
+    scenario: Scenario,
+    seeds: Sequence,
+    rules: Rules = PAPER,
 ) -> list[int]:
     return [
-        int(play(manager, hello, team, scenario, task, seed, 10_000_000 + i)[0])
+        int(play(manager, hello, team, scenario, task, seed, 10_000_000 + i, rules)[0])
         for i, (task, seed) in enumerate(seeds)
     ]
 
@@ -117,11 +147,12 @@ def train(
     eval_seeds: Sequence[tuple[str, int]] = (),
     progress: bool = False,
     until: Callable[[SACManager], bool] | None = None,
+    rules: Rules = PAPER,
 ) -> int:
     """Run ``episodes`` training episodes on seeds 0.., tasks in rotation; every ``eval_every``
     episodes a greedy evaluation on ``eval_seeds`` goes into the manager's log. Returns the
     number of episodes played (fewer if ``until`` says stop after an evaluation)."""
-    hello = hello_for(team, scenario)
+    hello = hello_for(team, scenario, rules)
     bar = None
     if progress:
         from tqdm import tqdm
@@ -129,12 +160,12 @@ def train(
         bar = tqdm(total=episodes, desc=f"sac {team.name}", file=sys.stderr)
     for k in range(episodes):
         task = scenario.tasks[k % len(scenario.tasks)]
-        _, reward, _ = play(manager, hello, team, scenario, task, k, k)
+        _, reward, _ = play(manager, hello, team, scenario, task, k, k, rules)
         if bar is not None:
             bar.update(1)
             bar.set_postfix(phase=manager.phase(), R=f"{reward:+.2f}")
         if eval_every and eval_seeds and (k + 1) % eval_every == 0:
-            n_g = evaluate(manager, team, scenario, eval_seeds)
+            n_g = evaluate(manager, team, scenario, eval_seeds, rules)
             manager.log({"eval_after": k + 1, "n_g": n_g, "n": len(eval_seeds)})
             if until is not None and until(manager):
                 return k + 1
@@ -144,13 +175,19 @@ def train(
 
 
 def evaluate(
-    manager: SACManager, team: Team, scenario: Scenario, seeds: Sequence[tuple[str, int]]
+    manager: SACManager,
+    team: Team,
+    scenario: Scenario,
+    seeds: Sequence[tuple[str, int]],
+    rules: Rules = PAPER,
 ) -> float:
     """Greedy n_g on ``seeds``, without learning (the manager's flag is restored after)."""
     was = manager.greedy
     manager.greedy = True
     try:
-        goals = manager_goals(manager, hello_for(team, scenario), team, scenario, seeds)
+        goals = manager_goals(
+            manager, hello_for(team, scenario, rules), team, scenario, seeds, rules
+        )
     finally:
         manager.greedy = was
     return sum(goals) / len(goals)
@@ -170,7 +207,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--scenario", default=None, metavar="SCENARIO", help="built-in scenario name or TOML file"
     )
+    ap.add_argument("--asking-rule", choices=ASKING_RULES, default="every_step")
+    ap.add_argument(
+        "--observe-detections",
+        action="store_true",
+        help="the drivers' detections (beyond the paper)",
+    )
+    ap.add_argument(
+        "--hidden", type=int, default=None, help="SAC hidden width (default: SACConfig's)"
+    )
     args = ap.parse_args(argv)
+    rules = Rules(args.asking_rule, args.observe_detections)
     team, scenario = load_team(args.team), Scenario(load_scenario(args.scenario))
     manager = SACManager(
         seed=args.seed,
@@ -178,17 +225,25 @@ def main(argv: list[str] | None = None) -> int:
         random_episodes=args.random,
         log_path=args.log,
         save_path=args.save,
+        **({"hidden": args.hidden} if args.hidden else {}),
     )
     total = args.solo * len(team.driver_names) + args.random + args.learn
     seeds = heldout_seeds(args.test_per_task, scenario.tasks)
     t0 = time.perf_counter()
     train(
-        manager, team, scenario, total, eval_every=args.eval_every, eval_seeds=seeds, progress=True
+        manager,
+        team,
+        scenario,
+        total,
+        eval_every=args.eval_every,
+        eval_seeds=seeds,
+        progress=True,
+        rules=rules,
     )
     wall = time.perf_counter() - t0
-    hello = hello_for(team, scenario)
+    hello = hello_for(team, scenario, rules)
     manager.greedy = True
-    mine = manager_goals(manager, hello, team, scenario, seeds)
+    mine = manager_goals(manager, hello, team, scenario, seeds, rules)
     for driver in team.driver_names:
         p = paired(mine, solo_goals(team, scenario, driver, seeds))
         print(
