@@ -151,23 +151,15 @@ def run_team(suite: Suite, team_name: str, out: Path, bar: tqdm, scenario_args: 
                 )
             else:
                 bar.update(n_train_seeds * len(suite.tasks))
-            cfg = cells / f"sac-s{k}.eval.toml"
-            cfg.write_text(_toml({"checkpoint": str(ckpt), "greedy": True}, {}))
-            cell(
-                f"sac-s{k}",
-                suite.n_test,
-                seeds=suite.seeds_arg,
-                manager="sac",
-                manager_config=cfg,
-                manager_seed=k,
-            )
-            if "sac-first" in suite.controls:
-                cfg = cells / f"sac-s{k}-first.eval.toml"
-                cfg.write_text(
-                    _toml({"checkpoint": str(ckpt), "greedy": True, "first_choice": True}, {})
-                )
+            # the trained policy greedily, and (sac-first) frozen after its first decision
+            variants = {"": {}, "-first": {"first_choice": True}}
+            for suffix, extra in variants.items():
+                if suffix and "sac-first" not in suite.controls:
+                    continue
+                cfg = cells / f"sac-s{k}{suffix}.eval.toml"
+                cfg.write_text(_toml({"checkpoint": str(ckpt), "greedy": True, **extra}, {}))
                 cell(
-                    f"sac-s{k}-first",
+                    f"sac-s{k}{suffix}",
                     suite.n_test,
                     seeds=suite.seeds_arg,
                     manager="sac",
