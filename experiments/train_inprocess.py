@@ -17,6 +17,7 @@ import argparse
 import math
 import sys
 import time
+import tomllib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -193,6 +194,20 @@ def evaluate(
     return sum(goals) / len(goals)
 
 
+def settings(pairs: list[str], ap: argparse.ArgumentParser) -> dict[str, object]:
+    """``KEY=VALUE`` pairs, each value read as TOML (the SAC config's own format)."""
+    out: dict[str, object] = {}
+    for pair in pairs:
+        key, sep, value = pair.partition("=")
+        try:
+            if not sep:
+                raise ValueError("no '='")
+            out[key.strip()] = tomllib.loads(f"v = {value}")["v"]
+        except (ValueError, tomllib.TOMLDecodeError) as exc:
+            ap.error(f"--set {pair!r}: KEY=VALUE with a TOML value ({exc})")
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="train_inprocess", description=__doc__)
     ap.add_argument("--team", default="distracted_none")
@@ -214,19 +229,26 @@ def main(argv: list[str] | None = None) -> int:
         help="the drivers' detections (beyond the paper)",
     )
     ap.add_argument(
-        "--hidden", type=int, default=None, help="SAC hidden width (default: SACConfig's)"
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a SACConfig setting (TOML value), e.g. --set hidden=256 --set credit='\"last\"'",
     )
     args = ap.parse_args(argv)
     rules = Rules(args.asking_rule, args.observe_detections)
     team, scenario = load_team(args.team), Scenario(load_scenario(args.scenario))
-    manager = SACManager(
-        seed=args.seed,
-        solo_episodes=args.solo,
-        random_episodes=args.random,
-        log_path=args.log,
-        save_path=args.save,
-        **({"hidden": args.hidden} if args.hidden else {}),
-    )
+    try:
+        manager = SACManager(
+            seed=args.seed,
+            solo_episodes=args.solo,
+            random_episodes=args.random,
+            log_path=args.log,
+            save_path=args.save,
+            **settings(args.set, ap),
+        )
+    except ValueError as exc:
+        ap.error(str(exc))
     total = args.solo * len(team.driver_names) + args.random + args.learn
     seeds = heldout_seeds(args.test_per_task, scenario.tasks)
     t0 = time.perf_counter()
