@@ -240,7 +240,9 @@ def per_task_choice(suite: Suite, team_name: str, cells: Path) -> dict[str, Any]
     lookahead's base rule use the same choice."""
     path = cells / "task-best.choice.json"
     if path.exists():
-        return json.loads(path.read_text(encoding="utf-8"))
+        kept = json.loads(path.read_text(encoding="utf-8"))
+        if kept["calibration_seeds"] == list(suite.calibration_seeds):
+            return kept
     team, scenario = load_team(team_name), suite.build_scenario()
     seeds = range(*suite.calibration_seeds)
     res = {
@@ -263,7 +265,7 @@ def compose_task_best(suite: Suite, team_name: str, cells: Path, choice: dict[st
     driver's solo cell (the same seed gives the same episode, so running it again would
     reproduce them line for line)."""
     path = cells / "task-best.jsonl"
-    if cell_complete(path, suite.n_test):
+    if cell_complete(path, suite.n_test) and _ran_with(path, {"choice": choice["choice"]}):
         return
     team = load_team(team_name)
     solo = {d: read_results(cells / f"solo-{d}.jsonl")[1] for d in set(choice["choice"].values())}
@@ -283,14 +285,16 @@ def compose_task_best(suite: Suite, team_name: str, cells: Path, choice: dict[st
 def run_reference_cell(
     suite: Suite, team_name: str, kind: str, settings: dict[str, Any], cells: Path, bar: tqdm
 ) -> None:
-    """An in-process reference over the test seeds on every core (``suite.workers``)."""
+    """An in-process reference over the test seeds on every core (``suite.workers``). A
+    finished cell is reused only if it was run with these settings (a changed budget, base
+    rule or continuation runs it again)."""
     path = cells / f"{kind}.jsonl"
-    if cell_complete(path, suite.n_test):
+    settings = {**settings, "asking_rule": suite.asking_rule}
+    if cell_complete(path, suite.n_test) and _ran_with(path, settings):
         bar.update(suite.n_test)
         return
     bar.set_postfix_str(f"{load_team(team_name).name}: {kind}")
     team, scenario = load_team(team_name), suite.build_scenario()
-    settings = {**settings, "asking_rule": suite.asking_rule}
     header = {
         "type": "run",
         "team": team.name,
@@ -310,6 +314,13 @@ def run_reference_cell(
         lines.append(json.dumps({"type": "episode", **rec}))
         bar.update(1)
     _write_atomically(path, lines)
+
+
+def _ran_with(path: Path, settings: dict[str, Any]) -> bool:
+    runs, _ = read_results(path)
+    return bool(runs) and all(
+        runs[-1].get(k) == json.loads(json.dumps(v)) for k, v in settings.items()
+    )
 
 
 def _write_atomically(path: Path, lines: list[str]) -> None:

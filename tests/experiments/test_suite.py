@@ -83,6 +83,13 @@ def test_tiny_suite_runs_every_control_on_the_same_seeds_and_resumes(tmp_path):
     assert before == after
     resumed = json.loads((out / "results.json").read_text())
     assert resumed["invocations"] == 2 and resumed["wall_s"] >= report["wall_s"]
+    # a changed lookahead budget runs the lookahead again, and nothing else
+    suite_file.write_text(
+        suite_file.read_text().replace("lookahead_rollouts = 4", "lookahead_rollouts = 3")
+    )
+    assert main([str(suite_file), "--out", str(out)]) == 0
+    again = {p.name: p.stat().st_mtime_ns for p in cells.glob("*.jsonl")}
+    assert {n for n in again if again[n] != after[n]} == {"lookahead.jsonl"}
 
 
 def test_a_bad_suite_file_is_one_clear_error(tmp_path, capsys):
