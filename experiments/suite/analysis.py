@@ -154,7 +154,13 @@ def within_episode(controls: dict[str, dict], keys: list[tuple[str, int]]) -> di
 
 
 def _bins(values) -> dict[str, int]:
-    return {str(k): v for k, v in sorted(Counter(values).items(), key=lambda kv: str(kv[0]))}
+    """Counts by bin: numeric bins in increasing order, then named ones ("none") by name."""
+
+    def order(kv):
+        k = kv[0]
+        return (0, k, "") if isinstance(k, int | float) else (1, 0, str(k))
+
+    return {str(k): v for k, v in sorted(Counter(values).items(), key=order)}
 
 
 def _share(flags: list[bool]) -> float | None:
