@@ -89,7 +89,8 @@ def choose(ep: Episode, base: str, budget: LookaheadBudget) -> tuple[str, int, b
     drivers = ep.team.driver_names
     snap = ep.snapshot()
     step = ep.step_count
-    arms = [(d, h) for d in drivers for h in budget.holds]
+    # the base rule's driver held for any h is the base rule throughout: one arm suffices
+    arms = [(d, h) for d in drivers for h in (budget.holds if d != base else budget.holds[:1])]
     wins: dict[tuple[str, int], list[bool]] = {a: [] for a in arms}
 
     def run(first: int, end: int) -> None:
@@ -104,7 +105,7 @@ def choose(ep: Episode, base: str, budget: LookaheadBudget) -> tuple[str, int, b
     if contested:
         run(budget.screen, budget.rollouts)
     ep.restore(snap)
-    value = {d: max(sum(wins[(d, h)]) for h in budget.holds) for d in drivers}
+    value = {d: max(sum(w) for (e, _), w in wins.items() if e == d) for d in drivers}
     best = max(value.values())
     pick = base if value[base] == best else next(d for d in drivers if value[d] == best)
     return pick, sum(map(len, wins.values())), contested

@@ -95,7 +95,7 @@ def test_parallel_continuations_judge_every_driver_under_each_and_hold_the_drive
     ep.next_point()
     budget = LookaheadBudget(rollouts=3, screen=3, holds=(0, 10_000))
     _, n, _ = choose(ep, "ai", budget)
-    assert n == 2 * 2 * 3
+    assert n == (2 + 1) * 3  # the base driver held is the base rule: one continuation
     snap = ep.snapshot()
     from sim_server.references.lookahead import _rollout
 
