@@ -10,7 +10,10 @@ probability of reaching the goal by rollouts:
 - inside a rollout every later point is decided by the *base rule*, the per-task choice (the
   team's better solo driver for the task, picked on calibration seeds), which itself re-decides
   at each of them; a continuation that merely kept the judged driver was measured to gain
-  nothing: it judges "this driver from here on", not "this driver now";
+  nothing: it judges "this driver from here on", not "this driver now". ``holds`` adds
+  continuations that keep the judged driver for h steps before the base rule: with several,
+  a driver's value is its best continuation's (a parallel rollout), which judges "this driver
+  through the conflict" as well;
 - every driver is judged on the same K streams (common random numbers), so the comparison is
   paired and its noise small.
 
