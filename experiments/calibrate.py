@@ -25,6 +25,7 @@ from experiments.references import run_reference
 from experiments.stats import wilson
 from protocol import ASKING_RULES
 from sim_server.episodes import Episode, Scenario, load_scenario
+from sim_server.references import LookaheadBudget
 from sim_server.teams import load_team, team_names
 
 CALIBRATION_SEED0 = 900_000
@@ -36,24 +37,24 @@ def solo_outcomes(scenario, team, driver: str, task: str, seeds) -> list[bool]:
     ]
 
 
-def _rate(outcomes: list[bool]) -> float:
+def rate(outcomes: list[bool]) -> float:
     return sum(outcomes) / len(outcomes)
 
 
 def task_best(res: dict[str, dict[str, list[bool]]]) -> dict[str, str]:
     """The per-task choice: for each task the driver with the higher n_g (ties: team order)."""
     tasks = list(next(iter(res.values())))
-    return {t: max(res, key=lambda d, t=t: _rate(res[d][t])) for t in tasks}
+    return {t: max(res, key=lambda d, t=t: rate(res[d][t])) for t in tasks}
 
 
 def per_task_check(team: str, res: dict[str, dict[str, list[bool]]]) -> str:
     """One table row: the best single driver's n_g over all tasks, and that of choosing the
     better driver for each task (what a manager gets from the task alone)."""
     tasks = list(next(iter(res.values())))
-    single = {d: sum(_rate(res[d][t]) for t in tasks) / len(tasks) for d in res}
+    single = {d: sum(rate(res[d][t]) for t in tasks) / len(tasks) for d in res}
     best = max(single, key=lambda d: single[d])
     picks = task_best(res)
-    per_task = sum(_rate(res[picks[t]][t]) for t in tasks) / len(tasks)
+    per_task = sum(rate(res[picks[t]][t]) for t in tasks) / len(tasks)
     choice = ", ".join(f"{t}: {picks[t]}" for t in tasks)
     return (
         f"| {team} | {best} {single[best]:.3f} | {per_task:.3f} ({choice}) | "
@@ -62,20 +63,18 @@ def per_task_check(team: str, res: dict[str, dict[str, list[bool]]]) -> str:
 
 
 def lookahead_check(
-    team: str, scenario, res: dict[str, dict[str, list[bool]]], n: int, args
+    team: str,
+    scenario,
+    res: dict[str, dict[str, list[bool]]],
+    n: int,
+    budget: LookaheadBudget,
+    asking_rule: str,
 ) -> str:
     """One table row: the lookahead over the per-task choice on the first ``n`` seeds."""
     picks = task_best(res)
     tasks = list(picks)
     jobs = [(t, s) for t in tasks for s in range(CALIBRATION_SEED0, CALIBRATION_SEED0 + n)]
-    settings = {
-        "base": picks,
-        "rollouts": args.rollouts,
-        "screen": args.screen,
-        "asking_rule": args.asking_rule,
-        "keep_glance": args.observe_detections,
-        "holds": args.holds,
-    }
+    settings = {"base": picks, "asking_rule": asking_rule, **budget.settings()}
     records = list(run_reference("lookahead", team, scenario.config.to_mapping(), jobs, settings))
     goals = {
         t: [r["result"].outcome == "goal" for r in records if r["result"].task == t] for t in tasks
@@ -83,12 +82,12 @@ def lookahead_check(
     base = {t: res[picks[t]][t][:n] for t in tasks}
     look_all = [g for t in tasks for g in goals[t]]
     lo, hi = wilson(sum(look_all), len(look_all))
-    per = " / ".join(f"{_rate(goals[t]):.2f}" for t in tasks)
-    base_all = _rate([g for t in tasks for g in base[t]])
+    per = " / ".join(f"{rate(goals[t]):.2f}" for t in tasks)
+    base_all = rate([g for t in tasks for g in base[t]])
     decisions = sum(len(r["result"].decisions) for r in records) / len(records)
     return (
-        f"| {team} | {args.asking_rule} | {base_all:.3f} | {_rate(look_all):.3f} [{lo:.2f}, {hi:.2f}] "
-        f"({per}) | {_rate(look_all) - base_all:+.3f} | {decisions:.1f} |"
+        f"| {team} | {asking_rule} | {base_all:.3f} | {rate(look_all):.3f} [{lo:.2f}, {hi:.2f}] "
+        f"({per}) | {rate(look_all) - base_all:+.3f} | {decisions:.1f} |"
     )
 
 
@@ -123,6 +122,12 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if not 0 <= args.lookahead_episodes <= args.episodes:
         ap.error("--lookahead-episodes must be in [0, --episodes]")
+    try:
+        budget = LookaheadBudget(
+            args.rollouts, args.screen, keep_glance=args.observe_detections, holds=args.holds
+        )
+    except ValueError as exc:
+        ap.error(str(exc))
     scenario = Scenario(load_scenario(args.scenario))
     tasks = scenario.tasks
     seeds = range(CALIBRATION_SEED0, CALIBRATION_SEED0 + args.episodes)
@@ -168,7 +173,9 @@ def main(argv: list[str] | None = None) -> int:
         per_task_rows.append(per_task_check(name, res))
         if args.lookahead_episodes and all(d.context.kind != "none" for d in team.drivers):
             lookahead_rows.append(
-                lookahead_check(name, scenario, res, args.lookahead_episodes, args)
+                lookahead_check(
+                    name, scenario, res, args.lookahead_episodes, budget, args.asking_rule
+                )
             )
     lines += [
         "",

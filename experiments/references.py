@@ -53,12 +53,8 @@ def _episode(job: tuple[str, str, str, str, int, dict[str, Any]]) -> dict[str, A
     if kind == "oracle":
         res = oracle(ep, settings["budget"])
         return {"seed": seed, "task": task, "outcome": res.verdict, "expansions": res.expansions}
-    budget = LookaheadBudget(
-        settings["rollouts"],
-        settings["screen"],
-        settings.get("keep_glance", False),
-        tuple(settings.get("holds", (0,))),
-    )
+    fields = LookaheadBudget.__dataclass_fields__  # a setting left out takes its default
+    budget = LookaheadBudget(**{k: v for k, v in settings.items() if k in fields})
     out = lookahead(ep, settings["base"], budget)
     return {
         "result": out.result,
@@ -76,7 +72,7 @@ def run_reference(
     workers: int | None = None,
 ) -> Iterator[dict[str, Any]]:
     """One record per (task, seed) of ``jobs``, in that order. ``kind`` is "oracle" (settings:
-    budget) or "lookahead" (settings: base, rollouts, screen, keep_glance); both take
+    budget) or "lookahead" (settings: base and ``LookaheadBudget.settings()``); both take
     ``asking_rule``.
     The lookahead's record holds its ``EpisodeResult`` under "result"."""
     if kind not in ("oracle", "lookahead"):

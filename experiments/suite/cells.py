@@ -19,11 +19,12 @@ from typing import Any
 
 from tqdm import tqdm
 
-from experiments.calibrate import solo_outcomes, task_best
+from experiments.calibrate import rate, solo_outcomes, task_best
 from experiments.processes import run_cell
 from experiments.references import run_reference
 from experiments.suite.spec import Suite
 from sim_server.episodes import ScenarioConfig
+from sim_server.references import LookaheadBudget
 from sim_server.results import read_results
 from sim_server.teams import load_team
 
@@ -206,13 +207,13 @@ def run_team(suite: Suite, team_name: str, out: Path, bar: tqdm, scenario_args: 
                 manager_config=cfg,
             )
     if "lookahead" in suite.controls:
-        settings = {
-            "base": choice["choice"],
-            "rollouts": suite.lookahead_rollouts,
-            "screen": suite.lookahead_screen,
-            "keep_glance": suite.observe_detections,
-            "holds": suite.lookahead_holds,
-        }
+        budget = LookaheadBudget(
+            suite.lookahead_rollouts,
+            suite.lookahead_screen,
+            keep_glance=suite.observe_detections,
+            holds=suite.lookahead_holds,
+        )
+        settings = {"base": choice["choice"], **budget.settings()}
         run_reference_cell(suite, team_name, "lookahead", settings, cells, bar)
     if "oracle" in suite.controls:
         run_reference_cell(suite, team_name, "oracle", {"budget": suite.oracle_budget}, cells, bar)
@@ -252,9 +253,7 @@ def per_task_choice(suite: Suite, team_name: str, cells: Path) -> dict[str, Any]
     record = {
         "choice": task_best(res),
         "calibration_seeds": list(suite.calibration_seeds),
-        "calibration_n_g": {
-            d: {t: sum(v) / len(v) for t, v in per.items()} for d, per in res.items()
-        },
+        "calibration_n_g": {d: {t: rate(v) for t, v in per.items()} for d, per in res.items()},
     }
     _write_atomically(path, [json.dumps(record, indent=1)])
     return record
@@ -293,21 +292,19 @@ def run_reference_cell(
     if cell_complete(path, suite.n_test) and _ran_with(path, settings):
         bar.update(suite.n_test)
         return
-    bar.set_postfix_str(f"{load_team(team_name).name}: {kind}")
-    team, scenario = load_team(team_name), suite.build_scenario()
+    team, scenario = load_team(team_name), suite.build_scenario().config.to_mapping()
+    bar.set_postfix_str(f"{team.name}: {kind}")
     header = {
         "type": "run",
         "team": team.name,
         "team_spec": team.spec,
         "mode": kind,
-        **{k: v for k, v in settings.items()},
-        "scenario": scenario.config.to_mapping(),
+        **settings,
+        "scenario": scenario,
     }
     jobs = [(task, seed) for seed in range(*suite.test_seeds) for task in suite.tasks]
     lines = [json.dumps(header)]
-    records = run_reference(
-        kind, team_name, scenario.config.to_mapping(), jobs, settings, suite.workers or None
-    )
+    records = run_reference(kind, team_name, scenario, jobs, settings, suite.workers or None)
     for rec in records:
         if kind == "lookahead":
             rec = {**asdict(rec.pop("result")), **rec}

@@ -34,7 +34,8 @@ are keyed by the decision's step and the rollout's index.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
+from typing import Any
 
 from sim_server.episodes.episode import Episode, EpisodeResult
 
@@ -56,12 +57,17 @@ class LookaheadBudget:
     holds: tuple[int, ...] = (0,)
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "holds", tuple(self.holds))  # a list from a config is fine
         if not 1 <= self.rollouts < _STREAMS_PER_STEP:
             raise ValueError(f"rollouts must be in [1, {_STREAMS_PER_STEP}), got {self.rollouts}")
         if not 1 <= self.screen <= self.rollouts:
             raise ValueError(f"screen must be in [1, rollouts], got {self.screen}")
         if not self.holds or any(not isinstance(h, int) or h < 0 for h in self.holds):
             raise ValueError(f"holds must be a non-empty list of integers >= 0, got {self.holds}")
+
+    def settings(self) -> dict[str, Any]:
+        """As plain data (a results header, a worker's job); ``LookaheadBudget(**...)`` again."""
+        return {**asdict(self), "holds": list(self.holds)}
 
 
 @dataclass
