@@ -367,8 +367,9 @@ def test_one_manager_serves_many_simulators_concurrently(net: Net, peer: zenoh.S
         for t in threads:
             t.join(30)
         assert not failures
-        assert manager.stats.replies == 4 * 3 * 10
-        assert wait_until(lambda: manager.stats.terminal_events == 12)
+        # The counter is raised after the reply is put, so the last one may still be on its way.
+        assert wait_until(lambda: manager.stats.replies == 4 * 3 * 10), manager.stats
+        assert wait_until(lambda: manager.stats.terminal_events == 12), manager.stats
     for link in sims:
         assert link.stats.duplicates == 0 and link.stats.stale == 0
         link.close()
