@@ -42,8 +42,9 @@ import msgpack
 from benchmarks.bare import SIM_ID, BareRequester, declare_echo
 from experiments.processes import free_port
 from protocol.keys import KeySpace
-from protocol.links import ManagerLink, SimulatorLink
+from protocol.manager_link import ManagerLink
 from protocol.messages import Delegation, Hello, Intervention, make_hello
+from protocol.simulator_link import SimulatorLink
 from protocol.transport import TransportConfig, open_session
 
 TARGET_RATIO = 1.25
@@ -75,6 +76,8 @@ def _event(sim_id: str, seq: int) -> Intervention:
         onsets={"start": 1} if seq == 0 else {"proximity": 1},
         driver=None if seq == 0 else "ai",
         obs=tuple(0.123456789 * (i + 1) + seq for i in range(N_OBS)),
+        terminal=False,
+        outcome=None,
     )
 
 

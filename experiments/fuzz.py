@@ -25,19 +25,16 @@ import msgpack
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from protocol.errors import CODES, ProtocolError
-from protocol.messages import (
-    CUES,
-    Delegation,
-    ErrorMessage,
-    Intervention,
+from protocol.codec import (
     decode,
     decode_delegation,
     decode_error,
     decode_hello,
     decode_intervention,
-    make_hello,
 )
+from protocol.errors import CODES, ProtocolError
+from protocol.messages import Delegation, ErrorMessage, Intervention, make_hello
+from protocol.vocabulary import CUES
 
 DECODERS = (decode, decode_intervention, decode_delegation, decode_hello, decode_error)
 
@@ -197,7 +194,7 @@ def run_atheris(n: int, slow_ms: float) -> tuple[int, str]:
     code = (
         "import sys, atheris\n"
         "with atheris.instrument_imports(include=['protocol', 'msgpack']):\n"
-        "    import protocol.messages\n"
+        "    import protocol.codec\n"
         "from experiments import fuzz\n"
         "stats = fuzz.FuzzStats()\n"
         "def one(data):\n"

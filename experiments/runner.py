@@ -17,7 +17,7 @@ from tqdm import tqdm
 
 from experiments.processes import run_cell
 from experiments.stats import format_summary, summarize
-from protocol.transport import StopSignals
+from protocol.process import StopSignals
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -6,6 +6,8 @@ import math
 from collections import defaultdict
 from collections.abc import Iterable
 
+from protocol import CUE_COSTS
+
 
 def wilson(k: int, n: int, z: float = 1.959964) -> tuple[float, float]:
     """Wilson score interval for k successes in n trials (honest near 0 and 1, unlike Wald)."""
@@ -37,7 +39,7 @@ def summarize(episodes: Iterable[dict]) -> dict[str, dict]:
         onsets: dict[str, float] = defaultdict(float)
         for r in recs:
             for cue, c in r["onset_counts"].items():
-                if cue in ("speed", "proximity", "collision"):
+                if cue in CUE_COSTS:
                     onsets[cue] += c / n
         out[task] = {
             "episodes": n,

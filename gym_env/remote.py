@@ -11,14 +11,12 @@ Lifecycle, and why it is shaped so:
    simulator's hello (retrying for ``hello_timeout_s``) to build the spaces, which Gymnasium
    needs before any reset. It does not announce itself as a manager yet, so the simulator,
    which starts its run when a manager appears, does not begin an episode nobody listens to.
-2. The first ``reset()`` declares the manager: a delegation publisher and a
-   :class:`protocol.ManagerLink` on that session (its liveliness token tells the simulator to
-   start; the link validates the events and fetches the hello as for any manager). ``reset``
-   then waits for the start event (seq 0) of the next episode and returns its observation.
-3. ``step(action)`` publishes the delegation for the pending event and blocks until the next
-   event of the episode arrives (the next decision point, or the terminal event). The link's
-   handler only queues events (it returns None, so its stats count every event as an
-   abstention): blocking there until the agent chose would stall the link's event thread.
+2. The first ``reset()`` declares the manager: a :class:`protocol.ManagerLink` in pull mode
+   on that session (its liveliness token tells the simulator to start; the link validates the
+   events and fetches the hello as for any manager). ``reset`` then waits for the start event
+   (seq 0) of the next episode and returns its observation.
+3. ``step(action)`` replies to the pending event through the link and blocks until the next
+   event of the episode arrives (the next decision point, or the terminal event).
 4. ``close()`` withdraws the manager and closes the session (always call it, or use ``with``:
    an open Zenoh session keeps the process alive at exit; a ``weakref.finalize`` hook, run
    at exit too, is the backstop).
@@ -41,7 +39,6 @@ seed and task, which ``info`` reports. When the simulator has finished its run a
 from __future__ import annotations
 
 import contextlib
-import queue
 import time
 import uuid
 import weakref
@@ -65,16 +62,13 @@ from gym_env.common import (
 )
 from manager_agent.learning.reward import RewardConfig
 from protocol import (
-    Delegation,
     Hello,
     Intervention,
     KeySpace,
     ManagerLink,
-    ProtocolError,
     TransportConfig,
-    decode_hello,
-    encode,
     open_session,
+    query_hellos,
 )
 from protocol.keys import check_id
 
@@ -87,41 +81,14 @@ class SimulatorUnavailable(RuntimeError):
     it crashed) and no start event came."""
 
 
-class _Inbox:
-    """Events from the link's callback thread, in arrival order, for the env's thread.
-
-    The handler only enqueues and returns None (no reply through the link): the env's
-    ``step`` publishes the delegation itself when the agent has chosen. A handler that
-    blocked until then would stall the link's event thread, so every event behind it (the
-    simulator's abort, the rerun's start) would arrive late, already timed out.
-    """
-
-    def __init__(self) -> None:
-        self.events: queue.Queue[Intervention] = queue.Queue()
-        self.closing = False
-
-    def handler(self, _hello: Hello, event: Intervention) -> None:
-        if not self.closing:
-            self.events.put(event)
-        return None
-
-
 def fetch_hello(
     session: zenoh.Session, keys: KeySpace, sim_id: str | None, timeout_s: float
 ) -> Hello:
     """The hello of ``sim_id`` (or of the only simulator under the prefix), retried until
     ``timeout_s``: the simulator may start after the env."""
     deadline = time.monotonic() + timeout_s
-    key = keys.hello(sim_id) if sim_id else keys.all_hellos
     while True:
-        found: dict[str, Hello] = {}
-        for reply in session.get(key, timeout=1.0):
-            if reply.ok is None:
-                continue
-            with contextlib.suppress(ProtocolError):
-                hello = decode_hello(reply.ok.payload.to_bytes())
-                if sim_id is None or hello.sim_id == sim_id:
-                    found[hello.sim_id] = hello
+        found, _bad = query_hellos(session, keys, sim_id, timeout_s=1.0)
         if len(found) == 1:
             return next(iter(found.values()))
         if len(found) > 1:
@@ -136,13 +103,12 @@ def fetch_hello(
         time.sleep(0.1)
 
 
-def _close_quietly(inbox: _Inbox, entities: list[Any], session: zenoh.Session) -> None:
-    """Withdraw the manager (its link, its publisher), then close the session."""
-    inbox.closing = True
-    for entity in reversed(entities):
+def _close_quietly(links: list[ManagerLink], session: zenoh.Session) -> None:
+    """Withdraw the manager (its link), then close the session."""
+    for link in links:
         with contextlib.suppress(Exception):
-            entity.close() if isinstance(entity, ManagerLink) else entity.undeclare()
-    entities.clear()
+            link.close()
+    links.clear()
     with contextlib.suppress(Exception):
         session.close()
 
@@ -181,13 +147,10 @@ class RemoteManagerEnv(gym.Env[np.ndarray, np.int64]):
         self._tracker = RewardTracker(reward_mode, reward_config(reward))
         self.reward_mode = reward_mode
         self._init_seed = seed
-        self._inbox = _Inbox()
-        self._entities: list[Any] = []  # the link and the delegation publisher, once declared
+        self._links: list[ManagerLink] = []  # the link, once declared
         self._session = open_session(self.transport)
         # Closes the session at close(), at garbage collection, or at interpreter exit.
-        self._finalizer = weakref.finalize(
-            self, _close_quietly, self._inbox, self._entities, self._session
-        )
+        self._finalizer = weakref.finalize(self, _close_quietly, self._links, self._session)
         try:
             self.hello = fetch_hello(self._session, self.keys, sim_id, hello_timeout_s)
         except BaseException:
@@ -200,7 +163,6 @@ class RemoteManagerEnv(gym.Env[np.ndarray, np.int64]):
         self.action_space = action_space(self.driver_names)
         self.observation_space = observation_space(len(self.obs_names))
         self._link: ManagerLink | None = None
-        self._publisher: zenoh.Publisher | None = None
         self._pending: Intervention | None = None  # the event awaiting this env's action
         self._held: deque[Intervention] = deque()  # events read ahead, for the next reset
         #: Episodes that ended without an outcome (aborted by the simulator, abandoned, lost).
@@ -280,34 +242,21 @@ class RemoteManagerEnv(gym.Env[np.ndarray, np.int64]):
     def close(self) -> None:
         """Withdraw the manager and close the session (idempotent)."""
         self._pending = None
-        self._link = self._publisher = None
+        self._link = None
         self._finalizer()
 
     # ------------------------------------------------------------------ internals
     def _declare(self) -> None:
-        """Become a manager: the link (its liveliness token starts the simulator's run) and
-        the publisher of this env's delegations."""
+        """Become a manager: the link's liveliness token starts the simulator's run."""
         if not self._finalizer.alive:
             raise RuntimeError("the env is closed")
-        if self._link is not None:
-            return
-        self._publisher = self._session.declare_publisher(
-            self.keys.delegation(self.sim_id),
-            congestion_control=zenoh.CongestionControl.BLOCK,
-            express=True,
-        )
-        self._entities.append(self._publisher)
-        # The link last: the simulator starts when it sees the token, and the env can answer.
-        self._link = ManagerLink(
-            self._session, self.keys, self.manager_id, self._inbox.handler, self.sim_id
-        )
-        self._entities.append(self._link)
+        if self._link is None:
+            self._link = ManagerLink(self._session, self.keys, self.manager_id, None, self.sim_id)
+            self._links.append(self._link)
 
     def _send(self, event: Intervention, driver: str) -> None:
-        assert self._publisher is not None
-        self._publisher.put(
-            encode(Delegation(self.sim_id, event.episode, event.seq, driver, self.manager_id))
-        )
+        assert self._link is not None
+        self._link.reply(event, driver)
 
     def sim_alive(self) -> bool:
         """Whether the simulator's liveliness token is present now."""
@@ -316,18 +265,14 @@ class RemoteManagerEnv(gym.Env[np.ndarray, np.int64]):
     def _next_event(self, timeout_s: float) -> Intervention | None:
         if self._held:
             return self._held.popleft()
-        try:
-            return self._inbox.events.get(timeout=timeout_s)
-        except queue.Empty:
-            return None
+        assert self._link is not None
+        got = self._link.recv(timeout_s)
+        return None if got is None else got.event
 
     def _overtaken(self, start: Intervention) -> bool:
         """Whether an event already received ends ``start``'s episode (its abort)."""
-        while True:
-            try:
-                self._held.append(self._inbox.events.get_nowait())
-            except queue.Empty:
-                break
+        assert self._link is not None
+        self._held.extend(got.event for got in self._link.recv_all(0.0))
         return any(e.episode == start.episode and e.terminal for e in self._held)
 
     def _aborted(

@@ -18,7 +18,7 @@ import uuid
 from manager_agent.agent import Agent, eprint
 from manager_agent.managers import load_manager
 from protocol import KeySpace, ManagerLink, TransportConfig
-from protocol.transport import StopSignals
+from protocol.process import StopSignals
 
 
 def _count(text: str) -> int:
@@ -64,6 +64,15 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     return ap.parse_args(argv)
 
 
+def serve_batch(link: ManagerLink, agent: Agent, timeout_s: float) -> None:
+    """Batched inference: every event waiting now, decided in one call, answered in order
+    (while a batch is decided, the events of other simulators gather for the next one)."""
+    batch = link.recv_all(timeout_s)
+    if batch:
+        for got, driver in zip(batch, agent.handle_batch(batch), strict=True):
+            link.reply(got.event, driver)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     kwargs: dict = {"seed": args.seed}
@@ -85,13 +94,13 @@ def main(argv: list[str] | None = None) -> int:
     agent = Agent(manager, log=eprint)
     signals = StopSignals().arm()
     try:
-        handlers = (
-            {"handler": None, "batch_handler": agent.handle_batch}
-            if args.batch
-            else {"handler": agent.handle}
-        )
         link = ManagerLink.open(
-            transport, keys, manager_id, sims=args.sims, on_sim_lost=agent.sim_lost, **handlers
+            transport,
+            keys,
+            manager_id,
+            None if args.batch else agent.handle,  # --batch: pull mode, one call per batch
+            sims=args.sims,
+            on_sim_lost=agent.sim_lost,
         )
     except Exception as exc:
         eprint(f"manager-agent: cannot open the Zenoh link: {exc}")
@@ -101,7 +110,10 @@ def main(argv: list[str] | None = None) -> int:
     )
     try:
         while not (args.episodes and agent.stats.episodes_ended >= args.episodes):
-            time.sleep(0.1)
+            if args.batch:
+                serve_batch(link, agent, timeout_s=0.1)
+            else:
+                time.sleep(0.1)
     except KeyboardInterrupt:
         pass  # a clean stop: the summary below still prints
     finally:

@@ -1,27 +1,26 @@
-"""The wire contract between ``sim_server`` and ``manager_agent``: messages, keys, links.
+"""The wire contract between ``sim_server`` and ``manager_agent``, one module per section of
+README.md: ``vocabulary`` (cues, outcomes, asking rules), ``messages`` (the schema),
+``codec`` (bytes and errors), ``keys``, ``transport``, ``simulator_link``, ``manager_link``.
 
 Imports neither the simulator nor torch: a manager can be written with this package alone
 (see ``protocol/examples/minimal_manager.py``) or, in another language, from README.md.
 """
 
+from protocol.codec import (
+    decode,
+    decode_delegation,
+    decode_error,
+    decode_hello,
+    decode_intervention,
+    encode,
+)
 from protocol.errors import CODES, ProtocolError
 from protocol.keys import DEFAULT_PREFIX, KeySpace, is_key_safe
-from protocol.links import (
-    Handler,
-    LinkClosedError,
-    ManagerLink,
-    ManagerStats,
-    NoManagerError,
-    SimulatorLink,
-    SimulatorStats,
-)
+from protocol.link import LinkClosedError
+from protocol.manager_link import Handler, ManagerLink, ManagerStats, Received, query_hellos
 from protocol.messages import (
-    ASKING_RULES,
-    CUES,
     MAX_PAYLOAD_BYTES,
     MESSAGE_TYPES,
-    OUTCOMES,
-    TERMINAL_CUES,
     Delegation,
     ErrorMessage,
     Hello,
@@ -29,28 +28,44 @@ from protocol.messages import (
     Message,
     check_delegation_against_hello,
     check_event_against_hello,
-    decode,
-    decode_delegation,
-    decode_error,
-    decode_hello,
-    decode_intervention,
-    encode,
     make_hello,
+)
+from protocol.process import StopSignals
+from protocol.simulator_link import (
+    DelegationChannel,
+    NoManagerError,
+    SimulatorLink,
+    SimulatorStats,
 )
 from protocol.transport import TransportConfig, open_session
 from protocol.version import PROTOCOL_VERSION
+from protocol.vocabulary import (
+    ASKING_RULES,
+    CUE_COSTS,
+    CUE_SPECS,
+    CUES,
+    EVENT_CUE_ORDER,
+    OUTCOMES,
+    TERMINAL_CUES,
+    VIOLATION_CUES,
+)
 
 __all__ = [
     "ASKING_RULES",
     "CODES",
     "CUES",
+    "CUE_COSTS",
+    "CUE_SPECS",
     "DEFAULT_PREFIX",
+    "EVENT_CUE_ORDER",
     "MAX_PAYLOAD_BYTES",
     "MESSAGE_TYPES",
     "OUTCOMES",
     "PROTOCOL_VERSION",
     "TERMINAL_CUES",
+    "VIOLATION_CUES",
     "Delegation",
+    "DelegationChannel",
     "ErrorMessage",
     "Handler",
     "Hello",
@@ -62,8 +77,10 @@ __all__ = [
     "Message",
     "NoManagerError",
     "ProtocolError",
+    "Received",
     "SimulatorLink",
     "SimulatorStats",
+    "StopSignals",
     "TransportConfig",
     "check_delegation_against_hello",
     "check_event_against_hello",
@@ -76,4 +93,5 @@ __all__ = [
     "is_key_safe",
     "make_hello",
     "open_session",
+    "query_hellos",
 ]

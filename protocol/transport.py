@@ -166,37 +166,3 @@ def open_session(cfg: TransportConfig | None = None) -> zenoh.Session:
         zenoh.try_init_log_from_env()
         _log_initialised = True
     return zenoh.open((cfg or TransportConfig()).to_zenoh_config())
-
-
-class StopSignals:
-    """Clean shutdown of a process that holds a Zenoh session.
-
-    ``arm()``: SIGINT and SIGTERM raise KeyboardInterrupt in the main thread, once. Installed
-    explicitly, so a SIGINT inherited as ignored (a background job of a script) still stops the
-    process; one-shot, because a terminal and a parent runner often send one each.
-    ``disarm()``: from the start of the cleanup on, both are ignored at the OS level (Python
-    restores the default SIGINT action while it finalizes, and a late signal would kill the
-    exit): an unclosed session hangs the process, so the cleanup must run to its end.
-    """
-
-    def __init__(self) -> None:
-        self.stopping = False
-
-    def arm(self) -> StopSignals:
-        import signal
-
-        def on_stop(_signum: int, _frame: object) -> None:
-            if not self.stopping:
-                self.stopping = True
-                raise KeyboardInterrupt
-
-        signal.signal(signal.SIGINT, on_stop)
-        signal.signal(signal.SIGTERM, on_stop)
-        return self
-
-    def disarm(self) -> None:
-        import signal
-
-        self.stopping = True
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
-        signal.signal(signal.SIGTERM, signal.SIG_IGN)

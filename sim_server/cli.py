@@ -21,7 +21,7 @@ import uuid
 from collections.abc import Callable
 
 from protocol import ASKING_RULES, KeySpace, SimulatorLink, TransportConfig
-from protocol.transport import StopSignals
+from protocol.process import StopSignals
 from sim_server.episodes import TASKS, Scenario, load_scenario
 from sim_server.server import ManagerUnavailable, Runner
 from sim_server.teams import load_team

@@ -11,6 +11,7 @@ from typing import Any
 
 from experiments.stats import mcnemar, wilson
 from experiments.suite.spec import NON_INFERIORITY, Suite
+from protocol import CUE_COSTS
 from sim_server.results import read_results
 from sim_server.teams import load_team
 
@@ -46,10 +47,7 @@ def analyse_team(suite: Suite, team_name: str, out: Path) -> dict[str, Any]:
             goals = [recs[k]["outcome"] == "goal" for k in ks]
             n, g = len(goals), sum(goals)
             lo, hi = wilson(g, n)
-            on = {
-                c: sum(recs[k]["onset_counts"].get(c, 0) for k in ks) / n
-                for c in ("proximity", "collision", "speed")
-            }
+            on = {c: sum(recs[k]["onset_counts"].get(c, 0) for k in ks) / n for c in CUE_COSTS}
             by_task[name][task] = {
                 "n": n,
                 "n_g": g / n,

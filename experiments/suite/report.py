@@ -6,6 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from protocol import CUE_COSTS
 from sim_server.episodes import ScenarioConfig
 
 
@@ -49,9 +50,11 @@ def markdown(report: dict[str, Any]) -> str:
         lines.append(
             "| control | "
             + " | ".join(f"{x} n_g" for x in [*tasks, "all"])
-            + " | decisions/ep | proximity/ep | collision/ep | /oracle (all) |"
+            + " | decisions/ep | "
+            + "".join(f"{c}/ep | " for c in CUE_COSTS)
+            + "/oracle (all) |"
         )
-        lines.append("|---|" + "---|" * (len(tasks) + 5))
+        lines.append("|---|" + "---|" * (len(tasks) + 3 + len(CUE_COSTS)))
         orc = t["oracle"].get("all")
         for name, per in t["controls"].items():
             cells = [
@@ -65,8 +68,11 @@ def markdown(report: dict[str, Any]) -> str:
                 else ""
             )
             lines.append(
-                f"| {name} | " + " | ".join(cells) + f" | {a['decisions']:.2f} | "
-                f"{a['onsets']['proximity']:.2f} | {a['onsets']['collision']:.2f} | {frac} |"
+                f"| {name} | "
+                + " | ".join(cells)
+                + f" | {a['decisions']:.2f} | "
+                + "".join(f"{a['onsets'][c]:.2f} | " for c in CUE_COSTS)
+                + f"{frac} |"
             )
         if t["oracle"]:
             cells = [

@@ -3,8 +3,9 @@
     R = 1{goal reached} - tanh(sum_x n_x * c_x / delta)
 
 with n_x the number of *onsets* of cue x in the episode (a violation lasting several steps counts
-once) and costs c: speed 5, proximity 20, collision 75, delta = 300. The manager computes it
-itself from the ``onsets`` of the events it received: the simulator sends no reward.
+once), the costs c_x of the cue vocabulary (``protocol.CUE_COSTS``: speed 5, proximity 20,
+collision 75) and delta = 300. The manager computes it itself from the ``onsets`` of the events
+it received: the simulator sends no reward.
 """
 
 from __future__ import annotations
@@ -13,12 +14,12 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
+from protocol import CUE_COSTS
+
 
 @dataclass(frozen=True)
 class RewardConfig:
-    costs: Mapping[str, float] = field(
-        default_factory=lambda: {"speed": 5.0, "proximity": 20.0, "collision": 75.0}
-    )
+    costs: Mapping[str, float] = field(default_factory=lambda: dict(CUE_COSTS))
     delta: float = 300.0
 
 

@@ -25,7 +25,7 @@ from dataclasses import asdict
 
 # Submodule imports: each names where its piece of the contract lives.
 from protocol.keys import KeySpace
-from protocol.links import ManagerLink
+from protocol.manager_link import ManagerLink
 from protocol.messages import Hello, Intervention
 from protocol.transport import TransportConfig, open_session
 

@@ -28,9 +28,10 @@ from typing import IO
 
 import zenoh
 
+from protocol.codec import decode
 from protocol.errors import ProtocolError
 from protocol.keys import KeySpace
-from protocol.messages import Delegation, Intervention, decode
+from protocol.messages import Delegation, Intervention
 from protocol.transport import TransportConfig, open_session
 
 

@@ -28,7 +28,7 @@ INF = float("inf")
 
 
 @dataclass(frozen=True, slots=True)
-class Link:
+class Meeting:
     """One place where path i meets path j, in both paths' arc lengths.
 
     For CROSS, (a0, b0) is the crossing point. For SHARED, [a0, a1] on path i coincides with
@@ -41,17 +41,19 @@ class Link:
     a1: float = 0.0
 
 
-def links_between(a: Path, b: Path) -> tuple[Link, ...]:
+def meetings_between(a: Path, b: Path) -> tuple[Meeting, ...]:
     """Where path a meets path b, ordered along a. Computed once per pair of paths."""
     rel = relate(a, b)
-    out = [Link(CROSS, float(sa), float(sb)) for sa, sb in rel.crossings]
-    out += [Link(SHARED, float(o.a_start), float(o.b_start), float(o.a_end)) for o in rel.overlaps]
-    return tuple(sorted(out, key=lambda link: link.a0))
+    out = [Meeting(CROSS, float(sa), float(sb)) for sa, sb in rel.crossings]
+    out += [
+        Meeting(SHARED, float(o.a_start), float(o.b_start), float(o.a_end)) for o in rel.overlaps
+    ]
+    return tuple(sorted(out, key=lambda meeting: meeting.a0))
 
 
 @dataclass(frozen=True, slots=True)
 class Contact:
-    """The current interaction of car i with car j through one link.
+    """The current interaction of car i with car j at one meeting.
 
     ``leader`` is True when j is ahead of i on a shared lane (i must keep its distance);
     ``follower`` is True when j is behind i on it (j's problem, but still close for the cue).
@@ -66,20 +68,20 @@ class Contact:
     follower: bool = False
 
 
-def contact(link: Link, s_i: float, s_j: float, clear: float) -> Contact | None:
-    """The interaction of i (at s_i) with j (at s_j) through ``link``, or None if it no longer
+def contact(meeting: Meeting, s_i: float, s_j: float, clear: float) -> Contact | None:
+    """The interaction of i (at s_i) with j (at s_j) through ``meeting``, or None if it no longer
     (or not yet, for a shared lane j has not entered) binds them."""
-    ai = link.a0 - s_i
-    aj = link.b0 - s_j
-    if link.kind == CROSS:
+    ai = meeting.a0 - s_i
+    aj = meeting.b0 - s_j
+    if meeting.kind == CROSS:
         if ai < -clear or aj < -clear:
             return None
         return Contact(math.hypot(ai, aj), CROSS, ai, aj)
-    length = link.a1 - link.a0
+    length = meeting.a1 - meeting.a0
     j_in = -aj >= 0.0 and -aj <= length
     i_in = -ai >= 0.0 and -ai <= length
     if j_in or i_in:
-        gap = (s_j - link.b0) - (s_i - link.a0)  # > 0: j ahead of i on the shared lane
+        gap = (s_j - meeting.b0) - (s_i - meeting.a0)  # > 0: j ahead of i on the shared lane
         if j_in and gap > 0.0:
             return Contact(gap, SHARED, ai, aj, leader=True)
         if i_in and gap < 0.0:
@@ -91,12 +93,12 @@ def contact(link: Link, s_i: float, s_j: float, clear: float) -> Contact | None:
 
 
 def closest_contact(
-    links: tuple[Link, ...], s_i: float, s_j: float, clear: float
+    meetings: tuple[Meeting, ...], s_i: float, s_j: float, clear: float
 ) -> Contact | None:
-    """The binding interaction of i with j: the closest over all links that still count."""
+    """The binding interaction of i with j: the closest over all meetings that still count."""
     best: Contact | None = None
-    for link in links:
-        c = contact(link, s_i, s_j, clear)
+    for meeting in meetings:
+        c = contact(meeting, s_i, s_j, clear)
         if c is not None and (best is None or c.distance < best.distance):
             best = c
     return best

@@ -1,22 +1,25 @@
-"""The manager's constraints: the cues that make β = 1, and when β asks the manager."""
+"""The manager's constraints: how the simulator detects each cue, and when β asks the manager."""
 
-from sim_server.constraints.beta import ASKING_RULES, CueTracker
+from sim_server.constraints.beta import CueTracker
 from sim_server.constraints.cues import (
-    CUES,
-    TERMINAL_CUES,
-    VIOLATION_CUES,
+    TERMINALS,
+    VIOLATIONS,
+    Situation,
     goal_reached,
+    outcome_of,
     proximity_violation,
     speed_violation,
+    violations_of,
 )
 
 __all__ = [
-    "ASKING_RULES",
-    "CUES",
-    "TERMINAL_CUES",
-    "VIOLATION_CUES",
+    "TERMINALS",
+    "VIOLATIONS",
     "CueTracker",
+    "Situation",
     "goal_reached",
+    "outcome_of",
     "proximity_violation",
     "speed_violation",
+    "violations_of",
 ]

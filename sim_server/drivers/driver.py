@@ -6,7 +6,7 @@ from dataclasses import dataclass
 from typing import Any, Protocol
 
 from sim_server.cars.car import Car
-from sim_server.cars.interaction import Link
+from sim_server.cars.interaction import Meeting
 from sim_server.parameters import DrivingParams
 from sim_server.perception import CarView, detects
 
@@ -18,7 +18,7 @@ class Neighbour:
     whether we only follow it (a background car avoids the team car only when following it)."""
 
     car: Car
-    links: tuple[Link, ...]
+    meetings: tuple[Meeting, ...]
     gives_way: bool
     follow_only: bool = False
 

@@ -90,7 +90,7 @@ class RuleBasedPolicy:
         d_safe, horizon = p.min_safe_distance, p.horizon
         for nb in neighbours:
             other = nb.car
-            c = closest_contact(nb.links, me.s, other.s, p.clear_distance)
+            c = closest_contact(nb.meetings, me.s, other.s, p.clear_distance)
             if c is None:
                 continue
             if c.kind == CROSS:

@@ -17,15 +17,11 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+from protocol import EVENT_CUE_ORDER
 from sim_server.cars.car import Car
-from sim_server.cars.interaction import Link, closest_contact
+from sim_server.cars.interaction import Meeting, closest_contact
 from sim_server.cars.physics import CarBodies
-from sim_server.constraints import (
-    CueTracker,
-    goal_reached,
-    proximity_violation,
-    speed_violation,
-)
+from sim_server.constraints import CueTracker, Situation, outcome_of, violations_of
 from sim_server.drivers import Neighbour, RuleBasedPolicy
 from sim_server.episodes.observation import Observer
 from sim_server.episodes.records import DecisionPoint, EpisodeResult, Snapshot, State
@@ -61,7 +57,7 @@ class Episode:
         self.cars: list[Car] = layout.cars
         self.team_car = self.cars[0]
         self.s_goal, self.max_steps = layout.s_goal, layout.max_steps
-        self.links: dict[tuple[int, int], tuple[Link, ...]] = layout.links
+        self.meetings: dict[tuple[int, int], tuple[Meeting, ...]] = layout.meetings
         self.bodies = CarBodies(self.cars)
         self.tracker = CueTracker(asking_rule)
         self.observer = Observer(scenario, team, observe_contexts, observe_detections)
@@ -72,12 +68,12 @@ class Episode:
             driver_steps=[0] * len(team.drivers),
         )
         self._background_sight = make_context({"kind": "none"})
-        self._team_links = [(c, self.links[(0, c.id)]) for c in self.cars[1:]]
+        self._team_meetings = [(c, self.meetings[(0, c.id)]) for c in self.cars[1:]]
         # background car i's neighbours: other background cars (they give way to each other by
         # arrival) and the team car, followed only (background cars ignore it otherwise)
         self._bg_neighbours = {
             c.id: [
-                (o, self.links[(c.id, o.id)], not o.is_team, o.is_team)
+                (o, self.meetings[(c.id, o.id)], not o.is_team, o.is_team)
                 for o in self.cars
                 if o.id != c.id
             ]
@@ -231,9 +227,9 @@ class Episode:
         st, team = self._state, self.team_car
         near = [
             c.distance
-            for car, links in self._team_links
+            for car, meetings in self._team_meetings
             if st.active[car.id]
-            and (c := closest_contact(links, team.s, car.s, self.params.clear_distance))
+            and (c := closest_contact(meetings, team.s, car.s, self.params.clear_distance))
         ]
         return {
             "step": st.step,
@@ -242,30 +238,26 @@ class Episode:
             "cues": list(st.point_cues),
         }
 
-    def _violations(self) -> frozenset[str]:
-        p, team = self.params, self.team_car
-        fired = []
-        if speed_violation(team.v, p.limit(team.path.section(team.s)), p.speed_tolerance):
-            fired.append("speed")
+    def _situation(self) -> Situation:
         st = self._state
-        others = [(c, links) for c, links in self._team_links if st.active[c.id]]
-        if proximity_violation(team, others, p.min_safe_distance, p.clear_distance):
-            fired.append("proximity")
-        return frozenset(fired)
+        return Situation(
+            team=self.team_car,
+            others=[(c, m) for c, m in self._team_meetings if st.active[c.id]],
+            team_contact=any(0 in pair for pair in st.contacts),
+            s_goal=self.s_goal,
+            step=st.step,
+            max_steps=self.max_steps,
+            params=self.params,
+        )
 
     def _evaluate(self) -> DecisionPoint | None:
         st, p = self._state, self.params
-        violations = self._violations()
+        situation = self._situation()
+        violations = violations_of(situation)
         onsets, ask = self.tracker.update(violations, st.step)
         for cue in violations:
             st.cue_steps[cue] = st.cue_steps.get(cue, 0) + 1
-        outcome = None
-        if any(0 in pair for pair in st.contacts):
-            outcome = "collision"
-        elif goal_reached(self.team_car.s, self.s_goal, p.goal_threshold):
-            outcome = "goal"
-        elif st.step >= self.max_steps:
-            outcome = "timeout"
+        outcome = outcome_of(situation)
         fired = set(violations)
         new = set(onsets)
         if outcome is not None:
@@ -279,7 +271,7 @@ class Episode:
         for cue in new:
             st.onsets_since[cue] = st.onsets_since.get(cue, 0) + 1
         if self.on_step is not None:
-            self.on_step(self, tuple(c for c in _CUE_ORDER if c in fired))
+            self.on_step(self, tuple(c for c in EVENT_CUE_ORDER if c in fired))
         if outcome is None and not start and not ask:
             return None
         if outcome is not None:
@@ -291,7 +283,7 @@ class Episode:
             seq=st.seq,
             step=st.step,
             t=round(st.step * p.dt, 9),
-            cues=tuple(c for c in _CUE_ORDER if c in fired),
+            cues=tuple(c for c in EVENT_CUE_ORDER if c in fired),
             onsets=dict(st.onsets_since),
             driver=self.controller,
             obs=self.observer.observe(self, fired),
@@ -315,8 +307,8 @@ class Episode:
         me = views[0]
         seed = self._draw_seed(driver.glance_steps)
         neighbours = [
-            Neighbour(car, links, False, False)
-            for car, links in self._team_links
+            Neighbour(car, meetings, False, False)
+            for car, meetings in self._team_meetings
             if st.active[car.id] and driver.sees(me, views[car.id], seed, st.step)
         ]
         actions[0] = driver.policy.act(team, neighbours, p)
@@ -326,8 +318,8 @@ class Episode:
                 continue
             mine = views[car.id]
             nbs = [
-                Neighbour(o, links, gives_way, follow_only)
-                for o, links, gives_way, follow_only in self._bg_neighbours[car.id]
+                Neighbour(o, meetings, gives_way, follow_only)
+                for o, meetings, gives_way, follow_only in self._bg_neighbours[car.id]
                 if st.active[o.id] and bg_ctx.detection_probability(mine, views[o.id]) > 0.0
             ]
             actions[car.id] = _BG_POLICY.act(car, nbs, p)
@@ -371,5 +363,4 @@ class Episode:
                 car.s = PARKED + 100.0 * car.id
 
 
-_CUE_ORDER = ("start", "speed", "proximity", "collision", "goal", "timeout")
 _BG_POLICY = RuleBasedPolicy()  # background cars: error-free rule-based drivers

@@ -128,7 +128,7 @@ class Observer:
                 continue
             x, y, h = car.path.pose(car.s)
             dx, dy = x - x0, y - y0
-            c = closest_contact(ep.links[(0, car.id)], team.s, car.s, p.clear_distance)
+            c = closest_contact(ep.meetings[(0, car.id)], team.s, car.s, p.clear_distance)
             out += [
                 1.0,
                 _clip((dx * ch + dy * sh) / DIST),

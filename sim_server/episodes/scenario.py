@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from sim_server.cars.car import Car
-from sim_server.cars.interaction import links_between
+from sim_server.cars.interaction import meetings_between
 from sim_server.config import import_plugins, is_int, is_number, read_toml
 from sim_server.drivers.rule_based import speed_keeping_action
 from sim_server.parameters import DrivingParams
@@ -155,7 +155,7 @@ class Layout:
     cars: list[Car]
     s_goal: float
     max_steps: int
-    links: dict[tuple[int, int], tuple] = field(default_factory=dict)
+    meetings: dict[tuple[int, int], tuple] = field(default_factory=dict)
 
 
 def free_flow_time(path: Path, s0: float, v0: float, s_target: float, p: DrivingParams) -> float:
@@ -226,9 +226,9 @@ class Scenario:
             for (arm, _maneuver), path in self.paths.items():
                 if arm == c.team_arm:
                     continue
-                links = links_between(team, path)
-                if links:
-                    first = links[0]
+                meetings = meetings_between(team, path)
+                if meetings:
+                    first = meetings[0]
                     options.append((arm, path, first.a0, first.b0))
             self.candidates[task] = options
 
@@ -296,7 +296,10 @@ class Scenario:
             cars.append(Car(i, path, s0, v0, colors[i - 1], False, p.car_length, p.car_width))
         t_free = free_flow_time(team_path, team.s, team.v, s_goal, p)
         max_steps = math.ceil(c.time_limit_factor * t_free / p.dt)
-        links = {
-            (a.id, b.id): links_between(a.path, b.path) for a in cars for b in cars if a.id != b.id
+        meetings = {
+            (a.id, b.id): meetings_between(a.path, b.path)
+            for a in cars
+            for b in cars
+            if a.id != b.id
         }
-        return Layout(task, cars, s_goal, max_steps, links)
+        return Layout(task, cars, s_goal, max_steps, meetings)

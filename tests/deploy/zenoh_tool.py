@@ -26,7 +26,8 @@ import time
 import zenoh
 
 from experiments.fuzz import VALID, _event
-from protocol.messages import Delegation, decode_intervention
+from protocol.codec import decode_intervention
+from protocol.messages import Delegation
 
 
 def say(msg: str) -> None:

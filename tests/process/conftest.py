@@ -29,8 +29,9 @@ import zenoh
 
 from experiments.processes import free_port
 from experiments.topology import manager_summary, parse_stats
+from protocol.codec import decode_error, decode_intervention
 from protocol.keys import KeySpace
-from protocol.messages import ErrorMessage, Intervention, decode_error, decode_intervention
+from protocol.messages import ErrorMessage, Intervention
 from protocol.transport import TransportConfig, open_session
 
 ROOT = Path(__file__).resolve().parents[2]

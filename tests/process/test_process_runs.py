@@ -127,7 +127,7 @@ def test_manager_written_with_the_protocol_package_alone_serves_a_real_simulator
 
 def test_batched_inference_decides_for_several_waiting_simulators_at_once(lab):
     """Three simulators against one --batch manager that takes 30 ms per call: calls carry
-    several events (max_batch > 1), and every simulator's run is complete and follows the rule."""
+    several events (max_pull > 1), and every simulator's run is complete and follows the rule."""
     endpoint = lab.endpoint()
     mgr = lab.manager("process_slow_batch_manager:SlowBatchManager", "--batch", listen=[endpoint])
     lab.wait_ready(mgr, "serving")
@@ -140,8 +140,8 @@ def test_batched_inference_decides_for_several_waiting_simulators_at_once(lab):
     mgr.send(signal.SIGINT)
     assert mgr.wait(10) == 0, mgr.tail()
     link = lab.manager_summary(mgr)["link"]
-    assert link["max_batch"] >= 2, link
-    assert link["batches"] < link["events"], link
+    assert link["max_pull"] >= 2, link
+    assert link["pulls"] < link["events"], link
     for _, results in sims:
         _, episodes = lab.read_results(results)
         assert [(e["seed"], e["task"]) for e in episodes] == [

@@ -22,7 +22,7 @@ import zenoh
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 from protocol.keys import KeySpace
-from protocol.links import ManagerLink
+from protocol.manager_link import ManagerLink
 from protocol.messages import Delegation, Hello, Intervention
 from protocol.transport import TransportConfig, open_session
 

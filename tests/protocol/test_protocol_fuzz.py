@@ -12,16 +12,10 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from experiments.fuzz import DECODERS, VALID, corrupted_fields, msgpack_values, mutated
-from protocol import messages
+from protocol.codec import decode_delegation, decode_intervention
 from protocol.errors import CODES, ProtocolError
-from protocol.messages import (
-    CUES,
-    Delegation,
-    Intervention,
-    _decode_as,
-    decode_delegation,
-    decode_intervention,
-)
+from protocol.messages import Delegation, Intervention
+from protocol.vocabulary import CUES
 
 # database=None: no .hypothesis directory is left in the working tree.
 FUZZ = settings(
@@ -103,10 +97,10 @@ def test_valid_events_round_trip(event: Intervention) -> None:
     assert all(type(x) is float and math.isfinite(x) for x in back.obs)
 
 
-# --- the compiled fast path agrees with the general path --------------------------------------
-# decode_intervention/decode_delegation first try msgspec schemas; the general path
-# (messages._decode_as) defines the contract. On every input both must give the same message
-# (same values, same types) or the same error.
+# --- a message built in Python is judged as a received one ------------------------------------
+# The schema is written once; construction sends a message through the receiver's decoder. On
+# every input, building the message from the decoded map's values must give the same message
+# or the same error (code, words, exchange) as decoding the bytes.
 
 EDGE_VALUES = (
     -1,
@@ -147,7 +141,7 @@ EDGE_VALUES = (
 @st.composite
 def fields_replaced(draw: st.DrawFn) -> bytes:
     """A valid hot message with one to three values replaced, every key kept: the inputs that
-    reach the fast path's schema."""
+    reach the schema's field checks."""
     m = msgpack.unpackb(draw(st.sampled_from(VALID[1:])))  # not the hello
     for key in draw(st.lists(st.sampled_from(sorted(m)), min_size=1, max_size=3)):
         m[key] = draw(st.one_of(msgpack_values, st.sampled_from(EDGE_VALUES)))
@@ -165,6 +159,19 @@ def _outcome(decoder, data: bytes) -> tuple:
     return ("ok", type(msg), [(k, type(v), v) for k, v in sorted(msg.to_wire().items())])
 
 
+def _built(cls: type, data: bytes) -> tuple | None:
+    """The outcome of building ``cls`` in Python from the values of ``data``'s map (None when
+    the map cannot be passed to the constructor: not a map, another type, a field missing)."""
+    try:
+        m = msgpack.unpackb(data, strict_map_key=False)
+    except Exception:
+        return None
+    names = cls.__struct_fields__
+    if type(m) is not dict or m.get("type") != cls.TYPE or not set(names) <= set(m):
+        return None
+    return _outcome(lambda _d: cls(**{k: m[k] for k in names}), data)
+
+
 def _same(a: tuple, b: tuple) -> bool:
     return repr(a) == repr(b)  # NaN-safe, and types must match too
 
@@ -175,12 +182,18 @@ def _same(a: tuple, b: tuple) -> bool:
         fields_replaced(), corrupted_fields(), mutated(), valid_events().map(Intervention.encode)
     )
 )
-def test_fast_path_agrees_with_the_general_path(data: bytes) -> None:
-    for fast, cls in HOT:
-        assert _same(_outcome(fast, data), _outcome(lambda d, c=cls: _decode_as(d, c), data)), data
+def test_construction_agrees_with_decoding(data: bytes) -> None:
+    # With several bad fields each side may name another one first (the map's key order):
+    # the verdict and the code must agree; the words are compared field by field below.
+    for decoder, cls in HOT:
+        built, received = _built(cls, data), _outcome(decoder, data)
+        if built is not None and received[:2] != ("error", "malformed"):
+            assert _same(built[:2], received[:2]), data
+            if received[0] == "ok":
+                assert _same(built, received), data
 
 
-def test_fast_path_agrees_on_every_edge_value_in_every_field() -> None:
+def test_construction_agrees_on_every_edge_value_in_every_field() -> None:
     """Exhaustive over EDGE_VALUES x fields x hot messages (hypothesis alone may miss one)."""
     checked = 0
     for valid in VALID[1:5]:
@@ -188,23 +201,9 @@ def test_fast_path_agrees_on_every_edge_value_in_every_field() -> None:
         for key in m:
             for value in EDGE_VALUES:
                 data = msgpack.packb({**m, key: value})
-                for fast, cls in (
-                    (decode_intervention, Intervention),
-                    (decode_delegation, Delegation),
-                ):
-                    general = _outcome(lambda d, c=cls: _decode_as(d, c), data)
-                    assert _same(_outcome(fast, data), general), (key, value)
-                checked += 1
-    assert checked > 1000
-
-
-def test_typical_messages_take_the_fast_path(monkeypatch) -> None:
-    event = decode_intervention(VALID[1])  # the first sight of an id goes the general way
-    delegation = decode_delegation(Delegation.answer(event, "ai", "mgr-0").encode())
-
-    def general(*_args: object) -> None:
-        raise AssertionError("took the general path")
-
-    monkeypatch.setattr(messages, "_decode_as", general)
-    assert decode_intervention(VALID[1]) == event
-    assert decode_delegation(delegation.encode()) == delegation
+                for decoder, cls in HOT:
+                    built = _built(cls, data)
+                    if built is not None:
+                        assert _same(built, _outcome(decoder, data)), (key, value)
+                        checked += 1
+    assert checked > 500

@@ -14,8 +14,9 @@ import pytest
 import zenoh
 from protocol_testlib import Net, make_event, make_test_hello, stop, wait_until
 
-from protocol.links import NoManagerError, SimulatorLink
-from protocol.messages import ErrorMessage, decode_delegation
+from protocol.codec import decode_delegation, decode_error
+from protocol.messages import ErrorMessage
+from protocol.simulator_link import NoManagerError, SimulatorLink
 from protocol.transport import TransportConfig, open_session
 
 BLOCK = zenoh.CongestionControl.BLOCK
@@ -77,7 +78,7 @@ def test_stale_malformed_wrong_version_and_bad_driver_replies(net: Net) -> None:
     reported: list[ErrorMessage] = []
     net.session.declare_subscriber(
         net.keys.sim_error("sim-a"),
-        lambda s: reported.append(ErrorMessage.from_wire(msgpack.unpackb(s.payload.to_bytes()))),
+        lambda s: reported.append(decode_error(s.payload.to_bytes())),
     )
     proc = net.spawn(
         "--manager-id",

@@ -16,9 +16,12 @@ import pytest
 import zenoh
 from protocol_testlib import Net, make_event, make_test_hello, wait_until
 
+from protocol.codec import decode_error, decode_hello
 from protocol.errors import ProtocolError
-from protocol.links import LinkClosedError, ManagerLink, NoManagerError, SimulatorLink
-from protocol.messages import Delegation, ErrorMessage, Hello, Intervention, decode_hello
+from protocol.link import LinkClosedError
+from protocol.manager_link import ManagerLink
+from protocol.messages import Delegation, ErrorMessage, Hello, Intervention
+from protocol.simulator_link import NoManagerError, SimulatorLink
 
 BLOCK = zenoh.CongestionControl.BLOCK
 
@@ -190,7 +193,7 @@ def test_garbage_flood_is_counted_reported_rate_limited_and_survived(
     errors: list[ErrorMessage] = []
     net.session.declare_subscriber(
         net.keys.sim_error("sim-a"),
-        lambda s: errors.append(ErrorMessage.from_wire(msgpack.unpackb(s.payload.to_bytes()))),
+        lambda s: errors.append(decode_error(s.payload.to_bytes())),
     )
     with (
         ManagerLink(peer, net.keys, "m1", first_driver),

@@ -11,16 +11,7 @@ import msgpack
 import pytest
 from protocol_testlib import make_event, make_test_hello
 
-from protocol.errors import CODES, ProtocolError
-from protocol.messages import (
-    CUES,
-    MAX_PAYLOAD_BYTES,
-    Delegation,
-    ErrorMessage,
-    Hello,
-    Intervention,
-    check_delegation_against_hello,
-    check_event_against_hello,
+from protocol.codec import (
     decode,
     decode_delegation,
     decode_error,
@@ -28,7 +19,18 @@ from protocol.messages import (
     decode_intervention,
     encode,
 )
+from protocol.errors import CODES, ProtocolError
+from protocol.messages import (
+    MAX_PAYLOAD_BYTES,
+    Delegation,
+    ErrorMessage,
+    Hello,
+    Intervention,
+    check_delegation_against_hello,
+    check_event_against_hello,
+)
 from protocol.version import PROTOCOL_VERSION
+from protocol.vocabulary import CUES
 
 HELLO = make_test_hello()
 EVENT = make_event(3)
@@ -267,47 +269,47 @@ def test_missing_field(message: object, name: str) -> None:
 
 
 BAD_EVENT_VALUES = [
-    ("sim_id", 5, "str matching"),
+    ("sim_id", 5, "expected str, got int 5"),
     ("sim_id", "has/slash", "str matching"),
-    ("sim_id", "", "str matching"),
+    ("sim_id", "", "expected str of length >= 1"),
     ("sim_id", "*", "str matching"),
     ("episode", -1, "int >= 0"),
-    ("episode", 1.0, "int >= 0"),
+    ("episode", 1.0, "expected int, got float 1.0"),
     ("episode", True, "got bool"),
-    ("episode", 2**63, "int >= 0"),
+    ("episode", 2**63, "expected int <= 9223372036854775807"),
     ("seed", "7", "int"),
-    ("task", "", "non-empty str"),
+    ("task", "", "expected str of length >= 1"),
     ("task", None, "got nil"),
     ("seq", "3", "got str"),
     ("step", -5, "int >= 0"),
-    ("t", "0.5", "finite float"),
+    ("t", "0.5", "expected float, got str"),
     ("t", -0.1, "float >= 0"),
-    ("t", math.nan, "finite float"),
+    ("t", math.nan, "got float nan"),
     ("t", math.inf, "finite float"),
     ("t", None, "got nil"),
-    ("cues", "speed", "array of str"),
-    ("cues", ["speed", "warp"], "unknown cue 'warp'"),
+    ("cues", "speed", "expected array, got str"),
+    ("cues", ["speed", "warp"], "cues[1]: unknown value 'warp', expected one of"),
     ("cues", ["speed", "speed"], "unique"),
     ("cues", [1], "expected str"),
     ("cues", [{"a": 1}], "expected str"),
-    ("onsets", ["speed"], "map of cue to int"),
-    ("onsets", {"warp": 1}, "unknown cue 'warp'"),
-    ("onsets", {"speed": -1}, "int >= 0"),
-    ("onsets", {"speed": 1.0}, "int >= 0"),
-    ("onsets", {"speed": True}, "got bool"),
-    ("driver", "", "non-empty str or nil"),
-    ("driver", 3, "non-empty str or nil"),
+    ("onsets", ["speed"], "expected map, got array"),
+    ("onsets", {"warp": 1}, "a key: unknown value 'warp'"),
+    ("onsets", {"speed": -1}, "onsets[...]: expected int >= 0"),
+    ("onsets", {"speed": 1.0}, "onsets[...]: expected int"),
+    ("onsets", {"speed": True}, "onsets[...]: expected int"),
+    ("driver", "", "expected str of length >= 1"),
+    ("driver", 3, "expected str | nil, got int 3"),
     ("obs", [1.0, "x"], "intervention.obs[1]"),
     ("obs", [1.0, None], "got nil"),
     ("obs", [True, 1.0], "intervention.obs[0]"),
     ("obs", [1.0, 2.0, [3.0]], "intervention.obs[2]"),
     ("obs", [1.0, math.nan, 3.0], "intervention.obs[1]"),
     ("obs", [1.0, 2.0, -math.inf], "intervention.obs[2]"),
-    ("obs", {"a": 1.0}, "array of float"),
-    ("obs", 1.0, "array of float"),
+    ("obs", {"a": 1.0}, "expected array, got map"),
+    ("obs", 1.0, "expected array, got float"),
     ("terminal", 0, "bool"),
     ("terminal", None, "bool"),
-    ("outcome", "goal", "nil (event is not terminal)"),
+    ("outcome", "goal", "expected nil (not terminal)"),
 ]
 
 
@@ -360,10 +362,10 @@ BAD_DELEGATION_VALUES = [
     ("sim_id", "a b", "str matching"),
     ("episode", -3, "int >= 0"),
     ("seq", None, "got nil"),
-    ("driver", "", "non-empty str"),
-    ("driver", ["ai"], "non-empty str"),
+    ("driver", "", "expected str of length >= 1"),
+    ("driver", ["ai"], "expected str, got array"),
     ("manager_id", "@admin", "str matching"),
-    ("manager_id", 17, "str matching"),
+    ("manager_id", 17, "expected str, got int 17"),
 ]
 
 
@@ -376,19 +378,19 @@ def test_bad_delegation_field(name: str, value: object, fragment: str) -> None:
 BAD_HELLO_VALUES = [
     ("sim_id", "x/y", "str matching"),
     ("team", 1, "str"),
-    ("drivers", [], "at least 1"),
+    ("drivers", [], "expected array of length >= 1"),
     ("drivers", ["a", "a"], "unique"),
     ("drivers", ["a", ""], "hello.drivers[1]"),
-    ("drivers", "ai", "array of str"),
-    ("tasks", [], "at least 1"),
-    ("cues", ["speed", "warp"], "unknown cue 'warp'"),
+    ("drivers", "ai", "expected array, got str"),
+    ("tasks", [], "expected array of length >= 1"),
+    ("cues", ["speed", "warp"], "unknown value 'warp'"),
     ("obs_names", ["a", 1, "c"], "hello.obs_names[1]"),
     ("obs_units", ["m"], "same length"),
     ("asking_rule", "sometimes", "every_step"),
     ("reply_timeout_s", 0, "float > 0"),
     ("reply_timeout_s", -1.0, "float > 0"),
     ("reply_timeout_s", math.inf, "finite float"),
-    ("reply_timeout_s", "1", "finite float"),
+    ("reply_timeout_s", "1", "expected float, got str"),
 ]
 
 
@@ -406,12 +408,12 @@ def test_bad_error_fields() -> None:
 def test_error_messages_are_read_across_versions() -> None:
     # A peer of version 7 must still be able to tell us why it rejected our message.
     data = msgpack.packb({**ERROR.to_wire(), "protocol": 7, "extra": 1})
-    assert decode(data) == ERROR
-    assert decode_error(data) == ERROR
+    assert decode(data) == decode_error(data) == ERROR.replace(protocol=7)
+    assert decode_error(data).protocol == 7  # the sender's version, kept
     minimal = msgpack.packb(
         {"protocol": 7, "type": "error", "sender": "x", "code": "c", "message": "m"}
     )
-    assert decode_error(minimal) == ErrorMessage("x", "c", "m")
+    assert decode_error(minimal) == ErrorMessage("x", "c", "m", protocol=7)
 
 
 def test_error_message_from_exception() -> None:

@@ -8,7 +8,7 @@ from collections import Counter
 import pytest
 
 from sim_server.cars.car import Car
-from sim_server.cars.interaction import links_between
+from sim_server.cars.interaction import meetings_between
 from sim_server.episodes import TASKS, Episode, Scenario
 from sim_server.episodes.scenario import Layout
 from sim_server.teams import build_team, load_team
@@ -39,8 +39,10 @@ def crossing_layout() -> Layout:
     me = Car(0, paths[("S", "straight")], 20.0, 8.0, (30, 90, 200), True)
     other = Car(1, paths[("W", "straight")], 20.0, 8.0, (200, 30, 30), False)
     cars = [me, other]
-    links = {(a.id, b.id): links_between(a.path, b.path) for a in cars for b in cars if a is not b}
-    return Layout("straight", cars, me.path.length - 5.0, 400, links)
+    meetings = {
+        (a.id, b.id): meetings_between(a.path, b.path) for a in cars for b in cars if a is not b
+    }
+    return Layout("straight", cars, me.path.length - 5.0, 400, meetings)
 
 
 def run_solo(t, driver="human", **kw):

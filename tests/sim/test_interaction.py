@@ -1,4 +1,4 @@
-"""The interaction distance shared by the drivers and the proximity cue, on constructed links."""
+"""The interaction distance shared by the drivers and the proximity cue, on constructed meetings."""
 
 import math
 
@@ -10,7 +10,7 @@ from sim_server.cars.interaction import (
     CROSS,
     INF,
     SHARED,
-    Link,
+    Meeting,
     closest_contact,
     contact,
     first_time_within,
@@ -21,48 +21,48 @@ CLEAR = 4.5
 
 
 def test_crossing_distance_is_hypot_of_distances_to_the_point():
-    link = Link(CROSS, 50.0, 30.0)
-    c = contact(link, 44.0, 22.0, CLEAR)
+    meeting = Meeting(CROSS, 50.0, 30.0)
+    c = contact(meeting, 44.0, 22.0, CLEAR)
     assert c.kind == CROSS
     assert c.distance == pytest.approx(10.0)  # 6-8-10
     assert (c.ahead_i, c.ahead_j) == (6.0, 8.0)
 
 
 def test_crossing_stops_counting_once_either_car_cleared_it():
-    link = Link(CROSS, 50.0, 30.0)
-    assert contact(link, 50.0 + CLEAR + 0.1, 29.0, CLEAR) is None
-    assert contact(link, 49.0, 30.0 + CLEAR + 0.1, CLEAR) is None
-    assert contact(link, 50.0 + CLEAR - 0.1, 29.0, CLEAR) is not None
+    meeting = Meeting(CROSS, 50.0, 30.0)
+    assert contact(meeting, 50.0 + CLEAR + 0.1, 29.0, CLEAR) is None
+    assert contact(meeting, 49.0, 30.0 + CLEAR + 0.1, CLEAR) is None
+    assert contact(meeting, 50.0 + CLEAR - 0.1, 29.0, CLEAR) is not None
 
 
 def test_shared_lane_gap_leader_and_follower():
-    link = Link(SHARED, 40.0, 10.0, 80.0)  # [40, 80] on i is [10, 50] on j
-    lead = contact(link, 45.0, 27.0, CLEAR)  # j at 27 -> 57 in i's coordinates
+    meeting = Meeting(SHARED, 40.0, 10.0, 80.0)  # [40, 80] on i is [10, 50] on j
+    lead = contact(meeting, 45.0, 27.0, CLEAR)  # j at 27 -> 57 in i's coordinates
     assert lead.leader and lead.distance == pytest.approx(12.0)
-    follow = contact(link, 60.0, 15.0, CLEAR)  # j at 15 -> 45, behind i
+    follow = contact(meeting, 60.0, 15.0, CLEAR)  # j at 15 -> 45, behind i
     assert follow.follower and follow.distance == pytest.approx(15.0)
 
 
 def test_leader_counts_while_follower_still_approaches_the_merge():
-    link = Link(SHARED, 40.0, 10.0, 80.0)
-    c = contact(link, 35.0, 14.0, CLEAR)  # i not yet on the shared lane, j 4 m into it
+    meeting = Meeting(SHARED, 40.0, 10.0, 80.0)
+    c = contact(meeting, 35.0, 14.0, CLEAR)  # i not yet on the shared lane, j 4 m into it
     assert c.leader and c.distance == pytest.approx(9.0)
 
 
 def test_merge_approach_is_a_crossing_at_the_merge_point():
-    link = Link(SHARED, 40.0, 10.0, 80.0)
-    c = contact(link, 34.0, 2.0, CLEAR)
+    meeting = Meeting(SHARED, 40.0, 10.0, 80.0)
+    c = contact(meeting, 34.0, 2.0, CLEAR)
     assert c.kind == CROSS and c.distance == pytest.approx(10.0)
 
 
 def test_diverged_cars_no_longer_interact():
-    link = Link(SHARED, 0.0, 0.0, 20.0)  # same inbound lane, then different turns
-    assert contact(link, 30.0, 25.0, CLEAR) is None
+    meeting = Meeting(SHARED, 0.0, 0.0, 20.0)  # same inbound lane, then different turns
+    assert contact(meeting, 30.0, 25.0, CLEAR) is None
 
 
 def test_closest_contact_takes_the_nearest_link():
-    links = (Link(CROSS, 50.0, 30.0), Link(CROSS, 20.0, 20.0))
-    c = closest_contact(links, 15.0, 16.0, CLEAR)
+    meetings = (Meeting(CROSS, 50.0, 30.0), Meeting(CROSS, 20.0, 20.0))
+    c = closest_contact(meetings, 15.0, 16.0, CLEAR)
     assert c.distance == pytest.approx(math.hypot(5, 4))
 
 

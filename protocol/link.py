@@ -1,0 +1,153 @@
+"""What both ends of the protocol share on a Zenoh session: declared entities, error
+reporting (rate limited), stats and shutdown.
+
+Threading model, and why:
+
+* Zenoh runs each callback entity (subscriber, queryable) on one thread of its own. The links
+  do their decoding and matching *in* those callbacks, because a hand-off to another Python
+  thread costs tens of microseconds on a round trip of about two hundred.
+* Nothing a peer sends can raise out of a callback: every callback body catches everything,
+  counts it and, for a rejected message, publishes an ``error`` message (rate limited so a
+  flood of garbage cannot turn into a flood of replies).
+* The links never close the session they were given; the ``open`` class methods create a link
+  that owns its session and closes it too.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import threading
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import replace
+from typing import Any, Self
+
+import zenoh
+
+from protocol.codec import decode_error
+from protocol.errors import ProtocolError
+from protocol.messages import ErrorMessage
+
+log = logging.getLogger("protocol")
+
+
+class LinkClosedError(RuntimeError):
+    """The link was closed (possibly while a request was waiting)."""
+
+
+class _RateLimit:
+    """A token bucket: at most ``rate`` error replies per second, bursts of ``rate``."""
+
+    def __init__(self, rate: float) -> None:
+        self.rate = rate
+        self.tokens = rate
+        self.stamp = time.monotonic()
+
+    def take(self) -> bool:
+        now = time.monotonic()
+        self.tokens = min(self.rate, self.tokens + (now - self.stamp) * self.rate)
+        self.stamp = now
+        if self.tokens >= 1.0:
+            self.tokens -= 1.0
+            return True
+        return False
+
+
+class BaseLink:
+    """What both ends share: declared entities, error reporting, stats and shutdown."""
+
+    _stats: Any
+
+    def __init__(self, session: zenoh.Session, own_id: str, max_errors_per_s: float) -> None:
+        self._session = session
+        self._own_id = own_id
+        self._own_session = False
+        self._mutex = threading.Lock()
+        self._entities: list[Any] = []
+        self._closed = False
+        self._limit = _RateLimit(max_errors_per_s)
+        self._error_pub: zenoh.Publisher | None = None
+        self._received_errors: deque[ErrorMessage] = deque(maxlen=64)
+        self._on_error: Callable[[ErrorMessage], None] | None = None
+
+    def _declare(self, entity: Any) -> Any:
+        self._entities.append(entity)
+        return entity
+
+    @property
+    def stats(self) -> Any:
+        with self._mutex:
+            snap = replace(self._stats)
+            snap.rejected_by_code = dict(self._stats.rejected_by_code)
+            return snap
+
+    def received_errors(self) -> list[ErrorMessage]:
+        """The last (up to 64) error messages peers sent about this side, oldest first."""
+        with self._mutex:
+            return list(self._received_errors)
+
+    def _reject(self, exc: ProtocolError, target: str | None) -> None:
+        """Count a rejected message and tell the peer why (rate limited)."""
+        with self._mutex:
+            st = self._stats
+            st.rejected += 1
+            st.rejected_by_code[exc.code] = st.rejected_by_code.get(exc.code, 0) + 1
+            send = self._limit.take() and not self._closed
+            if send:
+                st.errors_sent += 1
+            else:
+                st.errors_suppressed += 1
+        if send and self._error_pub is not None:
+            log.warning("%s rejected a message (from %s): %s", self._own_id, target or "?", exc)
+            msg = ErrorMessage.from_exception(self._own_id, exc, target)
+            self._error_pub.put(msg.encode())
+        else:
+            log.debug("%s rejected a message: %s", self._own_id, exc)
+
+    def _on_error_sample(self, sample: zenoh.Sample) -> None:
+        try:
+            err = decode_error(sample.payload.to_bytes())
+        except ProtocolError:
+            return  # an unreadable error report: answering it could loop between peers
+        if not self._error_is_for_me(err):
+            return
+        with self._mutex:
+            self._stats.errors_received += 1
+            self._received_errors.append(err)
+        log.warning("%s: peer %s reported %s: %s", self._own_id, err.sender, err.code, err.message)
+        if self._on_error is not None:
+            self._on_error(err)
+
+    def _error_is_for_me(self, err: ErrorMessage) -> bool:
+        return err.target == self._own_id
+
+    def _guard(self, fn: Callable[[Any], None]) -> Callable[[Any], None]:
+        """Wrap a Zenoh callback so that nothing escapes into Zenoh's thread."""
+
+        def callback(arg: Any) -> None:
+            try:
+                fn(arg)
+            except Exception:
+                if not self._closed:
+                    log.exception("%s: unexpected error in a Zenoh callback", self._own_id)
+
+        return callback
+
+    def _undeclare_all(self) -> None:
+        for entity in reversed(self._entities):
+            with contextlib.suppress(Exception):  # already gone with a closed session
+                entity.undeclare()
+        self._entities.clear()
+        if self._own_session:
+            self._session.close()
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        self.close()  # type: ignore[attr-defined]
+
+
+__all__ = ["BaseLink", "LinkClosedError", "log"]

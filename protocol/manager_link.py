@@ -1,0 +1,492 @@
+"""The manager's end of the protocol: :class:`ManagerLink` hears events, hands them to the
+manager and sends its answers (README.md, "The exchange").
+
+Two ways to use it, like zenoh-python's subscribers:
+
+* **push** (``handler`` given): the handler runs in Zenoh's callback thread, on each valid
+  event, and its return value is the answer. The fastest path: nothing changes thread.
+* **pull** (no handler): valid events wait in the link; the manager's own thread takes them
+  with :meth:`ManagerLink.recv` (the next one) or :meth:`ManagerLink.recv_all` (every one
+  waiting: one forward pass for several simulators) and answers each with
+  :meth:`ManagerLink.reply`. Simulator losses are delivered in order with the events, inside
+  ``recv``, so a manager's state is only ever touched by the thread that pulls.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import threading
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, Final, NamedTuple, Self
+
+import msgspec
+import zenoh
+
+from protocol.codec import decode_hello, decode_intervention
+from protocol.errors import ProtocolError
+from protocol.keys import KeySpace, check_id
+from protocol.link import BaseLink, LinkClosedError, log
+from protocol.messages import (
+    Delegation,
+    ErrorMessage,
+    Hello,
+    HelloFit,
+    Intervention,
+    _encode,
+    field_error,
+)
+from protocol.transport import TransportConfig, open_session
+from protocol.version import PROTOCOL_VERSION
+
+#: ``handler(hello, event) -> driver | None`` of a push-mode manager.
+Handler = Callable[[Hello, Intervention], "str | None"]
+
+#: msgspec's own constructor, without the schema's second validation (``_Schema.__call__``):
+#: for a reply whose every field was validated already.
+_trusted: Final = msgspec.StructMeta.__call__
+#: Events a pull-mode link keeps for its manager; beyond it the oldest is dropped (counted).
+MAX_WAITING: Final = 4096
+
+
+class Received(NamedTuple):
+    """An event taken from a pull-mode link, with its simulator's hello."""
+
+    hello: Hello
+    event: Intervention
+
+
+@dataclass
+class ManagerStats:
+    """Counters of a :class:`ManagerLink`; ``stats`` returns a consistent copy."""
+
+    events: int = 0  # valid events handed to the manager (terminal included)
+    terminal_events: int = 0
+    replies: int = 0  # delegations published
+    abstained: int = 0  # non-terminal events the manager answered with None
+    handler_errors: int = 0  # handler raised, or the manager chose a driver not in the hello
+    rejected: int = 0  # received messages rejected (malformed, version, type, field)
+    rejected_by_code: dict[str, int] = field(default_factory=dict)
+    no_hello: int = 0  # events dropped because the sim's hello could not be obtained
+    hello_queries: int = 0  # hello fetches by query
+    errors_sent: int = 0
+    errors_suppressed: int = 0
+    errors_received: int = 0  # error messages from simulators about this manager
+    sims_lost: int = 0  # simulator liveliness tokens that disappeared
+    pulls: int = 0  # pull mode: recv/recv_all calls that returned events
+    max_pull: int = 0  # pull mode: most events returned by one call
+    overflow: int = 0  # pull mode: events dropped because MAX_WAITING were waiting
+
+
+def query_hellos(
+    session: zenoh.Session, keys: KeySpace, sim_id: str | None, timeout_s: float
+) -> tuple[dict[str, Hello], list[tuple[str | None, ProtocolError]]]:
+    """Ask the hello queryable of ``sim_id`` (None: of every simulator under the prefix).
+
+    Returns the valid hellos by sim id (a hello must come from its own sim's key) and the
+    rejected replies with the sim id of their key. Blocks up to ``timeout_s``: never call it
+    from a link's callback while that link's events wait behind it.
+    """
+    found: dict[str, Hello] = {}
+    bad: list[tuple[str | None, ProtocolError]] = []
+    for reply in session.get(keys.hello(sim_id) if sim_id else keys.all_hellos, timeout=timeout_s):
+        if reply.ok is None:
+            continue
+        key_sim = keys.sim_id_of(str(reply.ok.key_expr))
+        try:
+            hello = decode_hello(reply.ok.payload.to_bytes())
+        except ProtocolError as exc:
+            bad.append((key_sim, exc))
+            continue
+        if hello.sim_id == key_sim:
+            found[hello.sim_id] = hello
+    return found, bad
+
+
+class _Sim:
+    """What the manager knows about one simulator: its hello (and what events must fit) and
+    its delegation publisher."""
+
+    __slots__ = ("event_key", "fit", "hello", "publisher")
+
+    def __init__(self, hello: Hello, publisher: zenoh.Publisher | None, event_key: str) -> None:
+        self.hello = hello
+        self.fit = HelloFit(hello)
+        self.publisher = publisher
+        self.event_key = event_key
+
+
+class ManagerLink(BaseLink):
+    """The manager's end: hears events, hands them to the manager, sends its answers.
+
+    The manager's answer is a driver name (sent as a delegation for a non-terminal event) or
+    None (abstain). It also sees terminal events (its answer is ignored), so a learning manager
+    can close its episode. ``handler``, ``on_sim_lost`` and ``on_error`` are never called
+    concurrently (one lock), so the manager's own state needs no locking against them; a
+    handler must be quick, since one slow call delays every simulator served. ``sims`` is
+    ``"*"`` (every simulator under the prefix) or one sim id.
+    """
+
+    def __init__(
+        self,
+        session: zenoh.Session,
+        keys: KeySpace,
+        manager_id: str,
+        handler: Handler | None = None,
+        sims: str = "*",
+        *,
+        on_sim_lost: Callable[[str], None] | None = None,
+        on_error: Callable[[ErrorMessage], None] | None = None,
+        express: bool = True,
+        hello_timeout_s: float = 1.0,
+        max_errors_per_s: float = 20.0,
+    ) -> None:
+        super().__init__(session, check_id(manager_id, "manager_id"), max_errors_per_s)
+        if sims != "*":
+            check_id(sims, "sims")
+        self.keys = keys
+        self.manager_id = manager_id
+        self.sims = sims
+        self._handler = handler
+        # Pull mode: events (Received) and losses (str) in arrival order.
+        self._waiting: deque[Received | str] = deque()
+        self._arrived = threading.Condition(threading.Lock())
+        self._on_sim_lost = on_sim_lost
+        self._on_error = on_error
+        self._express = express
+        self._hello_timeout_s = hello_timeout_s
+        self._stats = ManagerStats()
+        self._dispatch = threading.RLock()
+        self._hellos: dict[str, Hello] = {}
+        self._hello_retry_at: dict[str, float] = {}
+        self._known: dict[str, _Sim] = {}
+        self._sims: set[str] = set()
+        self._sims_changed = threading.Condition(self._mutex)
+        one = None if sims == "*" else sims
+        block = zenoh.CongestionControl.BLOCK
+        try:
+            self._error_pub = self._declare(
+                session.declare_publisher(keys.manager_error(manager_id), congestion_control=block)
+            )
+            self._declare(
+                session.declare_subscriber(
+                    keys.hello(one) if one else keys.all_hellos, self._guard(self._on_hello)
+                )
+            )
+            self._declare(
+                session.declare_subscriber(
+                    keys.event(one) if one else keys.all_events, self._on_event
+                )
+            )
+            self._declare(
+                session.declare_subscriber(
+                    keys.sim_error(one) if one else keys.all_sim_errors,
+                    self._guard(self._on_error_sample),
+                )
+            )
+            self._declare(
+                session.liveliness().declare_subscriber(
+                    keys.alive_sim(one) if one else keys.alive_sims,
+                    self._guard(self._on_sim_alive),
+                    history=True,
+                )
+            )
+            # Last: a simulator that sees this token knows the event subscriber exists.
+            self._declare(session.liveliness().declare_token(keys.alive_manager(manager_id)))
+        except BaseException:
+            self._undeclare_all()
+            raise
+
+    @classmethod
+    def open(
+        cls,
+        transport: TransportConfig,
+        keys: KeySpace,
+        manager_id: str,
+        handler: Handler | None = None,
+        sims: str = "*",
+        **kwargs: Any,
+    ) -> Self:
+        """A link on a session of its own, closed with the link."""
+        session = open_session(transport)
+        try:
+            link = cls(session, keys, manager_id, handler, sims, **kwargs)
+        except BaseException:
+            session.close()
+            raise
+        link._own_session = True
+        return link
+
+    # --- the manager's calls ---------------------------------------------------------------------
+    def sims_alive(self) -> set[str]:
+        """Ids of the simulators whose liveliness token is present now."""
+        with self._mutex:
+            return set(self._sims)
+
+    def wait_for_sim(self, timeout_s: float, sim_id: str | None = None) -> bool:
+        """Wait until a simulator (``sim_id``, or any) is alive."""
+        with self._sims_changed:
+            return self._sims_changed.wait_for(
+                lambda: (sim_id in self._sims) if sim_id else bool(self._sims), timeout=timeout_s
+            )
+
+    def hellos(self) -> dict[str, Hello]:
+        """The hellos known now, by sim id."""
+        return dict(self._hellos)
+
+    def recv(self, timeout_s: float | None = None) -> Received | None:
+        """Pull mode: the next valid event, or None when none came within ``timeout_s``."""
+        got = self._pull(timeout_s, 1)
+        return got[0] if got else None
+
+    def recv_all(self, timeout_s: float | None = None) -> list[Received]:
+        """Pull mode: every event waiting now, waiting up to ``timeout_s`` for the first."""
+        return self._pull(timeout_s, MAX_WAITING)
+
+    def reply(self, event: Intervention, driver: str | None) -> None:
+        """Pull mode: answer an event taken by ``recv`` (None abstains; a terminal event's
+        answer is only counted). A driver not in the hello is logged and counted, not sent."""
+        sim = self._known.get(event.sim_id)
+        with self._dispatch:
+            if sim is None or self._closed:
+                return  # the simulator left since: nobody waits for this answer
+            self._answer(sim, event, driver)
+
+    def close(self) -> None:
+        """Undeclare everything (and close the session if the link owns it). Idempotent."""
+        with self._mutex:
+            if self._closed:
+                return
+            self._closed = True
+        with self._arrived:
+            self._arrived.notify_all()
+        # No lock held while undeclaring: Zenoh may wait for a callback in flight, and that
+        # callback may be waiting for the dispatch lock. Callbacks see _closed and return.
+        pubs = [sim.publisher for sim in self._known.values() if sim.publisher is not None]
+        self._known.clear()
+        for pub in pubs:
+            with contextlib.suppress(Exception):
+                pub.undeclare()
+        self._undeclare_all()
+
+    def _pull(self, timeout_s: float | None, most: int) -> list[Received]:
+        if self._handler is not None:
+            raise RuntimeError("recv() is for a link without a handler (pull mode)")
+        deadline = None if timeout_s is None else time.monotonic() + timeout_s
+        out: list[Received] = []
+        while not out:
+            with self._arrived:
+                while not self._waiting:
+                    if self._closed:
+                        raise LinkClosedError("the manager link is closed")
+                    left = None if deadline is None else deadline - time.monotonic()
+                    if left is not None and left <= 0:
+                        return out
+                    self._arrived.wait(left if left is not None else 0.5)
+                taken = [self._waiting.popleft() for _ in range(min(most, len(self._waiting)))]
+            for item in taken:  # losses run here, on the puller's thread, in order
+                if isinstance(item, str):
+                    self._sim_lost(item)
+                else:
+                    out.append(item)
+        with self._dispatch:
+            st = self._stats
+            st.events += len(out)
+            st.terminal_events += sum(r.event.terminal for r in out)
+            st.pulls += 1
+            st.max_pull = max(st.max_pull, len(out))
+        return out
+
+    # --- callbacks (Zenoh threads) ----------------------------------------------------------------
+    def _error_is_for_me(self, err: ErrorMessage) -> bool:
+        # A simulator that could not read who sent a bad delegation reports target None.
+        return err.target is None or err.target == self._own_id
+
+    def _on_error_sample(self, sample: zenoh.Sample) -> None:
+        with self._dispatch:
+            super()._on_error_sample(sample)
+
+    def _on_hello(self, sample: zenoh.Sample) -> None:
+        try:
+            hello = decode_hello(sample.payload.to_bytes())
+        except ProtocolError as exc:
+            self._reject(exc, self.keys.sim_id_of(str(sample.key_expr)))
+            return
+        if self.keys.sim_id_of(str(sample.key_expr)) == hello.sim_id:
+            self._hellos[hello.sim_id] = hello
+
+    def _fetch_hello(self, sim_id: str) -> Hello | None:
+        """Ask the simulator's queryable for its hello (a manager that joined late)."""
+        now = time.monotonic()
+        if self._hello_retry_at.get(sim_id, 0.0) > now:
+            return None
+        with self._mutex:
+            self._stats.hello_queries += 1
+        found, bad = query_hellos(self._session, self.keys, sim_id, self._hello_timeout_s)
+        for key_sim, exc in bad:
+            self._reject(exc, key_sim)
+        hello = found.get(sim_id)
+        if hello is not None:
+            self._hellos[sim_id] = hello
+            self._hello_retry_at.pop(sim_id, None)
+            return hello
+        self._hello_retry_at[sim_id] = now + 1.0  # do not query at every event of a mute sim
+        log.warning("%s: no hello from simulator %s; its events are dropped", self._own_id, sim_id)
+        return None
+
+    def _on_event(self, sample: zenoh.Sample) -> None:
+        # The manager's hot callback, one flat frame for the common case (every frame and
+        # every attribute costs on the cold cache of a callback thread). It catches
+        # everything itself. Counters written only on this thread are bumped without the
+        # mutex (one writer); `stats` reads them under it.
+        try:
+            key = str(sample.key_expr)
+            try:
+                event = decode_intervention(sample.payload.to_bytes())
+            except ProtocolError as exc:
+                self._reject(exc, self.keys.sim_id_of(key))
+                return
+            sim = self._known.get(event.sim_id)
+            if (
+                sim is None
+                or key != sim.event_key
+                or sim.hello is not self._hellos.get(event.sim_id)
+            ):
+                sim = self._admit(event, key)
+                if sim is None:
+                    return
+            try:
+                sim.fit.check(event)
+            except ProtocolError as exc:
+                self._reject(exc, event.sim_id)
+                return
+            if self._handler is None:
+                self._enqueue(Received(sim.hello, event))
+                return
+            with self._dispatch:
+                if self._closed:
+                    return
+                self._stats.events += 1
+                try:
+                    driver = self._handler(sim.hello, event)
+                except Exception:
+                    log.exception("%s: handler failed on %s", self._own_id, event)
+                    self._stats.handler_errors += 1
+                    return
+                self._answer(sim, event, driver)
+        except Exception:
+            if not self._closed:
+                log.exception("%s: unexpected error handling an event", self._own_id)
+
+    def _enqueue(self, item: Received | str) -> None:
+        with self._arrived:
+            if len(self._waiting) >= MAX_WAITING:
+                self._waiting.popleft()
+                self._stats.overflow += 1
+            self._waiting.append(item)
+            self._arrived.notify()
+
+    def _admit(self, event: Intervention, key: str) -> _Sim | None:
+        """The slow path of an event: a simulator seen for the first time (or with a new
+        hello), or a key that does not match. Returns the simulator's record, or None when the
+        event is dropped (rejected, or no hello)."""
+        sim_id = event.sim_id
+        if key != self.keys.event(sim_id):
+            problem = f"{sim_id!r} published on key {key!r}"
+            self._reject(
+                field_error("intervention.sim_id", problem, event), self.keys.sim_id_of(key)
+            )
+            return None
+        sim = self._known.get(sim_id)
+        hello = self._hellos.get(sim_id)
+        if sim is None or sim.hello is not hello:
+            hello = hello or self._fetch_hello(sim_id)
+            if hello is None:
+                self._stats.no_hello += 1
+                return None
+            sim = self._known[sim_id] = _Sim(hello, sim.publisher if sim else None, key)
+        return sim
+
+    def _answer(self, sim: _Sim, event: Intervention, driver: str | None) -> None:
+        """Send the manager's answer to a valid event (caller holds the dispatch lock)."""
+        st = self._stats
+        if event.terminal:
+            if self._handler is not None:
+                st.terminal_events += 1
+            return
+        if driver is None:
+            st.abstained += 1
+            return
+        if driver not in sim.fit.drivers:
+            log.error(
+                "%s: the manager chose %r, not one of %s: no reply sent",
+                self._own_id,
+                driver,
+                list(sim.hello.drivers),
+            )
+            st.handler_errors += 1
+            return
+        pub = sim.publisher
+        if pub is None:
+            pub = sim.publisher = self._session.declare_publisher(
+                self.keys.delegation(event.sim_id),
+                congestion_control=zenoh.CongestionControl.BLOCK,
+                express=self._express,
+            )
+        # Every field was validated already (the event, the driver against the hello, the id).
+        pub.put(
+            _encode(
+                _trusted(
+                    Delegation,
+                    event.sim_id,
+                    event.episode,
+                    event.seq,
+                    driver,
+                    self._own_id,
+                    protocol=PROTOCOL_VERSION,
+                )
+            )
+        )
+        st.replies += 1
+
+    def _on_sim_alive(self, sample: zenoh.Sample) -> None:
+        sim_id = self.keys.sim_id_of(str(sample.key_expr))
+        if sim_id is None:
+            return
+        with self._mutex:
+            if sample.kind == zenoh.SampleKind.PUT:
+                self._sims.add(sim_id)
+            else:
+                self._sims.discard(sim_id)
+                self._stats.sims_lost += 1
+            self._sims_changed.notify_all()
+        if sample.kind == zenoh.SampleKind.PUT:
+            return
+        with self._dispatch:
+            # A restarted simulator may come back with another hello: forget this one.
+            self._hellos.pop(sim_id, None)
+            self._hello_retry_at.pop(sim_id, None)
+            sim = self._known.pop(sim_id, None)
+            if sim is not None and sim.publisher is not None:
+                sim.publisher.undeclare()
+            if self._handler is None:
+                self._enqueue(sim_id)  # told in order with the events, by recv
+            else:
+                self._sim_lost(sim_id)
+
+    def _sim_lost(self, sim_id: str) -> None:
+        with self._dispatch:
+            if self._on_sim_lost is not None and not self._closed:
+                self._on_sim_lost(sim_id)
+
+
+__all__ = [
+    "MAX_WAITING",
+    "Handler",
+    "ManagerLink",
+    "ManagerStats",
+    "Received",
+    "query_hellos",
+]

@@ -1,0 +1,37 @@
+"""What a process that holds a Zenoh session needs to stop cleanly (sim-server, manager-agent,
+the experiment runners): an unclosed session hangs the process at exit, so a signal must end
+the main loop *and* let the cleanup run to its end."""
+
+from __future__ import annotations
+
+import signal
+
+
+class StopSignals:
+    """Clean shutdown of a process that holds a Zenoh session.
+
+    ``arm()``: SIGINT and SIGTERM raise KeyboardInterrupt in the main thread, once. Installed
+    explicitly, so a SIGINT inherited as ignored (a background job of a script) still stops the
+    process; one-shot, because a terminal and a parent runner often send one each.
+    ``disarm()``: from the start of the cleanup on, both are ignored at the OS level (Python
+    restores the default SIGINT action while it finalizes, and a late signal would kill the
+    exit): an unclosed session hangs the process, so the cleanup must run to its end.
+    """
+
+    def __init__(self) -> None:
+        self.stopping = False
+
+    def arm(self) -> StopSignals:
+        def on_stop(_signum: int, _frame: object) -> None:
+            if not self.stopping:
+                self.stopping = True
+                raise KeyboardInterrupt
+
+        signal.signal(signal.SIGINT, on_stop)
+        signal.signal(signal.SIGTERM, on_stop)
+        return self
+
+    def disarm(self) -> None:
+        self.stopping = True
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)

@@ -1,0 +1,391 @@
+"""The simulator's end of the protocol: :class:`SimulatorLink` publishes events, waits for
+delegations and serves the hello (README.md, "The exchange", "Delegation rules").
+
+``request`` is called from the simulator's own thread and waits on a lock with a timeout (never
+an untimed wait: a signal handler that only sets a flag could not end it). What the episode
+runner needs of it is :class:`DelegationChannel`, so a runner can be driven by any channel.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, Final, Protocol, Self
+
+import zenoh
+
+from protocol.codec import decode_delegation, peek
+from protocol.errors import ProtocolError
+from protocol.keys import KeySpace, check_id
+from protocol.link import BaseLink, LinkClosedError, log
+from protocol.messages import (
+    Delegation,
+    ErrorMessage,
+    Hello,
+    HelloFit,
+    Intervention,
+    check_delegation_against_hello,
+)
+from protocol.transport import TransportConfig, open_session
+
+#: How many recently finished (episode, seq) exchanges a simulator remembers, to tell a
+#: duplicate or late reply from a stale one.
+RECENT_EXCHANGES: Final = 256
+
+
+class NoManagerError(RuntimeError):
+    """``request`` ended early: no manager is alive (or the accepted one vanished).
+
+    Raised instead of returning None so that the simulator cannot mistake "nobody is there"
+    for "the manager was slow"; the recommended reaction is to end the episode with outcome
+    ``aborted`` and :meth:`SimulatorLink.wait_for_manager` before the next one.
+    """
+
+
+class DelegationChannel(Protocol):
+    """What an episode runner needs from its link to the managers (``SimulatorLink`` is one)."""
+
+    keys: KeySpace
+    hello: Hello
+
+    def request(self, event: Intervention, timeout_s: float | None = None) -> Delegation | None:
+        """Publish a non-terminal event; the delegation that answers it, or None on timeout."""
+        ...
+
+    def publish(self, event: Intervention) -> None:
+        """Publish an event nobody answers (a terminal one)."""
+        ...
+
+    def managers_alive(self) -> set[str]: ...
+
+    def wait_for_manager(self, timeout_s: float, manager_id: str | None = None) -> bool: ...
+
+
+@dataclass
+class SimulatorStats:
+    """Counters of a :class:`SimulatorLink`; ``stats`` returns a copy (consistent when taken
+    between requests: the hot path bumps its counters without a lock)."""
+
+    events_published: int = 0  # every event sent, requests and terminal ones
+    requests: int = 0  # events that waited for a delegation
+    accepted: int = 0  # requests answered by a valid delegation
+    timeouts: int = 0  # requests that got no valid delegation in time
+    no_manager: int = 0  # requests ended early by NoManagerError
+    duplicates: int = 0  # further delegations for an already answered (episode, seq)
+    late: int = 0  # delegations for an (episode, seq) whose request had timed out
+    stale: int = 0  # delegations for any other (episode, seq)
+    foreign: int = 0  # delegations from a manager other than accept_from
+    rejected: int = 0  # received messages rejected (malformed, version, type, field)
+    rejected_by_code: dict[str, int] = field(default_factory=dict)
+    errors_sent: int = 0  # error messages published about rejected input
+    errors_suppressed: int = 0  # error messages not published (rate limit)
+    errors_received: int = 0  # error messages from managers about this simulator
+    hello_queries: int = 0  # hello queries answered
+    managers_lost: int = 0  # manager liveliness tokens that disappeared
+
+
+class _Exchange:
+    """One request's rendezvous between the simulator's thread and Zenoh's callback threads.
+
+    Exactly one party settles it: the delegation callback (a valid answer), the liveliness
+    callback or ``close`` (an abort), or the waiter itself when its timeout passes. ``_claim``
+    is a non-blocking lock acquire, atomic without any mutex, so the hot path takes no lock
+    but the one it waits on. A fresh exchange per request means that a late signal can only
+    touch a finished exchange, never the next one.
+    """
+
+    __slots__ = ("_claim", "_done", "aborted", "key", "result")
+
+    def __init__(self, key: tuple[int, int]) -> None:
+        self.key = key
+        self.result: Delegation | None = None
+        self.aborted: str | None = None
+        self._claim = threading.Lock()
+        self._done = threading.Lock()
+        self._done.acquire()
+
+    def settle(self, result: Delegation | None, aborted: str | None = None) -> bool:
+        """Settle with an answer or an abort reason; False if somebody settled first."""
+        if not self._claim.acquire(False):
+            return False
+        self.result = result
+        self.aborted = aborted
+        self._done.release()  # last: the waiter needs the GIL as soon as it wakes
+        return True
+
+    def wait(self, timeout_s: float) -> None:
+        """Return once settled, settling as a timeout (result None) when it runs out."""
+        if not self._done.acquire(timeout=timeout_s) and not self.settle(None):
+            # Settled in the instant the timeout ran out: its fields are set before the
+            # release, which is imminent.
+            self._done.acquire(timeout=5.0)
+
+
+class SimulatorLink(BaseLink):
+    """The simulator's end: publishes events, waits for delegations, serves its hello.
+
+    ``request`` and ``publish`` are called by one thread at a time (a simulator's episode is
+    sequential); everything else is thread-safe. Rules (README.md, "Delegation rules"): the
+    first valid delegation for the pending (episode, seq) wins; later ones for it are
+    duplicates; replies for other exchanges are late (their request timed out) or stale; a
+    driver not in ``hello.drivers`` is rejected and reported. With ``accept_from`` only that
+    manager's delegations count (others: ``foreign``).
+    """
+
+    def __init__(
+        self,
+        session: zenoh.Session,
+        keys: KeySpace,
+        hello: Hello,
+        *,
+        accept_from: str | None = None,
+        on_error: Callable[[ErrorMessage], None] | None = None,
+        express: bool = True,
+        max_errors_per_s: float = 20.0,
+        linger_s: float = 0.2,
+    ) -> None:
+        """``linger_s``: how long ``close`` lets the last published event travel before the
+        liveliness token goes. Zenoh delivers data and liveliness on different paths, so a
+        manager could otherwise see the simulator vanish before its terminal event arrives,
+        and drop that episode."""
+        super().__init__(session, hello.sim_id, max_errors_per_s)
+        self._linger_s = linger_s
+        self._last_publish = -math.inf
+        self.keys = keys
+        self.hello = hello
+        self.accept_from = None if accept_from is None else check_id(accept_from, "accept_from")
+        self._on_error = on_error
+        self._stats = SimulatorStats()
+        fit = HelloFit(hello)
+        # The simulator's own events must fit its hello (a bug here is the simulator's).
+        self._check = fit.check
+        self._drivers = fit.drivers
+        self._hello_bytes = hello.encode()
+        self._hello_key = keys.hello(hello.sim_id)
+        # The request in flight, if any. Written only by the requesting thread; the callbacks
+        # read it and settle it. _recent: how finished exchanges ended, written before the
+        # exchange is cleared, so a callback that misses the exchange finds its record.
+        self._exchange: _Exchange | None = None
+        self._recent: dict[tuple[int, int], str] = {}
+        self._managers: set[str] = set()
+        self._managers_changed = threading.Condition(self._mutex)
+        sim = hello.sim_id
+        block = zenoh.CongestionControl.BLOCK
+        try:
+            self._error_pub = self._declare(
+                session.declare_publisher(keys.sim_error(sim), congestion_control=block)
+            )
+            self._event_pub = self._declare(
+                session.declare_publisher(
+                    keys.event(sim), congestion_control=block, express=express
+                )
+            )
+            self._declare(session.declare_subscriber(keys.delegation(sim), self._on_delegation))
+            self._declare(
+                session.declare_queryable(self._hello_key, self._guard(self._on_hello_query))
+            )
+            self._declare(
+                session.declare_subscriber(
+                    keys.all_manager_errors, self._guard(self._on_error_sample)
+                )
+            )
+            self._declare(
+                session.liveliness().declare_subscriber(
+                    keys.alive_managers, self._guard(self._on_manager_alive), history=True
+                )
+            )
+            self._declare(session.liveliness().declare_token(keys.alive_sim(sim)))
+            session.put(self._hello_key, self._hello_bytes, congestion_control=block)
+        except BaseException:
+            self._undeclare_all()
+            raise
+
+    @classmethod
+    def open(cls, transport: TransportConfig, keys: KeySpace, hello: Hello, **kwargs: Any) -> Self:
+        """A link on a session of its own, closed with the link."""
+        session = open_session(transport)
+        try:
+            link = cls(session, keys, hello, **kwargs)
+        except BaseException:
+            session.close()
+            raise
+        link._own_session = True
+        return link
+
+    # --- the simulator's calls -----------------------------------------------------------------
+    def request(self, event: Intervention, timeout_s: float | None = None) -> Delegation | None:
+        """Publish a non-terminal event and wait for its delegation.
+
+        Returns the first valid delegation for (event.episode, event.seq), or None after
+        ``timeout_s`` (default ``hello.reply_timeout_s``). Raises :class:`NoManagerError` at
+        once when no (accepted) manager is alive, or as soon as the last one vanishes while
+        waiting; the event has been published in both cases.
+        """
+        if event.terminal:
+            raise ValueError("a terminal event gets no reply: use publish()")
+        self._check(event)
+        if timeout_s is None:
+            timeout_s = self.hello.reply_timeout_s
+        elif not 0.0 <= timeout_s <= threading.TIMEOUT_MAX:  # a negative one waits for ever
+            raise ValueError(f"timeout_s must be >= 0 and finite, got {timeout_s!r}")
+        payload = event.encode()
+        if self._closed:
+            raise LinkClosedError("the simulator link is closed")
+        if self._exchange is not None:
+            raise RuntimeError("request() called while another request is waiting")
+        key = (event.episode, event.seq)
+        ex = self._exchange = _Exchange(key)
+        # Checked after the exchange is visible, so a manager that vanishes (or a close) in
+        # between is seen either here or by its callback, which settles the exchange.
+        if self._closed:
+            ex.settle(None, "closed")
+        elif not self._manager_present():
+            ex.settle(None, "no manager alive")  # nobody to answer: publish, do not wait
+        self._event_pub.put(payload)
+        self._last_publish = time.monotonic()
+        ex.wait(timeout_s)
+        result, aborted = ex.result, ex.aborted
+        self._remember(key, "answered" if result is not None else "timeout")
+        self._exchange = None
+        st = self._stats
+        st.requests += 1
+        st.events_published += 1
+        if result is not None:
+            st.accepted += 1
+            return result
+        if aborted is None:
+            st.timeouts += 1
+            return None
+        if aborted == "closed":
+            raise LinkClosedError("the simulator link was closed during a request")
+        st.no_manager += 1
+        raise NoManagerError(f"{self.hello.sim_id}: {aborted} (episode {key[0]}, seq {key[1]})")
+
+    def publish(self, event: Intervention) -> None:
+        """Publish an event without waiting: terminal events, or events nobody must answer."""
+        self._check(event)
+        payload = event.encode()
+        if self._closed:
+            raise LinkClosedError("the simulator link is closed")
+        self._stats.events_published += 1
+        self._event_pub.put(payload)
+        self._last_publish = time.monotonic()
+
+    def managers_alive(self) -> set[str]:
+        """Ids of the managers whose liveliness token is present now."""
+        with self._mutex:
+            return set(self._managers)
+
+    def wait_for_manager(self, timeout_s: float, manager_id: str | None = None) -> bool:
+        """Wait until a manager (``manager_id``, or the accepted one, or any) is alive."""
+        wanted = manager_id or self.accept_from
+        with self._managers_changed:
+            return self._managers_changed.wait_for(
+                lambda: (wanted in self._managers) if wanted else bool(self._managers),
+                timeout=timeout_s,
+            )
+
+    def close(self) -> None:
+        """Undeclare everything (and close the session if the link owns it). Idempotent.
+        Waits up to ``linger_s`` after the last published event first (see ``__init__``)."""
+        wait = self._linger_s - (time.monotonic() - self._last_publish)
+        if wait > 0 and not self._closed:
+            time.sleep(wait)
+        with self._mutex:
+            if self._closed:
+                return
+            self._closed = True
+        ex = self._exchange
+        if ex is not None:
+            ex.settle(None, "closed")
+        self._undeclare_all()
+
+    def _remember(self, key: tuple[int, int], state: str) -> None:
+        recent = self._recent
+        recent[key] = state
+        if (
+            len(recent) > 2 * RECENT_EXCHANGES
+        ):  # amortised pruning: keep the newest RECENT_EXCHANGES
+            self._recent = dict(list(recent.items())[-RECENT_EXCHANGES:])
+
+    # --- callbacks (Zenoh threads) ----------------------------------------------------------------
+    def _manager_present(self) -> bool:
+        if self.accept_from is not None:
+            return self.accept_from in self._managers
+        return bool(self._managers)
+
+    def _on_delegation(self, sample: zenoh.Sample) -> None:
+        # The simulator's hot callback: one flat function (every frame costs on a cold cache).
+        # Its counters are written on this thread only (one thread per Zenoh subscriber).
+        try:
+            data = sample.payload.to_bytes()
+            try:
+                d = decode_delegation(data)
+            except ProtocolError as exc:
+                self._reject(exc, peek(data, "manager_id"))
+                return
+            if d.sim_id != self._own_id or d.driver not in self._drivers:
+                self._reject_delegation(d)
+                return
+            st = self._stats
+            if self.accept_from is not None and d.manager_id != self.accept_from:
+                st.foreign += 1
+                return
+            ex = self._exchange
+            if ex is not None and ex.key == (d.episode, d.seq):
+                if ex.settle(d):
+                    return
+                # Settled first by an abort or the waiter's timeout, or answered already.
+                if ex.result is not None:
+                    st.duplicates += 1
+                else:
+                    st.late += 1
+                return
+            state = self._recent.get((d.episode, d.seq))
+            if state == "answered":
+                st.duplicates += 1
+            elif state == "timeout":
+                st.late += 1
+            else:
+                st.stale += 1
+        except Exception:
+            if not self._closed:
+                log.exception("%s: unexpected error handling a delegation", self._own_id)
+
+    def _reject_delegation(self, d: Delegation) -> None:
+        try:
+            check_delegation_against_hello(d, self.hello)
+        except ProtocolError as exc:
+            self._reject(exc, d.manager_id)
+
+    def _on_hello_query(self, query: zenoh.Query) -> None:
+        query.reply(self._hello_key, self._hello_bytes)
+        with self._mutex:
+            self._stats.hello_queries += 1
+
+    def _on_manager_alive(self, sample: zenoh.Sample) -> None:
+        mid = self.keys.manager_id_of(str(sample.key_expr))
+        if mid is None:
+            return
+        with self._mutex:
+            if sample.kind == zenoh.SampleKind.PUT:
+                self._managers.add(mid)
+            else:
+                self._managers.discard(mid)
+                self._stats.managers_lost += 1
+            self._managers_changed.notify_all()
+        ex = self._exchange
+        if ex is not None and not self._manager_present():
+            ex.settle(None, f"manager {mid} vanished and no other is alive")
+
+
+__all__ = [
+    "DelegationChannel",
+    "LinkClosedError",
+    "NoManagerError",
+    "SimulatorLink",
+    "SimulatorStats",
+]
