@@ -1,6 +1,7 @@
 """The wire contract between ``sim_server`` and ``manager_agent``, one module per section of
 README.md: ``vocabulary`` (cues, outcomes, asking rules), ``messages`` (the schema),
-``codec`` (bytes and errors), ``keys``, ``transport``, ``simulator_link``, ``manager_link``.
+``codec`` (bytes and errors), ``keys``, ``transport``, ``simulator_link``, ``manager_link``
+(with ``link``, ``stats``, ``hellos``, ``inbox`` and ``process`` beside them).
 
 Imports neither the simulator nor torch: a manager can be written with this package alone
 (see ``protocol/examples/minimal_manager.py``) or, in another language, from README.md.
@@ -15,9 +16,11 @@ from protocol.codec import (
     encode,
 )
 from protocol.errors import CODES, ProtocolError
+from protocol.hellos import query_hellos
+from protocol.inbox import Received
 from protocol.keys import DEFAULT_PREFIX, KeySpace, is_key_safe
 from protocol.link import LinkClosedError
-from protocol.manager_link import Handler, ManagerLink, ManagerStats, Received, query_hellos
+from protocol.manager_link import Handler, ManagerLink
 from protocol.messages import (
     MAX_PAYLOAD_BYTES,
     MESSAGE_TYPES,
@@ -31,12 +34,8 @@ from protocol.messages import (
     make_hello,
 )
 from protocol.process import StopSignals
-from protocol.simulator_link import (
-    DelegationChannel,
-    NoManagerError,
-    SimulatorLink,
-    SimulatorStats,
-)
+from protocol.simulator_link import DelegationChannel, NoManagerError, SimulatorLink
+from protocol.stats import ManagerStats, SimulatorStats
 from protocol.transport import TransportConfig, open_session
 from protocol.version import PROTOCOL_VERSION
 from protocol.vocabulary import (

@@ -16,19 +16,18 @@ from __future__ import annotations
 
 import contextlib
 import threading
-import time
-from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass, field
-from typing import Any, Final, NamedTuple, Self
+from typing import Any, Final, Self
 
 import msgspec
 import zenoh
 
 from protocol.codec import decode_hello, decode_intervention
 from protocol.errors import ProtocolError
+from protocol.hellos import HelloBook
+from protocol.inbox import MAX_WAITING, Inbox, Received
 from protocol.keys import KeySpace, check_id
-from protocol.link import BaseLink, LinkClosedError, log
+from protocol.link import BaseLink, log
 from protocol.messages import (
     Delegation,
     ErrorMessage,
@@ -38,6 +37,7 @@ from protocol.messages import (
     _encode,
     field_error,
 )
+from protocol.stats import ManagerStats
 from protocol.transport import TransportConfig, open_session
 from protocol.version import PROTOCOL_VERSION
 
@@ -47,62 +47,6 @@ Handler = Callable[[Hello, Intervention], "str | None"]
 #: msgspec's own constructor, without the schema's second validation (``_Schema.__call__``):
 #: for a reply whose every field was validated already.
 _trusted: Final = msgspec.StructMeta.__call__
-#: Events a pull-mode link keeps for its manager; beyond it the oldest is dropped (counted).
-MAX_WAITING: Final = 4096
-
-
-class Received(NamedTuple):
-    """An event taken from a pull-mode link, with its simulator's hello."""
-
-    hello: Hello
-    event: Intervention
-
-
-@dataclass
-class ManagerStats:
-    """Counters of a :class:`ManagerLink`; ``stats`` returns a consistent copy."""
-
-    events: int = 0  # valid events handed to the manager (terminal included)
-    terminal_events: int = 0
-    replies: int = 0  # delegations published
-    abstained: int = 0  # non-terminal events the manager answered with None
-    handler_errors: int = 0  # handler raised, or the manager chose a driver not in the hello
-    rejected: int = 0  # received messages rejected (malformed, version, type, field)
-    rejected_by_code: dict[str, int] = field(default_factory=dict)
-    no_hello: int = 0  # events dropped because the sim's hello could not be obtained
-    hello_queries: int = 0  # hello fetches by query
-    errors_sent: int = 0
-    errors_suppressed: int = 0
-    errors_received: int = 0  # error messages from simulators about this manager
-    sims_lost: int = 0  # simulator liveliness tokens that disappeared
-    pulls: int = 0  # pull mode: recv/recv_all calls that returned events
-    max_pull: int = 0  # pull mode: most events returned by one call
-    overflow: int = 0  # pull mode: events dropped because MAX_WAITING were waiting
-
-
-def query_hellos(
-    session: zenoh.Session, keys: KeySpace, sim_id: str | None, timeout_s: float
-) -> tuple[dict[str, Hello], list[tuple[str | None, ProtocolError]]]:
-    """Ask the hello queryable of ``sim_id`` (None: of every simulator under the prefix).
-
-    Returns the valid hellos by sim id (a hello must come from its own sim's key) and the
-    rejected replies with the sim id of their key. Blocks up to ``timeout_s``: never call it
-    from a link's callback while that link's events wait behind it.
-    """
-    found: dict[str, Hello] = {}
-    bad: list[tuple[str | None, ProtocolError]] = []
-    for reply in session.get(keys.hello(sim_id) if sim_id else keys.all_hellos, timeout=timeout_s):
-        if reply.ok is None:
-            continue
-        key_sim = keys.sim_id_of(str(reply.ok.key_expr))
-        try:
-            hello = decode_hello(reply.ok.payload.to_bytes())
-        except ProtocolError as exc:
-            bad.append((key_sim, exc))
-            continue
-        if hello.sim_id == key_sim:
-            found[hello.sim_id] = hello
-    return found, bad
 
 
 class _Sim:
@@ -150,17 +94,13 @@ class ManagerLink(BaseLink):
         self.manager_id = manager_id
         self.sims = sims
         self._handler = handler
-        # Pull mode: events (Received) and losses (str) in arrival order.
-        self._waiting: deque[Received | str] = deque()
-        self._arrived = threading.Condition(threading.Lock())
+        self._inbox = Inbox()  # pull mode: events and losses, in arrival order
         self._on_sim_lost = on_sim_lost
         self._on_error = on_error
         self._express = express
-        self._hello_timeout_s = hello_timeout_s
         self._stats = ManagerStats()
         self._dispatch = threading.RLock()
-        self._hellos: dict[str, Hello] = {}
-        self._hello_retry_at: dict[str, float] = {}
+        self._hellos = HelloBook(session, keys, hello_timeout_s)
         self._known: dict[str, _Sim] = {}
         self._sims: set[str] = set()
         self._sims_changed = threading.Condition(self._mutex)
@@ -234,7 +174,7 @@ class ManagerLink(BaseLink):
 
     def hellos(self) -> dict[str, Hello]:
         """The hellos known now, by sim id."""
-        return dict(self._hellos)
+        return dict(self._hellos.known)
 
     def recv(self, timeout_s: float | None = None) -> Received | None:
         """Pull mode: the next valid event, or None when none came within ``timeout_s``."""
@@ -244,6 +184,10 @@ class ManagerLink(BaseLink):
     def recv_all(self, timeout_s: float | None = None) -> list[Received]:
         """Pull mode: every event waiting now, waiting up to ``timeout_s`` for the first."""
         return self._pull(timeout_s, MAX_WAITING)
+
+    def waiting(self) -> int:
+        """Pull mode: how many items (events, losses) wait to be taken now."""
+        return len(self._inbox)
 
     def reply(self, event: Intervention, driver: str | None) -> None:
         """Pull mode: answer an event taken by ``recv`` (None abstains; a terminal event's
@@ -260,8 +204,7 @@ class ManagerLink(BaseLink):
             if self._closed:
                 return
             self._closed = True
-        with self._arrived:
-            self._arrived.notify_all()
+        self._inbox.close()
         # No lock held while undeclaring: Zenoh may wait for a callback in flight, and that
         # callback may be waiting for the dispatch lock. Callbacks see _closed and return.
         pubs = [sim.publisher for sim in self._known.values() if sim.publisher is not None]
@@ -274,29 +217,14 @@ class ManagerLink(BaseLink):
     def _pull(self, timeout_s: float | None, most: int) -> list[Received]:
         if self._handler is not None:
             raise RuntimeError("recv() is for a link without a handler (pull mode)")
-        deadline = None if timeout_s is None else time.monotonic() + timeout_s
-        out: list[Received] = []
-        while not out:
-            with self._arrived:
-                while not self._waiting:
-                    if self._closed:
-                        raise LinkClosedError("the manager link is closed")
-                    left = None if deadline is None else deadline - time.monotonic()
-                    if left is not None and left <= 0:
-                        return out
-                    self._arrived.wait(left if left is not None else 0.5)
-                taken = [self._waiting.popleft() for _ in range(min(most, len(self._waiting)))]
-            for item in taken:  # losses run here, on the puller's thread, in order
-                if isinstance(item, str):
-                    self._sim_lost(item)
-                else:
-                    out.append(item)
+        out = self._inbox.take(timeout_s, most, self._sim_lost)
         with self._dispatch:
             st = self._stats
             st.events += len(out)
             st.terminal_events += sum(r.event.terminal for r in out)
-            st.pulls += 1
+            st.pulls += bool(out)
             st.max_pull = max(st.max_pull, len(out))
+            st.overflow = self._inbox.dropped
         return out
 
     # --- callbacks (Zenoh threads) ----------------------------------------------------------------
@@ -314,27 +242,20 @@ class ManagerLink(BaseLink):
         except ProtocolError as exc:
             self._reject(exc, self.keys.sim_id_of(str(sample.key_expr)))
             return
-        if self.keys.sim_id_of(str(sample.key_expr)) == hello.sim_id:
-            self._hellos[hello.sim_id] = hello
+        self._hellos.heard(str(sample.key_expr), hello)
 
     def _fetch_hello(self, sim_id: str) -> Hello | None:
         """Ask the simulator's queryable for its hello (a manager that joined late)."""
-        now = time.monotonic()
-        if self._hello_retry_at.get(sim_id, 0.0) > now:
-            return None
+        hello, bad = self._hellos.fetch(sim_id)
         with self._mutex:
-            self._stats.hello_queries += 1
-        found, bad = query_hellos(self._session, self.keys, sim_id, self._hello_timeout_s)
+            self._stats.hello_queries = self._hellos.queries
         for key_sim, exc in bad:
             self._reject(exc, key_sim)
-        hello = found.get(sim_id)
-        if hello is not None:
-            self._hellos[sim_id] = hello
-            self._hello_retry_at.pop(sim_id, None)
-            return hello
-        self._hello_retry_at[sim_id] = now + 1.0  # do not query at every event of a mute sim
-        log.warning("%s: no hello from simulator %s; its events are dropped", self._own_id, sim_id)
-        return None
+        if hello is None:
+            log.warning(
+                "%s: no hello from simulator %s; its events are dropped", self._own_id, sim_id
+            )
+        return hello
 
     def _on_event(self, sample: zenoh.Sample) -> None:
         # The manager's hot callback, one flat frame for the common case (every frame and
@@ -352,7 +273,7 @@ class ManagerLink(BaseLink):
             if (
                 sim is None
                 or key != sim.event_key
-                or sim.hello is not self._hellos.get(event.sim_id)
+                or sim.hello is not self._hellos.known.get(event.sim_id)
             ):
                 sim = self._admit(event, key)
                 if sim is None:
@@ -363,7 +284,7 @@ class ManagerLink(BaseLink):
                 self._reject(exc, event.sim_id)
                 return
             if self._handler is None:
-                self._enqueue(Received(sim.hello, event))
+                self._inbox.put(Received(sim.hello, event))
                 return
             with self._dispatch:
                 if self._closed:
@@ -380,14 +301,6 @@ class ManagerLink(BaseLink):
             if not self._closed:
                 log.exception("%s: unexpected error handling an event", self._own_id)
 
-    def _enqueue(self, item: Received | str) -> None:
-        with self._arrived:
-            if len(self._waiting) >= MAX_WAITING:
-                self._waiting.popleft()
-                self._stats.overflow += 1
-            self._waiting.append(item)
-            self._arrived.notify()
-
     def _admit(self, event: Intervention, key: str) -> _Sim | None:
         """The slow path of an event: a simulator seen for the first time (or with a new
         hello), or a key that does not match. Returns the simulator's record, or None when the
@@ -400,7 +313,7 @@ class ManagerLink(BaseLink):
             )
             return None
         sim = self._known.get(sim_id)
-        hello = self._hellos.get(sim_id)
+        hello = self._hellos.known.get(sim_id)
         if sim is None or sim.hello is not hello:
             hello = hello or self._fetch_hello(sim_id)
             if hello is None:
@@ -466,13 +379,12 @@ class ManagerLink(BaseLink):
             return
         with self._dispatch:
             # A restarted simulator may come back with another hello: forget this one.
-            self._hellos.pop(sim_id, None)
-            self._hello_retry_at.pop(sim_id, None)
+            self._hellos.forget(sim_id)
             sim = self._known.pop(sim_id, None)
             if sim is not None and sim.publisher is not None:
                 sim.publisher.undeclare()
             if self._handler is None:
-                self._enqueue(sim_id)  # told in order with the events, by recv
+                self._inbox.put(sim_id)  # told in order with the events, by recv
             else:
                 self._sim_lost(sim_id)
 
@@ -483,10 +395,7 @@ class ManagerLink(BaseLink):
 
 
 __all__ = [
-    "MAX_WAITING",
     "Handler",
     "ManagerLink",
     "ManagerStats",
-    "Received",
-    "query_hellos",
 ]

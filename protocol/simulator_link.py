@@ -12,7 +12,6 @@ import math
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from typing import Any, Final, Protocol, Self
 
 import zenoh
@@ -29,6 +28,7 @@ from protocol.messages import (
     Intervention,
     check_delegation_against_hello,
 )
+from protocol.stats import SimulatorStats
 from protocol.transport import TransportConfig, open_session
 
 #: How many recently finished (episode, seq) exchanges a simulator remembers, to tell a
@@ -62,29 +62,6 @@ class DelegationChannel(Protocol):
     def managers_alive(self) -> set[str]: ...
 
     def wait_for_manager(self, timeout_s: float, manager_id: str | None = None) -> bool: ...
-
-
-@dataclass
-class SimulatorStats:
-    """Counters of a :class:`SimulatorLink`; ``stats`` returns a copy (consistent when taken
-    between requests: the hot path bumps its counters without a lock)."""
-
-    events_published: int = 0  # every event sent, requests and terminal ones
-    requests: int = 0  # events that waited for a delegation
-    accepted: int = 0  # requests answered by a valid delegation
-    timeouts: int = 0  # requests that got no valid delegation in time
-    no_manager: int = 0  # requests ended early by NoManagerError
-    duplicates: int = 0  # further delegations for an already answered (episode, seq)
-    late: int = 0  # delegations for an (episode, seq) whose request had timed out
-    stale: int = 0  # delegations for any other (episode, seq)
-    foreign: int = 0  # delegations from a manager other than accept_from
-    rejected: int = 0  # received messages rejected (malformed, version, type, field)
-    rejected_by_code: dict[str, int] = field(default_factory=dict)
-    errors_sent: int = 0  # error messages published about rejected input
-    errors_suppressed: int = 0  # error messages not published (rate limit)
-    errors_received: int = 0  # error messages from managers about this simulator
-    hello_queries: int = 0  # hello queries answered
-    managers_lost: int = 0  # manager liveliness tokens that disappeared
 
 
 class _Exchange:

@@ -32,7 +32,7 @@ import sys
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 
-from protocol import Intervention, NoManagerError, SimulatorLink
+from protocol import DelegationChannel, Intervention, NoManagerError
 from sim_server.episodes import Episode, EpisodeResult, Scenario
 from sim_server.results import ResultsWriter
 from sim_server.teams import Team
@@ -109,7 +109,7 @@ class Runner:
     def run_managed(
         self,
         episodes: Iterable[tuple[str, int]],
-        link: SimulatorLink,
+        link: DelegationChannel,
         manager_wait_s: float,
         max_attempts: int = 5,
     ) -> None:
@@ -142,7 +142,7 @@ class Runner:
                 link.publish(terminal)  # after the record: see the module docstring
                 break
 
-    def _managed_episode(self, task: str, seed: int, episode_id: int, link: SimulatorLink):
+    def _managed_episode(self, task: str, seed: int, episode_id: int, link: DelegationChannel):
         ep = self._episode(task, seed)
         sim_id = link.hello.sim_id
         events: list[list] = []
@@ -168,7 +168,15 @@ class Runner:
         events.append([point.seq, point.step, list(point.cues), None])
         return ep.result(), events, to_event(sim_id, episode_id, ep, point)
 
-    def _abort(self, ep: Episode, link, event: Intervention, episode_id: int, events, why: str):
+    def _abort(
+        self,
+        ep: Episode,
+        link: DelegationChannel,
+        event: Intervention,
+        episode_id: int,
+        events,
+        why: str,
+    ):
         aborted = ep.result(aborted=True)
         self._record(aborted, "managed", episode=episode_id, events=events, abort_reason=why)
         # The unanswered event, turned into the episode's end: the next seq, no new cues.

@@ -80,7 +80,7 @@ def test_recv_all_takes_every_waiting_event_in_arrival_order(net: Net, peer: zen
             for sim in sims:
                 assert sim.wait_for_manager(5.0)
             waiting = [_request_in_thread(s, make_event(0, sim_id=s.hello.sim_id)) for s in sims]
-            assert wait_until(lambda: len(manager._waiting) == 3)
+            assert wait_until(lambda: manager.waiting() == 3)
             batch = manager.recv_all(1.0)
             assert sorted(r.event.sim_id for r in batch) == ["sim-0", "sim-1", "sim-2"]
             for got in batch:
