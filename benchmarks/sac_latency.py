@@ -3,7 +3,7 @@ wall time to train the distracted team's manager (blind human + error-free AI) t
 
     hybrid-bench sac_latency [--decisions 20000] [--seed 0] [--eval-every 10]
 
-Targets (issue 5): decide() p50 <= 100 us; training to the target level <= 5 minutes.
+Targets: decide() p50 <= 100 us; training to the target level <= 5 minutes.
 The target level: greedy n_g on the held-out seeds not below the AI solo driver's by more than
 5 points (paired one-sided 95 % bound), checked every ``--eval-every`` learning episodes.
 """

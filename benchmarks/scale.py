@@ -1,4 +1,4 @@
-"""Scale: episodes/s of N simulators against one manager through one router (issue 7, item 2).
+"""Scale: episodes/s of N simulators against one manager through one router.
 
     hybrid-bench scale [--sims 1,2,4] [--episodes-per-sim 90] [--manager random] [--no-acl]
                        [--json]

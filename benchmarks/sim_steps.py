@@ -3,7 +3,7 @@ stepping the same three bodies in the same run.
 
     hybrid-bench sim_steps [--episodes 300] [--team night1_none]
 
-Target (issue 3): >= 10,000 simulated steps/s on one core.
+Target: >= 10,000 simulated steps/s on one core.
 """
 
 from __future__ import annotations

@@ -1,5 +1,5 @@
 """Fuzz the protocol decoder: whatever bytes arrive, a decoder returns a message or raises
-``ProtocolError``, never anything else, and never slowly (issue 7, item 5).
+``ProtocolError``, never anything else, and never slowly.
 
     python -m experiments.fuzz                        # 100,000 hypothesis inputs (+ atheris)
     python -m experiments.fuzz --inputs 2000 --no-atheris      # what CI runs (tests/deploy)

@@ -24,7 +24,7 @@ from gymnasium.envs.registration import register, registry
 INPROCESS_ID = "HybridDelegation-v0"
 REMOTE_ID = "HybridDelegationRemote-v0"
 
-# No max_episode_steps: the simulator has its own time limit (SPEC: about twice the free-flow
+# No max_episode_steps: the simulator has its own time limit (docs/design.md: about twice the free-flow
 # time), which ends an episode as truncated; a TimeLimit on decisions would cut it elsewhere.
 if INPROCESS_ID not in registry:
     register(

@@ -1,7 +1,7 @@
 """What the in-process and the remote environment share: spaces, reward, info, episode ends.
 
 Kept free of ``sim_server`` on purpose: the remote environment plays the manager's side and,
-like ``manager_agent``, must work with nothing but the protocol (SPEC "The manager process must
+like ``manager_agent``, must work with nothing but the protocol (docs/design.md: "the manager process must
 be able to run with no access to the simulator's code or state").
 """
 
@@ -15,7 +15,7 @@ from gymnasium import spaces
 
 from manager_agent.learning.reward import EpisodeTally, RewardConfig, episodic_reward
 
-#: ``reward_mode`` values. "terminal": the SPEC episodic reward R at the terminal step, 0
+#: ``reward_mode`` values. "terminal": the episodic reward R (docs/design.md) at the terminal step, 0
 #: before (the paper's signal). "dense": the same R spread over the steps as it accrues (the
 #: change of -tanh(penalty / delta) at each step, plus 1 at a goal), so the undiscounted return
 #: of every episode is exactly R, but a cue costs at the step that caused it.
@@ -51,7 +51,7 @@ def to_obs(values: Sequence[float]) -> np.ndarray:
 
 
 def reward_config(value: RewardConfig | Mapping[str, Any] | None) -> RewardConfig:
-    """A RewardConfig from itself, a mapping (``costs``, ``delta``) or None (the SPEC's)."""
+    """A RewardConfig from itself, a mapping (``costs``, ``delta``) or None (the design's)."""
     if value is None or isinstance(value, RewardConfig):
         return value or RewardConfig()
     known = {"costs", "delta"}
@@ -103,7 +103,7 @@ class RewardTracker:
         return float(reward)
 
     def episode_reward(self, goal: bool) -> float:
-        """R of the episode so far (SPEC "The manager's reward")."""
+        """R of the episode so far (docs/design.md, "The manager's reward")."""
         return episodic_reward(goal, self.tally.onsets, self.cfg)
 
 

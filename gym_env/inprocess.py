@@ -47,6 +47,7 @@ from gym_env.common import (
 from manager_agent.learning.reward import RewardConfig
 from protocol import ASKING_RULES
 from sim_server.episodes import TASKS, DecisionPoint, Episode, EpisodeResult, Scenario
+from sim_server.episodes.observation import ObservationBuilder
 from sim_server.episodes.scenario import ScenarioConfig, load_scenario
 from sim_server.teams import Team, load_team
 
@@ -119,11 +120,9 @@ class ManagerEnv(gym.Env[np.ndarray, np.int64]):
         self._init_seed = seed
         self._cycle = 0
         self.driver_names: tuple[str, ...] = self.team.driver_names
-        observer = Episode(
-            self.scenario, self.team, self.tasks[0], 0, asking_rule, observe_contexts
-        ).observer
-        self.obs_names: tuple[str, ...] = observer.names
-        self.obs_units: tuple[str, ...] = observer.units
+        layout = ObservationBuilder(self.scenario, self.team, observe_contexts)
+        self.obs_names: tuple[str, ...] = layout.names
+        self.obs_units: tuple[str, ...] = layout.units
         self.action_space = action_space(self.driver_names)
         self.observation_space = observation_space(len(self.obs_names))
         #: The running episode (researchers may inspect it; stepping it directly breaks the env).

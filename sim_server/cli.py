@@ -23,7 +23,7 @@ from collections.abc import Callable
 from protocol import ASKING_RULES, KeySpace, SimulatorLink, TransportConfig
 from protocol.process import StopSignals
 from sim_server.episodes import TASKS, Scenario, load_scenario
-from sim_server.server import ManagerUnavailable, Runner
+from sim_server.server import EpisodeRunner, ManagerUnavailable
 from sim_server.teams import load_team
 from sim_server.wire import hello_for
 
@@ -168,7 +168,7 @@ def main(argv: list[str] | None = None) -> int:
     from sim_server.results import ResultsWriter
 
     writer = ResultsWriter(args.results, header) if args.results else None
-    runner = Runner(
+    runner = EpisodeRunner(
         scenario,
         team,
         writer,

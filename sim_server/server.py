@@ -56,7 +56,7 @@ class RunStats:
     outcomes: dict[str, int] = field(default_factory=dict)
 
 
-class Runner:
+class EpisodeRunner:
     def __init__(
         self,
         scenario: Scenario,

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from protocol import Hello, Intervention, make_hello
 from sim_server.episodes import DecisionPoint, Episode, Scenario
-from sim_server.episodes.observation import Observer
+from sim_server.episodes.observation import ObservationBuilder
 from sim_server.teams import Team
 
 
@@ -19,7 +19,7 @@ def hello_for(
     observe_detections: bool = False,
 ) -> Hello:
     """The hello of a simulator running ``team`` in ``scenario`` (the observation's layout)."""
-    observer = Observer(scenario, team, observe_detections=observe_detections)
+    observer = ObservationBuilder(scenario, team, observe_detections=observe_detections)
     return make_hello(
         sim_id,
         team=team.name,

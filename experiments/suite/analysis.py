@@ -186,7 +186,7 @@ def team_kind(team) -> str:
 
 
 def targets(team, by_task, paired, suite: Suite) -> dict[str, Any]:
-    """The issue's targets, by paired tests on the same seeds."""
+    """The suite's targets (docs/delegation.md), by paired tests on the same seeds."""
     sacs = [c for c in by_task if c.startswith("sac") and is_manager(c)]
     if not sacs:
         return {}

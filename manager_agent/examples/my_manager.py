@@ -46,7 +46,7 @@ class CautiousManager(Manager):
     """Hand the car to the careful driver near other cars; replace a driver who speeds.
 
     It also keeps the running mean of its episodic reward, to show the end-of-episode hooks:
-    ``episode_end`` gets the SPEC reward the agent computed from the cue onsets, and
+    ``episode_end`` gets the episodic reward R (docs/design.md) the agent computed from the cue onsets, and
     ``episode_dropped`` marks an episode that never finished (nothing to learn from it).
     """
 

@@ -1,4 +1,4 @@
-"""The manager's episodic reward (SPEC "The manager's reward", paper Table 3):
+"""The manager's episodic reward (docs/design.md, "The manager's reward"; paper Table 3):
 
     R = 1{goal reached} - tanh(sum_x n_x * c_x / delta)
 

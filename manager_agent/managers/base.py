@@ -48,7 +48,7 @@ class Manager:
         return [self.decide(d) for d in decisions]
 
     def episode_end(self, hello: Hello, event: Intervention, reward: float) -> None:
-        """The terminal event arrived; ``reward`` is the SPEC episodic reward."""
+        """The terminal event arrived; ``reward`` is the episodic reward R (docs/design.md)."""
 
     def episode_dropped(self, sim_id: str, episode: int, reason: str) -> None:
         """An episode will never finish (simulator lost, or it aborted the attempt)."""

@@ -1,6 +1,6 @@
 """The SAC manager: discrete SAC with prioritized replay behind the Manager interface.
 
-Schedule (SPEC "Training", counted in finished episodes; one manager per team, all tasks):
+Schedule (docs/design.md, "Training"; counted in finished episodes; one manager per team, all tasks):
 
 1. ``solo_episodes`` per driver, in hello order: always that driver (the manager only observes);
 2. ``random_episodes``: a uniformly random driver at each decision;
@@ -13,7 +13,7 @@ policy's first decision of each episode for the whole episode: the same trained 
 its switching removed, so that what a manager gains by delegating *within* the episode can be
 told apart from what its choice at the start gives (the suite's ``sac-first`` control).
 
-Credit of the episodic reward R (SPEC "The manager's reward"), ``SACConfig.credit``:
+Credit of the episodic reward R (docs/design.md, "The manager's reward"), ``SACConfig.credit``:
 
 * ``"every"`` (default): each decision d_k of the episode becomes (s_k, a_k, R, s_{k+1},
   done=True): Q(s, a) regresses on the episode's R with no bootstrapping (Monte Carlo). R is

@@ -6,13 +6,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from sim_server.roads import Path
+from sim_server.roads import Route
 
 
 @dataclass(slots=True)
 class Car:
     id: int  # vehicle number: drivers act in increasing id; ties in priority go to the lower id
-    path: Path
+    path: Route
     s: float  # m along the path
     v: float  # m/s, never negative
     color: tuple[int, int, int]

@@ -1,7 +1,7 @@
 """How two cars interact, from where their paths cross or share a lane.
 
 One distance serves both the drivers' interaction test and the manager's proximity cue, so that
-a driver that keeps clear of what it sees never fires the cue (SPEC "Drivers"). It is measured
+a driver that keeps clear of what it sees never fires the cue (docs/design.md, "Drivers"). It is measured
 along the paths, to the conflict point:
 
 - crossing or merge (before the shared lane begins): ``hypot(c_i - s_i, c_j - s_j)``, the
@@ -18,7 +18,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from sim_server.roads import Path
+from sim_server.roads import Route
 from sim_server.roads.conflicts import relate
 
 CROSS = 0
@@ -41,7 +41,7 @@ class Meeting:
     a1: float = 0.0
 
 
-def meetings_between(a: Path, b: Path) -> tuple[Meeting, ...]:
+def meetings_between(a: Route, b: Route) -> tuple[Meeting, ...]:
     """Where path a meets path b, ordered along a. Computed once per pair of paths."""
     rel = relate(a, b)
     out = [Meeting(CROSS, float(sa), float(sb)) for sa, sb in rel.crossings]

@@ -1,4 +1,4 @@
-"""The paper's rule-based driver (Sec. "Driver Behavior"), with the defaults of SPEC "Drivers".
+"""The paper's rule-based driver (Sec. "Driver Behavior"), with the defaults of docs/design.md, "Drivers".
 
 Each step it (1) keeps the desired speed for its road section, braking ahead of a turn so that
 it enters at the turn's limit and never speeding; (2) among the neighbours it detected, finds

@@ -23,7 +23,7 @@ from sim_server.cars.interaction import Meeting, closest_contact
 from sim_server.cars.physics import CarBodies
 from sim_server.constraints import CueTracker, Situation, outcome_of, violations_of
 from sim_server.drivers import Neighbour, RuleBasedPolicy
-from sim_server.episodes.observation import Observer
+from sim_server.episodes.observation import ObservationBuilder
 from sim_server.episodes.records import DecisionPoint, EpisodeResult, Snapshot, State
 from sim_server.episodes.scenario import Layout, Scenario
 from sim_server.perception import CarView, make_context, stream_seed
@@ -60,7 +60,7 @@ class Episode:
         self.meetings: dict[tuple[int, int], tuple[Meeting, ...]] = layout.meetings
         self.bodies = CarBodies(self.cars)
         self.tracker = CueTracker(asking_rule)
-        self.observer = Observer(scenario, team, observe_contexts, observe_detections)
+        self.observation = ObservationBuilder(scenario, team, observe_contexts, observe_detections)
         self._state = State(
             [c.s for c in self.cars],
             [c.v for c in self.cars],
@@ -286,7 +286,7 @@ class Episode:
             cues=tuple(c for c in EVENT_CUE_ORDER if c in fired),
             onsets=dict(st.onsets_since),
             driver=self.controller,
-            obs=self.observer.observe(self, fired),
+            obs=self.observation.observe(self, fired),
             terminal=outcome is not None,
             outcome=outcome,
         )

@@ -1,7 +1,7 @@
 """The manager's observation at a decision point, as a fixed-size vector with a name and a unit
 for every entry (sent once in the protocol's hello).
 
-It is the manager's own error-free view (SPEC "What the manager observes"): the team car, every
+It is the manager's own error-free view (docs/design.md, "What the manager observes"): the team car, every
 other car with its colour and how its path meets the team's, the estimate of how each driver
 perceives (context kind and severity; zeros when switched off, the ablation), the cues that
 fired and the current driver. Never the drivers' actions; their detections only with
@@ -59,7 +59,10 @@ def _eta(ahead: float, v: float) -> float:
     return _clip(ahead / v / TIME, 0.0, 1.0) if v > 0.05 else 1.0
 
 
-class Observer:
+class ObservationBuilder:
+    """The manager's observation of one team in one scenario: its layout (``names``, ``units``,
+    what the hello declares) and ``observe(episode, fired)``, the vector at a decision point."""
+
     def __init__(
         self,
         scenario: Scenario,

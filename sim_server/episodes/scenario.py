@@ -26,7 +26,7 @@ from sim_server.cars.interaction import meetings_between
 from sim_server.config import import_plugins, is_int, is_number, read_toml
 from sim_server.drivers.rule_based import speed_keeping_action
 from sim_server.parameters import DrivingParams
-from sim_server.roads import Path, build_map
+from sim_server.roads import Route, build_map
 from sim_server.scenarios import builtin_scenario_files
 
 TASKS = ("left", "right", "straight")
@@ -158,7 +158,7 @@ class Layout:
     meetings: dict[tuple[int, int], tuple] = field(default_factory=dict)
 
 
-def free_flow_time(path: Path, s0: float, v0: float, s_target: float, p: DrivingParams) -> float:
+def free_flow_time(path: Route, s0: float, v0: float, s_target: float, p: DrivingParams) -> float:
     """Seconds a car alone needs from (s0, v0) to s_target under the speed-keeping rule."""
     s, v, t = s0, v0, 0.0
     limit = 10_000
@@ -171,7 +171,7 @@ def free_flow_time(path: Path, s0: float, v0: float, s_target: float, p: Driving
     return t
 
 
-def _start_for_arrival(path: Path, s_conflict: float, v0: float, target_t: float, p) -> float:
+def _start_for_arrival(path: Route, s_conflict: float, v0: float, target_t: float, p) -> float:
     """Start position from which a free-flowing car reaches s_conflict after target_t seconds
     (bisection: the arrival time falls monotonically with the start position)."""
     lo, hi = 0.0, max(0.0, s_conflict - 1.0)
@@ -205,7 +205,7 @@ class Scenario:
             raise ValueError(f"team_arm must be one of the map's arms {arms}, got {c.team_arm!r}")
         offered = self.road_map.intersection_paths
         # In ARMS x TASKS order: the background draws below depend on this order.
-        self.paths: dict[tuple[str, str], Path] = {
+        self.paths: dict[tuple[str, str], Route] = {
             (arm, m): offered[(arm, m)] for arm in ARMS for m in TASKS if (arm, m) in offered
         }
         self.tasks: tuple[str, ...] = tuple(t for t in TASKS if (c.team_arm, t) in self.paths)
@@ -219,7 +219,7 @@ class Scenario:
                 )
         # Background candidates per task: routes from the other arms that cross or merge with
         # the team's path ahead of its start.
-        self.candidates: dict[str, list[tuple[str, Path, float, float]]] = {}
+        self.candidates: dict[str, list[tuple[str, Route, float, float]]] = {}
         for task in self.tasks:
             team = self.paths[(c.team_arm, task)]
             options = []

@@ -4,12 +4,12 @@ Each driver has a *context* (paper, Sec. "Perception and Contexts") that turns t
 driver's car and of another car into a detection probability; a counter-based draw then decides
 the detection, reproducibly, so that episodes replay and branch exactly::
 
-    from sim_server.perception import CarView, make_context, perceive
+    from sim_server.perception import CarView, detects, make_context
 
     ctx = make_context({"kind": "night", "x_tau": 20, "y_tau": 0.3})
     me = CarView(0.0, 0.0, 0.0, id=0)
     others = [CarView(25.0, 1.0, 3.14, color=(200, 30, 30), id=1)]
-    seen = perceive(ctx, me, others, seed=7, step=42, observer_id=0, glance_steps=5)
+    seen = [detects(ctx.detection_probability(me, o), 7, 42, 0, o.id, 5) for o in others]
 
 Built-in kinds (see `contexts`): none, night, fog, distracted, color_blind; every kind has a
 `sensing_radius` (default 50 m) beyond which nothing is detected. `context_features(ctx)` is
@@ -92,7 +92,6 @@ from sim_server.perception.registry import (
     make_context,
     register_context,
 )
-from sim_server.perception.sensing import perceive
 from sim_server.perception.validation import (
     require_color,
     require_number,
@@ -127,7 +126,6 @@ __all__ = [
     "fov_masked_fraction",
     "make_context",
     "masked_fraction",
-    "perceive",
     "redmean_distance",
     "register_context",
     "require_color",

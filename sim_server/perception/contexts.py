@@ -5,7 +5,7 @@ name used in config files. `detection_probability` is the per-step hot path: it 
 plain floats and `math`, compares squared distances before taking a root, and returns early for
 the common cases, because it runs for every (driver, car) pair at every simulated step.
 
-Defaults are starting points, not the calibration: SPEC.md's "Calibration" section fixes the
+Defaults are starting points, not the calibration: docs/design.md's "Calibration" section fixes the
 severities of the experiments, measured on the solo drivers, and the experiment configs carry
 them. Paper-derived relations to keep when calibrating:
 - night's two severities differ by 5 % in decay rate, fog's by about 7 %. At the same x_tau a

@@ -1,6 +1,6 @@
 """Counter-based detection draws: a uniform that is a pure function of who looks at what, when.
 
-Why a hash and not a random generator: SPEC.md requires that the same (seed, step, observer
+Why a hash and not a random generator: docs/design.md ("Perception and its determinism") requires that the same (seed, step, observer
 driver, observed car) give the same draw whichever driver is in control, so an episode can be
 replayed, and branched at a delegation point, exactly. A generator's draws depend on how many
 were taken before (which depends on who drove); a hash of the counters does not. It is also

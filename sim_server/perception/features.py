@@ -1,6 +1,6 @@
 """The manager's estimate of how a driver perceives: a fixed-length vector per context.
 
-SPEC.md lets the manager know each driver's condition (kind and severity), never its actual
+docs/design.md ("What the manager observes") lets the manager know each driver's condition (kind and severity), never its actual
 detections. The manager's observation layout must not change when a researcher registers a
 new kind, so the vector is fixed: a one-hot over the built-in kinds plus an "other" slot for
 every kind registered later, then generic severity numbers that any context may fill through

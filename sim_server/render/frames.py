@@ -19,7 +19,6 @@ from sim_server.teams import Team
 
 ROAD = (70, 70, 76)
 GROUND = (28, 40, 30)
-LANE_MARK = (150, 150, 150)
 TEXT = (240, 240, 240)
 
 

@@ -51,7 +51,7 @@ from .maps import (
     t_junction,
 )
 from .network import Port, RoadMap
-from .path import Path, Span
+from .route import Route, Span
 
 __all__ = [
     "Arc",
@@ -67,12 +67,12 @@ __all__ = [
     "Line",
     "Maneuver",
     "Overlap",
-    "Path",
     "Polygon",
     "Port",
     "Pose",
     "Relation",
     "RoadMap",
+    "Route",
     "Section",
     "Segment",
     "Span",

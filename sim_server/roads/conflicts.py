@@ -38,7 +38,7 @@ from dataclasses import dataclass
 from typing import Literal, NamedTuple
 
 from .geometry import Arc, Line, Segment
-from .path import Path
+from .route import Route
 
 TOLERANCE = 1e-6
 """Metres: points closer than this are the same point; stretches shorter are no overlap."""
@@ -108,11 +108,11 @@ class Relation:
         )
 
 
-_RELATIONS: dict[tuple[Path, Path], Relation] = {}
-_CONFLICTS: dict[tuple[Path, Path], tuple[Conflict, ...]] = {}
+_RELATIONS: dict[tuple[Route, Route], Relation] = {}
+_CONFLICTS: dict[tuple[Route, Route], tuple[Conflict, ...]] = {}
 
 
-def relate(a: Path, b: Path) -> Relation:
+def relate(a: Route, b: Route) -> Relation:
     """Crossings and same-direction overlaps of a and b, computed once per pair (cached, and
     cached for (b, a) too)."""
     key = (a, b)
@@ -124,7 +124,7 @@ def relate(a: Path, b: Path) -> Relation:
     return rel
 
 
-def conflict_points(a: Path, b: Path) -> list[Conflict]:
+def conflict_points(a: Route, b: Route) -> list[Conflict]:
     """The crossings and overlaps of a and b as labelled points, sorted along a."""
     key = (a, b)
     found = _CONFLICTS.get(key)
@@ -140,7 +140,7 @@ def clear_cache() -> None:
     _CONFLICTS.clear()
 
 
-def _classify(a: Path, b: Path, rel: Relation) -> tuple[Conflict, ...]:
+def _classify(a: Route, b: Route, rel: Relation) -> tuple[Conflict, ...]:
     out = [Conflict(sa, sb, "cross") for sa, sb in rel.crossings]
     for ov in rel.overlaps:
         at_a_start = ov.a_start <= TOLERANCE
@@ -166,7 +166,7 @@ def _classify(a: Path, b: Path, rel: Relation) -> tuple[Conflict, ...]:
 # -- path against path ----------------------------------------------------------------------
 
 
-def _compute_relation(a: Path, b: Path) -> Relation:
+def _compute_relation(a: Route, b: Route) -> Relation:
     points: list[tuple[float, float]] = []
     pieces: list[Overlap] = []
     boxes_b = [(_bbox(seg), sb, seg) for sb, seg in zip(b.segment_starts, b.segments, strict=True)]
@@ -199,7 +199,7 @@ def _merge_overlaps(pieces: list[Overlap]) -> list[Overlap]:
 
 
 def _transversal(
-    a: Path, b: Path, points: list[tuple[float, float]], overlaps: list[Overlap]
+    a: Route, b: Route, points: list[tuple[float, float]], overlaps: list[Overlap]
 ) -> list[tuple[float, float]]:
     """Keep genuine crossings: drop tangential contacts, points inside a shared stretch, and
     the duplicates found at segment joins."""

@@ -24,7 +24,7 @@ from sim_server.config import is_int
 
 from .cells import Cell, Edge, FourWayCell, JunctionCell, Maneuver, StraightCell, TCell
 from .network import ManeuverLike, Port, RoadMap
-from .path import Path
+from .route import Route
 
 ArmName = str
 """A compass letter: "N", "E", "S" or "W"."""
@@ -82,9 +82,9 @@ class JunctionMap(RoadMap):
                 return piece.exit.name
         raise ValueError(f"no {wanted.value} from the {entry.name} arm of this junction")
 
-    def intersection_path(self, from_arm: ArmName | Edge, maneuver: ManeuverLike) -> Path:
+    def intersection_path(self, from_arm: ArmName | Edge, maneuver: ManeuverLike) -> Route:
         """The path from the far end of ``from_arm``'s inbound lane, through the junction, to
-        the far end of the exit arm's outbound lane. Cached: the same Path object each time."""
+        the far end of the exit arm's outbound lane. Cached: the same Route object each time."""
         edge = Edge.parse(from_arm)
         m = Maneuver.parse(maneuver)
         entry = self.arm_entry(edge)
@@ -94,7 +94,7 @@ class JunctionMap(RoadMap):
         return self.path(entry, (*before, m, *after), name=f"{edge.name}-{m.value}")
 
     @cached_property
-    def intersection_paths(self) -> dict[tuple[ArmName, Maneuver], Path]:
+    def intersection_paths(self) -> dict[tuple[ArmName, Maneuver], Route]:
         """Every (from arm, maneuver) the junction offers, with its path."""
         return {
             (arm, piece.maneuver): self.intersection_path(arm, piece.maneuver)

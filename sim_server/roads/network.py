@@ -15,7 +15,7 @@ from typing import NamedTuple
 
 from .cells import Cell, CellIndex, Edge, LanePiece, Maneuver, Polygon
 from .geometry import Section, Segment
-from .path import Path
+from .route import Route
 
 _MATCH_DIGITS = 6  # lanes meeting at a shared edge must agree to a micrometre
 
@@ -62,7 +62,7 @@ class RoadMap:
             for edge in sorted(cell.arms)
             if _beyond(index, edge) not in table
         )
-        self._paths: dict[tuple[Port, tuple[Maneuver, ...], str | None], Path] = {}
+        self._paths: dict[tuple[Port, tuple[Maneuver, ...], str | None], Route] = {}
 
     # -- structure ------------------------------------------------------------------------
 
@@ -116,9 +116,9 @@ class RoadMap:
         entry: Port | tuple[CellIndex, Edge | str],
         maneuvers: Iterable[ManeuverLike] = (),
         name: str | None = None,
-    ) -> Path:
+    ) -> Route:
         """The path from ``entry`` taking ``maneuvers`` in order, one per junction met, to the
-        map boundary. The same arguments return the same Path object (cached).
+        map boundary. The same arguments return the same Route object (cached).
 
         Raises ValueError if a junction does not offer the next maneuver, if the route runs
         out of maneuvers before leaving the map, or if maneuvers are left over at its end.
@@ -131,13 +131,13 @@ class RoadMap:
             pieces = self._trace(port, route)
             segments: list[Segment] = [seg for piece in pieces for seg in piece.segments]
             label = name if name is not None else f"{port}:{''.join(m.code for m in route)}"
-            cached = Path(segments, label, [piece.cell for piece in pieces])
+            cached = Route(segments, label, [piece.cell for piece in pieces])
             self._paths[key] = cached
         return cached
 
     def all_paths(
         self, entry: Port | tuple[CellIndex, Edge | str], max_cells: int = 20
-    ) -> dict[tuple[Maneuver, ...], Path]:
+    ) -> dict[tuple[Maneuver, ...], Route]:
         """Every route from ``entry`` to the map boundary that visits no cell twice (so no
         loops; U-turns are never offered) and crosses at most ``max_cells`` cells, keyed by
         its maneuvers. The count grows exponentially with grid size: keep ``max_cells`` small

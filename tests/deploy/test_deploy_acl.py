@@ -1,4 +1,4 @@
-"""Access control on real processes (issue 7, item 3): the router of deploy/router.json5.
+"""Access control on real processes: the router of deploy/router.json5.
 
 * a session without credentials, or with a wrong password, cannot connect;
 * a process with valid credentials of another identity (a simulator, an observer) that hears a

@@ -1,4 +1,4 @@
-"""docker-compose.yml, checked without a Docker engine (issue 7, item 1).
+"""docker-compose.yml, checked without a Docker engine.
 
 The file is parsed; every program service's command is parsed by the real CLI parsers of
 ``sim-server`` and ``manager-agent``; image tags, client mode, identities, environment,

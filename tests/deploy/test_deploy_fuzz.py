@@ -1,4 +1,4 @@
-"""Fuzzing (issue 7, item 5): the decoder on hypothesis inputs (CI size; the 100,000-input
+"""Fuzzing: the decoder on hypothesis inputs (CI size; the 100,000-input
 run is ``python -m experiments.fuzz``), and a live test: a third process floods a simulator's
 and the manager's keys with garbage while they run episodes, and both keep serving."""
 

@@ -1,4 +1,4 @@
-"""Across real network hosts (issue 7, item 2): three Linux network namespaces joined by veth
+"""Across real network hosts: three Linux network namespaces joined by veth
 pairs, a router on one, two simulators on another, the manager on a third.
 
     router ns  10.231.1.1 <-veth-> 10.231.1.2  sims ns

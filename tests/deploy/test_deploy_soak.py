@@ -1,4 +1,4 @@
-"""A CI-sized soak (issue 7, item 4): 300 episodes, two simulators, one random manager, all
+"""A CI-sized soak: 300 episodes, two simulators, one random manager, all
 through the ACL router; the counts reconcile exactly on both sides and RSS stays flat.
 The 10,000-episode run is ``python -m experiments.soak`` (figures in docs/deployment.md)."""
 

@@ -1,5 +1,5 @@
 """ManagerEnv, the in-process environment: Gymnasium's API checks, seeding, vector envs, and
-that its rewards and episode ends are the SPEC's and the simulator's."""
+that its rewards and episode ends are the design's (docs/design.md) and the simulator's."""
 
 from __future__ import annotations
 
@@ -58,8 +58,8 @@ def test_spaces_follow_the_team_and_the_observer():
     ep = Episode(Scenario(), team, "left", 0)
     assert env.action_space.n == len(team.driver_names) == 2
     assert env.driver_names == team.driver_names
-    assert env.obs_names == ep.observer.names
-    assert env.observation_space.shape == (len(ep.observer.names),)
+    assert env.obs_names == ep.observation.names
+    assert env.observation_space.shape == (len(ep.observation.names),)
     assert env.observation_space.dtype == np.float32
 
 

@@ -1,4 +1,4 @@
-"""The learning test (issue 5, the paper's "distracted driving" result): a manager trained on the
+"""The learning test (the paper's "distracted driving" result): a manager trained on the
 team of a blind human and an error-free AI is, on the same test seeds, not worse than the AI
 solo driver by more than 5 points of n_g (paired one-sided 95 % non-inferiority bound).
 

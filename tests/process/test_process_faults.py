@@ -1,4 +1,4 @@
-"""Faults of issue 4, item 5, each on real processes over real Zenoh.
+"""Process faults (a killed or hung peer, a bad file), each on real processes over real Zenoh.
 
 The simulator is always a real ``sim-server``; the manager is a real ``manager-agent``, or, to
 send what no correct manager sends (garbage, replies for the wrong exchange, nothing at all),

@@ -1,4 +1,4 @@
-"""``manager_agent`` never imports ``sim_server`` (issue 4, item 4), checked two ways:
+"""``manager_agent`` never imports ``sim_server`` (docs/manager.md), checked two ways:
 
 * at run time: a fresh interpreter imports every module of ``manager_agent`` (and builds the
   managers that load code lazily) and reports ``sys.modules``; this catches an import hidden

@@ -1,5 +1,5 @@
 """Ctrl-C (SIGINT) on either side, and on ``hybrid-run``: a clean exit, and a results file that
-is valid JSON Lines holding every finished episode (issue 4, item 5).
+is valid JSON Lines holding every finished episode.
 
 Each signal is sent twice, a millisecond apart, as happens for real: a Ctrl-C at a terminal
 reaches the whole process group, and hybrid-run forwards one more to the simulator. A second

@@ -136,8 +136,8 @@ def test_observation_layout_and_the_context_ablation():
     t = load_team("night1_colorblind1")
     ep = Episode(SCENARIO, t, "right", 2)
     p = ep.next_point()
-    names = ep.observer.names
-    assert len(names) == len(p.obs) == len(ep.observer.units) == len(set(names))
+    names = ep.observation.names
+    assert len(names) == len(p.obs) == len(ep.observation.units) == len(set(names))
     assert p.obs[names.index("team.task.right")] == 1.0
     ctx = [i for i, n in enumerate(names) if n.startswith("context.")]
     assert any(p.obs[i] != 0.0 for i in ctx)

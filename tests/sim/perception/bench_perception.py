@@ -18,7 +18,6 @@ from sim_server.perception import (
     detects,
     make_context,
     masked_fraction,
-    perceive,
     redmean_distance,
     uniform,
 )
@@ -77,8 +76,12 @@ def main() -> None:
         ctx = contexts[name]
         rows.append(
             (
-                f"perceive({name}, 2 cars, glance 5)",
-                per_call_us(lambda c=ctx: perceive(c, me, pair, 7, 42, 0, 5)),
+                f"detect 2 cars ({name}, glance 5)",
+                per_call_us(
+                    lambda c=ctx: [
+                        detects(c.detection_probability(me, t), 7, 42, 0, t.id, 5) for t in pair
+                    ]
+                ),
             )
         )
     rows.append(

@@ -8,7 +8,7 @@ import random
 
 import pytest
 
-from sim_server.perception import CarView, detects, make_context, perceive, uniform
+from sim_server.perception import CarView, detects, make_context, uniform
 from sim_server.perception.draws import fmix64
 
 SEED = 20240611
@@ -136,22 +136,18 @@ def test_glance_holds_the_uniform_for_k_steps() -> None:
     assert detects(1.0, SEED, step, 0, 1, k)
 
 
-def test_perceive_matches_detects_and_ignores_order() -> None:
+def test_a_drivers_detections_ignore_the_order_of_the_cars_and_differ_between_drivers() -> None:
     ctx = make_context({"kind": "fog", "x_tau": 20, "y_tau": 0.5})
     me = CarView(0.0, 0.0, 0.0, id=0)
     cars = [CarView(10.0 * i, 3.0, 0.0, id=i) for i in range(1, 6)]
+
+    def seen(observer: int, step: int, order: list[CarView]) -> dict[int, bool]:
+        return {
+            c.id: detects(ctx.detection_probability(me, c), SEED, step, observer, c.id, 3)
+            for c in order
+        }
+
     for step in range(50):
-        seen = perceive(ctx, me, cars, SEED, step, observer_id=1, glance_steps=3)
-        expected = tuple(
-            detects(ctx.detection_probability(me, c), SEED, step, 1, c.id, 3) for c in cars
-        )
-        assert seen == expected
-        reverse = perceive(ctx, me, cars[::-1], SEED, step, observer_id=1, glance_steps=3)
-        assert reverse == seen[::-1]
-    assert perceive(ctx, me, [], SEED, 0, 0) == ()
+        assert seen(1, step, cars) == seen(1, step, cars[::-1])
     # The human (0) and the AI (1) draw differently for the same car and step.
-    diff = sum(
-        perceive(ctx, me, cars, SEED, s, 0) != perceive(ctx, me, cars, SEED, s, 1)
-        for s in range(100)
-    )
-    assert diff > 10
+    assert sum(seen(0, s, cars) != seen(1, s, cars) for s in range(100)) > 10

@@ -10,8 +10,8 @@ import pytest
 from sim_server.roads import (
     Edge,
     Overlap,
-    Path,
     Port,
+    Route,
     clear_cache,
     conflict_points,
     grid,
@@ -25,7 +25,7 @@ ARC_R = 5.25 * math.pi / 2
 ARC_L = 8.75 * math.pi / 2
 
 
-def kinds(a: Path, b: Path) -> list[str]:
+def kinds(a: Route, b: Route) -> list[str]:
     return [c.kind for c in conflict_points(a, b)]
 
 

@@ -7,10 +7,10 @@ import math
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from sim_server.roads import Path, RoadMap, conflict_points, grid, single_intersection, t_junction
+from sim_server.roads import RoadMap, Route, conflict_points, grid, single_intersection, t_junction
 
 
-def _map_paths(world: RoadMap) -> list[tuple[RoadMap, Path]]:
+def _map_paths(world: RoadMap) -> list[tuple[RoadMap, Route]]:
     return [(world, p) for entry in world.entries for p in world.all_paths(entry).values()]
 
 
@@ -91,7 +91,7 @@ grid_paths = [p for w, p in CASES if w is MAPS[5]]
 
 @settings(max_examples=200, deadline=None)
 @given(st.sampled_from(grid_paths), st.sampled_from(grid_paths))
-def test_conflict_points_lie_on_both_paths(a: Path, b: Path) -> None:
+def test_conflict_points_lie_on_both_paths(a: Route, b: Route) -> None:
     for c in conflict_points(a, b):
         pa, pb = a.pose(c.s_a), b.pose(c.s_b)
         assert math.dist(pa[:2], pb[:2]) < 1e-6

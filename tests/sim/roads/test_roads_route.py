@@ -9,10 +9,10 @@ import pickle
 import numpy as np
 import pytest
 
-from sim_server.roads import Arc, Line, Path, Section, grid, single_intersection, t_junction
+from sim_server.roads import Arc, Line, Route, Section, grid, single_intersection, t_junction
 
 
-def all_map_paths() -> list[Path]:
+def all_map_paths() -> list[Route]:
     paths = list(single_intersection(40, 1).intersection_paths.values())
     paths += list(t_junction().intersection_paths.values())
     world = grid(2, 2)
@@ -22,11 +22,11 @@ def all_map_paths() -> list[Path]:
 
 
 @pytest.fixture(scope="module")
-def paths() -> list[Path]:
+def paths() -> list[Route]:
     return all_map_paths()
 
 
-def test_segments_join_in_position_and_heading(paths: list[Path]) -> None:
+def test_segments_join_in_position_and_heading(paths: list[Route]) -> None:
     for path in paths:
         for s0, seg in zip(path.segment_starts[1:], path.segments[1:], strict=True):
             before = path.pose(s0 - 1e-9)
@@ -36,7 +36,7 @@ def test_segments_join_in_position_and_heading(paths: list[Path]) -> None:
             assert at == pytest.approx(seg.start_pose, abs=1e-9)
 
 
-def test_pose_moves_one_metre_per_metre(paths: list[Path]) -> None:
+def test_pose_moves_one_metre_per_metre(paths: list[Route]) -> None:
     for path in paths:
         samples = path.sample(0.05)
         steps = np.hypot(*np.diff(samples[:, :2], axis=0).T)
@@ -46,7 +46,7 @@ def test_pose_moves_one_metre_per_metre(paths: list[Path]) -> None:
         assert np.abs(np.diff(samples[:, 2])).max() < 0.05 / 5.0
 
 
-def test_length_is_the_sum_of_segments(paths: list[Path]) -> None:
+def test_length_is_the_sum_of_segments(paths: list[Route]) -> None:
     for path in paths:
         assert path.length == pytest.approx(sum(seg.length for seg in path.segments))
 
@@ -136,18 +136,18 @@ def test_path_is_immutable_and_copies_are_equal() -> None:
 
 def test_segments_must_join() -> None:
     with pytest.raises(ValueError, match="do not join"):
-        Path([Line(0, 0, 0, 10), Line(10, 1, 0, 10)], "broken")
+        Route([Line(0, 0, 0, 10), Line(10, 1, 0, 10)], "broken")
     with pytest.raises(ValueError, match="do not join"):
-        Path([Line(0, 0, 0, 10), Line(10, 0, 0.5, 10)], "kinked")
+        Route([Line(0, 0, 0, 10), Line(10, 0, 0.5, 10)], "kinked")
     with pytest.raises(ValueError):
-        Path([], "empty")
+        Route([], "empty")
 
 
 def test_headings_unwrap_across_pi() -> None:
     # West, then a left turn to south: heading goes pi -> 3 pi / 2, not pi -> -pi / 2.
     arc = Arc(0.0, 0.0, math.pi, 5.0, math.pi / 2)
     x, y, _ = arc.end_pose
-    path = Path([Line(10.0, 0.0, math.pi, 10.0), arc, Line(x, y, -math.pi / 2, 10.0)], "unwrap")
+    path = Route([Line(10.0, 0.0, math.pi, 10.0), arc, Line(x, y, -math.pi / 2, 10.0)], "unwrap")
     assert path.end_pose[2] == pytest.approx(3 * math.pi / 2)
 
 

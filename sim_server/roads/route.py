@@ -1,9 +1,9 @@
 """A car's route: a chain of analytic segments indexed by arc length ``s``.
 
 Cars follow their path exactly, so the simulator asks a path for a pose several times per step
-and per car. Everything called per step (:meth:`Path.pose`, :meth:`Path.section`,
-:meth:`Path.next_change`) is therefore plain floats, ``math`` and ``bisect`` over precomputed
-tuples; numpy appears only in :meth:`Path.sample`, which is for rendering.
+and per car. Everything called per step (:meth:`Route.pose`, :meth:`Route.section`,
+:meth:`Route.next_change`) is therefore plain floats, ``math`` and ``bisect`` over precomputed
+tuples; numpy appears only in :meth:`Route.sample`, which is for rendering.
 
 Headings along a path are *continuous*, not wrapped to (-pi, pi]: a path that turns left from
 westbound reads pi, then pi + a little, so headings can be differenced and interpolated along
@@ -35,7 +35,7 @@ class Span(NamedTuple):
     section: Section
 
 
-class Path:
+class Route:
     """An immutable route: segments chained end to start, indexed by arc length.
 
     ``s`` runs from 0 at the start to :attr:`length` at the end. Outside that range
@@ -163,12 +163,12 @@ class Path:
         return np.array([self.pose(v) for v in s], dtype=float)
 
     def __repr__(self) -> str:
-        return f"Path({self.name!r}, length={self.length:.3f}, segments={self._n})"
+        return f"Route({self.name!r}, length={self.length:.3f}, segments={self._n})"
 
     def __eq__(self, other: object) -> bool:
         if self is other:
             return True
-        if not isinstance(other, Path):
+        if not isinstance(other, Route):
             return NotImplemented
         return self._hash == other._hash and self._key == other._key
 
@@ -176,18 +176,18 @@ class Path:
         return self._hash
 
     def __setattr__(self, name: str, value: object) -> None:
-        raise AttributeError("Path is immutable")
+        raise AttributeError("Route is immutable")
 
     def __delattr__(self, name: str) -> None:
-        raise AttributeError("Path is immutable")
+        raise AttributeError("Route is immutable")
 
     def __reduce__(self) -> tuple[Any, ...]:
-        return (Path, (self.segments, self.name, self.cells))
+        return (Route, (self.segments, self.name, self.cells))
 
-    def __copy__(self) -> Path:
+    def __copy__(self) -> Route:
         return self
 
-    def __deepcopy__(self, memo: dict[int, Any]) -> Path:
+    def __deepcopy__(self, memo: dict[int, Any]) -> Route:
         return self
 
 
@@ -222,7 +222,7 @@ def _chain(segments: Iterable[Segment]) -> tuple[Segment, ...]:
         else:
             out.append(seg)
     if not out:
-        raise ValueError("a Path needs at least one segment")
+        raise ValueError("a Route needs at least one segment")
     return tuple(out)
 
 
@@ -252,7 +252,7 @@ def _changes(spans: tuple[Span, ...], length: float) -> tuple[list[float], tuple
     (the extrapolated tangents) around the path's own spans.
 
     Returns the change positions and the section on each stretch between them (one more
-    section than positions), which is what :meth:`Path.section` bisects into.
+    section than positions), which is what :meth:`Route.section` bisects into.
     """
     change_s: list[float] = []
     sections: list[Section] = [Section.STRAIGHT]
@@ -266,4 +266,4 @@ def _changes(spans: tuple[Span, ...], length: float) -> tuple[list[float], tuple
     return change_s, tuple(sections)
 
 
-__all__ = ["JOIN_TOLERANCE", "Arc", "Line", "Path", "Span"]
+__all__ = ["JOIN_TOLERANCE", "Arc", "Line", "Route", "Span"]
