@@ -7,7 +7,9 @@ An attempt the simulator could not finish (no manager, manager lost, no reply) i
 
 from __future__ import annotations
 
+import contextlib
 import json
+import logging
 import os
 import platform
 import subprocess
@@ -19,6 +21,8 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from sim_server.episodes import EpisodeResult
+
+log = logging.getLogger("sim_server.results")
 
 
 def provenance() -> dict[str, Any]:
@@ -50,33 +54,87 @@ def provenance() -> dict[str, Any]:
     }
 
 
+class ResultsError(OSError):
+    """The results file cannot be written: one line naming the file and the cause."""
+
+
+def _one_line(path: Path, exc: OSError) -> ResultsError:
+    return ResultsError(f"cannot write results to {path}: {exc.strerror or exc}")
+
+
 class ResultsWriter:
+    """Appends a run to a results file: its header, then a line per episode attempt.
+
+    A run that ends (cleanly or by an error) without a single episode leaves the file as it
+    found it: its header is taken back (a file it created is removed). A file whose last line
+    was cut (a killed writer, a full disk) gets its newline first, so the new header never
+    joins the broken line; the header then says ``after_truncated_line``.
+    """
+
     def __init__(self, path: str | Path, header: dict[str, Any]) -> None:
         self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._f: TextIO = open(self.path, "a", encoding="utf-8")  # noqa: SIM115 - kept open for the run
-        self.write({"type": "run", **header, "provenance": provenance()})
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            existed = self.path.exists()
+            cut = existed and _ends_without_newline(self.path)
+            self._f: TextIO = open(self.path, "a", encoding="utf-8")  # noqa: SIM115
+            self._start = self._f.tell()
+        except OSError as exc:
+            raise _one_line(self.path, exc) from None
+        self._created = not existed
+        self._records = 0
+        head = {"type": "run", **header, "provenance": provenance()}
+        if cut:
+            head["after_truncated_line"] = True
+        self._put(("\n" if cut else "") + json.dumps(head, separators=(",", ":")) + "\n")
 
     def write(self, record: dict[str, Any]) -> None:
-        self._f.write(json.dumps(record, separators=(",", ":")) + "\n")
-        self._f.flush()
-        os.fsync(self._f.fileno())
+        self._put(json.dumps(record, separators=(",", ":")) + "\n")
+        self._records += 1
 
     def episode(self, result: EpisodeResult, **extra: Any) -> None:
         self.write({"type": "episode", **asdict(result), **extra})
 
     def close(self) -> None:
-        self._f.close()
+        with contextlib.suppress(OSError):  # a failed write was reported when it failed
+            if self._records == 0:
+                self._f.truncate(self._start)  # no episode: take the header back
+            self._f.close()
+        if self._records == 0 and self._created:
+            self.path.unlink(missing_ok=True)
+
+    def _put(self, text: str) -> None:
+        try:
+            self._f.write(text)
+            self._f.flush()
+            os.fsync(self._f.fileno())
+        except OSError as exc:
+            raise _one_line(self.path, exc) from None
+
+
+def _ends_without_newline(path: Path) -> bool:
+    with open(path, "rb") as f:
+        f.seek(0, os.SEEK_END)
+        if f.tell() == 0:
+            return False
+        f.seek(-1, os.SEEK_END)
+        return f.read(1) != b"\n"
 
 
 def _records(path: str | Path) -> Iterator[dict]:
-    """The file's records in order; a truncated last line (a killed writer) is skipped."""
+    """The file's records in order. A line that is not JSON (a write cut short) is skipped, and
+    said once per file on stderr when it is not the last line."""
     with open(path, encoding="utf-8") as f:
-        for line in f:
-            try:
-                yield json.loads(line)
-            except json.JSONDecodeError:
-                continue
+        lines = f.readlines()
+    broken = []
+    for n, line in enumerate(lines, 1):
+        try:
+            yield json.loads(line)
+        except json.JSONDecodeError:
+            if n < len(lines):
+                broken.append(n)
+    if broken:
+        log.warning("%s: line(s) %s are not JSON (a write cut short?); skipped", path, broken[:5])
 
 
 def read_results(path: str | Path) -> tuple[list[dict], list[dict]]:

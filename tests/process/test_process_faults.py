@@ -38,9 +38,8 @@ def test_no_manager_at_start_waits_says_so_and_exits_3(lab):
     # One line says why it stops and that nothing ran.
     [line] = [ln for ln in err.splitlines() if "no manager appeared within 1 s" in ln]
     assert "stopping (0 episodes finished)" in line
-    header, episodes = lab.read_results(results)
-    assert header["mode"] == "managed"
-    assert episodes == [], "nothing may be recorded, least of all a success"
+    # Nothing ran, so nothing is left behind: no header-only file, least of all a success.
+    assert not results.exists()
 
 
 def test_manager_killed_mid_episode_aborts_the_attempt_and_reruns_the_seed(lab):

@@ -6,7 +6,8 @@ import contextlib
 from collections.abc import Iterator
 
 import pytest
-from protocol_testlib import Net, unique_prefix
+import zenoh
+from protocol_testlib import Net, unique_prefix, wait_until
 
 from experiments.processes import free_port
 from protocol.keys import KeySpace
@@ -28,3 +29,12 @@ def net() -> Iterator[Net]:
             with contextlib.suppress(Exception):
                 proc.communicate(timeout=5)
         session.close()
+
+
+@pytest.fixture
+def peer(net: Net) -> Iterator[zenoh.Session]:
+    """A second session, connected to the test's first one."""
+    session = net.open_peer()
+    assert wait_until(lambda: bool(net.session.info.peers_zid()), 5.0)
+    yield session
+    session.close()

@@ -9,7 +9,6 @@ from __future__ import annotations
 import dataclasses
 import threading
 import time
-from collections.abc import Iterator
 
 import msgpack
 import pytest
@@ -24,15 +23,6 @@ from protocol.messages import Delegation, ErrorMessage, Hello, Intervention
 from protocol.simulator_link import NoManagerError, SimulatorLink
 
 BLOCK = zenoh.CongestionControl.BLOCK
-
-
-@pytest.fixture
-def peer(net: Net) -> Iterator[zenoh.Session]:
-    """A second session, connected to the test's first one."""
-    session = net.open_peer()
-    assert wait_until(lambda: bool(net.session.info.peers_zid()), 5.0)
-    yield session
-    session.close()
 
 
 def first_driver(hello: Hello, event: Intervention) -> str | None:

@@ -4,7 +4,6 @@ sessions; the mode ``manager-agent --batch`` and the remote Gymnasium env are bu
 from __future__ import annotations
 
 import threading
-from collections.abc import Iterator
 
 import pytest
 import zenoh
@@ -14,14 +13,6 @@ from protocol.link import LinkClosedError
 from protocol.manager_link import ManagerLink
 from protocol.messages import Delegation, Hello, Intervention
 from protocol.simulator_link import SimulatorLink
-
-
-@pytest.fixture
-def peer(net: Net) -> Iterator[zenoh.Session]:
-    session = net.open_peer()
-    assert wait_until(lambda: bool(net.session.info.peers_zid()), 5.0)
-    yield session
-    session.close()
 
 
 def _request_in_thread(sim: SimulatorLink, event: Intervention) -> tuple[threading.Thread, list]:

@@ -1,0 +1,78 @@
+"""The results file keeps what it holds: a cut last line is never joined by the next run's
+header, a run without episodes leaves the file as it was, and a bad path is one line."""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+
+import pytest
+
+from sim_server.results import ResultsError, ResultsWriter, read_episodes_with_runs
+
+
+def _lines(path) -> list[str]:
+    return path.read_text(encoding="utf-8").splitlines()
+
+
+def test_append_after_a_cut_line_starts_on_a_line_of_its_own(tmp_path) -> None:
+    path = tmp_path / "r.jsonl"
+    w = ResultsWriter(path, {"team": "a"})
+    w.write({"type": "episode", "seed": 1})
+    w.close()
+    with open(path, "a", encoding="utf-8") as f:
+        f.write('{"type": "episode", "se')  # a writer killed mid-line
+    w = ResultsWriter(path, {"team": "b"})
+    w.write({"type": "episode", "seed": 2})
+    w.close()
+    lines = _lines(path)
+    assert lines[2] == '{"type": "episode", "se'  # still broken, alone on its line
+    header = json.loads(lines[3])
+    assert header["team"] == "b" and header["after_truncated_line"] is True
+    # Each episode is read with its own run's header: the new team is never lost.
+    assert [(run["team"], ep["seed"]) for run, ep in read_episodes_with_runs(path)] == [
+        ("a", 1),
+        ("b", 2),
+    ]
+
+
+def test_a_run_without_episodes_leaves_nothing_behind(tmp_path) -> None:
+    fresh = tmp_path / "new" / "r.jsonl"
+    ResultsWriter(fresh, {"team": "a"}).close()
+    assert not fresh.exists()
+    kept = tmp_path / "kept.jsonl"
+    w = ResultsWriter(kept, {"team": "a"})
+    w.write({"type": "episode", "seed": 1})
+    w.close()
+    before = kept.read_bytes()
+    ResultsWriter(kept, {"team": "b"}).close()  # appended a header, then took it back
+    assert kept.read_bytes() == before
+
+
+@pytest.mark.parametrize("case", ["directory", "under_a_file", "read_only"])
+def test_a_path_that_cannot_be_written_is_one_line(tmp_path, case) -> None:
+    if case == "directory":
+        path = tmp_path
+    elif case == "under_a_file":
+        (tmp_path / "file").write_text("x")
+        path = tmp_path / "file" / "r.jsonl"
+    else:
+        if os.geteuid() == 0:
+            pytest.skip("root writes to read-only directories")
+        ro = tmp_path / "ro"
+        ro.mkdir(mode=0o500)
+        path = ro / "r.jsonl"
+    with pytest.raises(ResultsError) as info:
+        ResultsWriter(path, {"team": "a"})
+    text = str(info.value)
+    assert "\n" not in text and str(path) in text and text.startswith("cannot write results")
+
+
+def test_a_broken_line_inside_the_file_is_said_not_hidden(tmp_path, caplog) -> None:
+    path = tmp_path / "r.jsonl"
+    path.write_text('{"type": "run"}\nnot json\n{"type": "episode", "seed": 3}\n')
+    with caplog.at_level(logging.WARNING, logger="sim_server.results"):
+        pairs = read_episodes_with_runs(path)
+    assert [ep["seed"] for _, ep in pairs] == [3]
+    assert "line(s) [2] are not JSON" in caplog.text
