@@ -1,9 +1,23 @@
 """Where a manager learns what each simulator is: the hello it hears when the simulator starts,
-or the one it asks the simulator's queryable for when it joins late (README.md, "hello")."""
+or the one it asks the simulator's queryable for when it joins late (README.md, "hello").
+
+Nothing here may stall the manager's event thread, and no peer may make a manager believe a
+hello its simulator's events do not fit:
+
+* A query runs in the background (Zenoh calls back on its own thread); the events of that
+  simulator wait, parked, until it ends, and are then handed on in order.
+* A hello put on a simulator's key while a different one is known for it is not believed at
+  once (anyone can put on any key); the simulator's own events decide: when one does not fit
+  the hello believed, the simulator's queryable is asked again, and the reply that fits wins.
+* Everything kept per simulator id is bounded, so a flood of made-up ids costs a bounded amount
+  of memory and at most :data:`MAX_QUERIES` queries at a time.
+"""
 
 from __future__ import annotations
 
+import threading
 import time
+from collections.abc import Callable
 from typing import Final
 
 import zenoh
@@ -11,72 +25,151 @@ import zenoh
 from protocol.codec import decode_hello
 from protocol.errors import ProtocolError
 from protocol.keys import KeySpace
-from protocol.messages import Hello
+from protocol.messages import Hello, HelloFit, Intervention
 
-#: After a query that got no hello, the same simulator is not asked again for this long: its
-#: events are dropped meanwhile instead of each waiting for a query.
+#: After a query that got no hello, or that confirmed a hello, the same simulator is not asked
+#: again for this long: its events are dropped (or judged by the hello believed) meanwhile.
 RETRY_AFTER_S: Final = 1.0
+#: Queries in flight at most; beyond, the events of yet another unknown simulator are dropped.
+MAX_QUERIES: Final = 16
+#: Events parked per simulator while its query runs (a real simulator has one outstanding).
+MAX_PARKED: Final = 8
+#: Simulator ids remembered at most for their retry time.
+MAX_TRACKED: Final = 1024
+
+Rejected = list[tuple[str | None, ProtocolError]]
 
 
 def query_hellos(
     session: zenoh.Session, keys: KeySpace, sim_id: str | None, timeout_s: float
-) -> tuple[dict[str, Hello], list[tuple[str | None, ProtocolError]]]:
-    """Ask the hello queryable of ``sim_id`` (None: of every simulator under the prefix).
-
-    Returns the valid hellos by sim id (a hello must come from its own sim's key) and the
-    rejected replies with the sim id of their key. Blocks up to ``timeout_s``: never call it
-    from a link's callback while that link's events wait behind it.
-    """
+) -> tuple[dict[str, Hello], Rejected]:
+    """Ask the hello queryable of ``sim_id`` (None: of every simulator under the prefix), and
+    wait for the replies. Returns the valid hellos by sim id (a hello must come from its own
+    sim's key) and the rejected replies with the sim id of their key. Blocks up to
+    ``timeout_s``: for a program's start (the remote Gymnasium env), never inside a callback."""
     found: dict[str, Hello] = {}
-    bad: list[tuple[str | None, ProtocolError]] = []
+    bad: Rejected = []
     for reply in session.get(keys.hello(sim_id) if sim_id else keys.all_hellos, timeout=timeout_s):
-        if reply.ok is None:
-            continue
-        key_sim = keys.sim_id_of(str(reply.ok.key_expr))
-        try:
-            hello = decode_hello(reply.ok.payload.to_bytes())
-        except ProtocolError as exc:
-            bad.append((key_sim, exc))
-            continue
-        if hello.sim_id == key_sim:
+        hello = _read(keys, reply, bad)
+        if hello is not None:
             found[hello.sim_id] = hello
     return found, bad
 
 
-class HelloBook:
-    """The hellos a manager knows, by sim id: heard, or fetched by query (at most one query per
-    simulator per :data:`RETRY_AFTER_S`); forgotten when the simulator's token goes."""
+def _read(keys: KeySpace, reply: zenoh.Reply, bad: Rejected) -> Hello | None:
+    if reply.ok is None:
+        return None
+    key_sim = keys.sim_id_of(str(reply.ok.key_expr))
+    try:
+        hello = decode_hello(reply.ok.payload.to_bytes())
+    except ProtocolError as exc:
+        bad.append((key_sim, exc))
+        return None
+    return hello if hello.sim_id == key_sim else None
 
-    def __init__(self, session: zenoh.Session, keys: KeySpace, timeout_s: float) -> None:
+
+#: ``on_ready(sim_id, hello or None, parked events, rejected replies)``, called when a query ends.
+OnReady = Callable[[str, "Hello | None", list[Intervention], Rejected], None]
+
+
+class HelloBook:
+    """The hellos a manager believes, by sim id, and the queries that find them (thread-safe)."""
+
+    def __init__(
+        self, session: zenoh.Session, keys: KeySpace, timeout_s: float, on_ready: OnReady
+    ) -> None:
         self._session, self._keys, self._timeout_s = session, keys, timeout_s
+        self._on_ready = on_ready
+        self._lock = threading.Lock()
         self.known: dict[str, Hello] = {}
         self.queries = 0  # queries sent
+        self.conflicts = 0  # hellos heard that disagreed with the one believed
+        self._confirmed_at: dict[str, float] = {}  # when a query last gave the believed hello
         self._retry_at: dict[str, float] = {}
+        self._parked: dict[str, list[Intervention]] = {}  # per query in flight
 
     def heard(self, key: str, hello: Hello) -> None:
-        """A hello put on ``key``: kept if it names the simulator of its key."""
-        if self._keys.sim_id_of(key) == hello.sim_id:
-            self.known[hello.sim_id] = hello
+        """A hello put on ``key``: believed if it names its key's simulator and none other is
+        believed for it (a differing one waits for the simulator's events to decide)."""
+        if self._keys.sim_id_of(key) != hello.sim_id:
+            return
+        with self._lock:
+            old = self.known.get(hello.sim_id)
+            if old is None or old == hello:
+                self.known[hello.sim_id] = hello
+            else:
+                self.conflicts += 1
 
-    def fetch(self, sim_id: str) -> tuple[Hello | None, list[tuple[str | None, ProtocolError]]]:
-        """Ask ``sim_id``'s queryable (unless asked in vain lately); the hello, if any, and the
-        replies that were rejected."""
+    def ask(self, event: Intervention) -> bool:
+        """Park ``event`` until its simulator's queryable has answered; False when it cannot be
+        (asked in vain or confirmed lately, too many queries, too many parked): drop it."""
+        sim_id = event.sim_id
         now = time.monotonic()
-        if self._retry_at.get(sim_id, 0.0) > now:
-            return None, []
-        self.queries += 1
-        found, bad = query_hellos(self._session, self._keys, sim_id, self._timeout_s)
-        hello = found.get(sim_id)
-        if hello is None:
-            self._retry_at[sim_id] = now + RETRY_AFTER_S
-        else:
-            self.known[sim_id] = hello
-            self._retry_at.pop(sim_id, None)
-        return hello, bad
+        with self._lock:
+            parked = self._parked.get(sim_id)
+            if parked is not None:
+                if len(parked) >= MAX_PARKED:
+                    return False
+                parked.append(event)
+                return True
+            if (
+                self._retry_at.get(sim_id, 0.0) > now
+                or self._confirmed_at.get(sim_id, -RETRY_AFTER_S) > now - RETRY_AFTER_S
+                or len(self._parked) >= MAX_QUERIES
+            ):
+                return False
+            self._parked[sim_id] = [event]
+            self.queries += 1
+        replies: list[zenoh.Reply] = []
+        self._session.get(
+            self._keys.hello(sim_id),
+            zenoh.handlers.Callback(replies.append, lambda: self._answered(sim_id, replies)),
+            timeout=self._timeout_s,
+        )
+        return True
 
     def forget(self, sim_id: str) -> None:
-        self.known.pop(sim_id, None)
-        self._retry_at.pop(sim_id, None)
+        """The simulator left: its next hello starts afresh."""
+        with self._lock:
+            self.known.pop(sim_id, None)
+            self._confirmed_at.pop(sim_id, None)
+            self._retry_at.pop(sim_id, None)
+
+    def _answered(self, sim_id: str, replies: list[zenoh.Reply]) -> None:
+        """The query ended (Zenoh's thread): believe the reply the parked events fit best."""
+        bad: Rejected = []
+        candidates = [h for r in replies if (h := _read(self._keys, r, bad)) is not None]
+        now = time.monotonic()
+        with self._lock:
+            parked = self._parked.pop(sim_id, [])
+            fits = [h for h in candidates if all(_fits(h, ev) for ev in parked)]
+            hello = (fits or candidates or [None])[0]
+            if hello is None:
+                self._retry_at[sim_id] = now + RETRY_AFTER_S
+            else:
+                self.known[sim_id] = hello
+                self._confirmed_at[sim_id] = now
+            for table in (self._retry_at, self._confirmed_at):
+                _bound(table, now)
+        self._on_ready(sim_id, hello, parked, bad)
 
 
-__all__ = ["RETRY_AFTER_S", "HelloBook", "query_hellos"]
+def _fits(hello: Hello, event: Intervention) -> bool:
+    try:
+        HelloFit(hello).check(event)
+    except ProtocolError:
+        return False
+    return True
+
+
+def _bound(table: dict[str, float], now: float) -> None:
+    """Keep at most MAX_TRACKED entries: the stale ones go first, then the oldest."""
+    if len(table) <= MAX_TRACKED:
+        return
+    for sim_id in [s for s, t in table.items() if abs(t - now) > RETRY_AFTER_S]:
+        del table[sim_id]
+    while len(table) > MAX_TRACKED:
+        del table[next(iter(table))]
+
+
+__all__ = ["MAX_PARKED", "MAX_QUERIES", "RETRY_AFTER_S", "HelloBook", "query_hellos"]

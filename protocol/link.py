@@ -37,7 +37,7 @@ class LinkClosedError(RuntimeError):
     """The link was closed (possibly while a request was waiting)."""
 
 
-class _RateLimit:
+class RateLimit:
     """A token bucket: at most ``rate`` error replies per second, bursts of ``rate``."""
 
     def __init__(self, rate: float) -> None:
@@ -67,7 +67,7 @@ class BaseLink:
         self._mutex = threading.Lock()
         self._entities: list[Any] = []
         self._closed = False
-        self._limit = _RateLimit(max_errors_per_s)
+        self._limit = RateLimit(max_errors_per_s)
         self._error_pub: zenoh.Publisher | None = None
         self._received_errors: deque[ErrorMessage] = deque(maxlen=64)
         self._on_error: Callable[[ErrorMessage], None] | None = None

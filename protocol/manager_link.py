@@ -24,10 +24,10 @@ import zenoh
 
 from protocol.codec import decode_hello, decode_intervention
 from protocol.errors import ProtocolError
-from protocol.hellos import HelloBook
+from protocol.hellos import HelloBook, Rejected
 from protocol.inbox import MAX_WAITING, Inbox, Received
 from protocol.keys import KeySpace, check_id
-from protocol.link import BaseLink, log
+from protocol.link import BaseLink, RateLimit, log
 from protocol.messages import (
     Delegation,
     ErrorMessage,
@@ -100,7 +100,8 @@ class ManagerLink(BaseLink):
         self._express = express
         self._stats = ManagerStats()
         self._dispatch = threading.RLock()
-        self._hellos = HelloBook(session, keys, hello_timeout_s)
+        self._hellos = HelloBook(session, keys, hello_timeout_s, self._hello_ready)
+        self._log_limit = RateLimit(1.0)  # "no hello" lines per second
         self._known: dict[str, _Sim] = {}
         self._sims: set[str] = set()
         self._sims_changed = threading.Condition(self._mutex)
@@ -244,24 +245,9 @@ class ManagerLink(BaseLink):
             return
         self._hellos.heard(str(sample.key_expr), hello)
 
-    def _fetch_hello(self, sim_id: str) -> Hello | None:
-        """Ask the simulator's queryable for its hello (a manager that joined late)."""
-        hello, bad = self._hellos.fetch(sim_id)
-        with self._mutex:
-            self._stats.hello_queries = self._hellos.queries
-        for key_sim, exc in bad:
-            self._reject(exc, key_sim)
-        if hello is None:
-            log.warning(
-                "%s: no hello from simulator %s; its events are dropped", self._own_id, sim_id
-            )
-        return hello
-
     def _on_event(self, sample: zenoh.Sample) -> None:
-        # The manager's hot callback, one flat frame for the common case (every frame and
-        # every attribute costs on the cold cache of a callback thread). It catches
-        # everything itself. Counters written only on this thread are bumped without the
-        # mutex (one writer); `stats` reads them under it.
+        # The manager's hot callback. It catches everything itself. Counters written only on
+        # this thread are bumped without the mutex (one writer); `stats` reads them under it.
         try:
             key = str(sample.key_expr)
             try:
@@ -269,42 +255,49 @@ class ManagerLink(BaseLink):
             except ProtocolError as exc:
                 self._reject(exc, self.keys.sim_id_of(key))
                 return
-            sim = self._known.get(event.sim_id)
-            if (
-                sim is None
-                or key != sim.event_key
-                or sim.hello is not self._hellos.known.get(event.sim_id)
-            ):
-                sim = self._admit(event, key)
-                if sim is None:
-                    return
-            try:
-                sim.fit.check(event)
-            except ProtocolError as exc:
-                self._reject(exc, event.sim_id)
-                return
-            if self._handler is None:
-                self._inbox.put(Received(sim.hello, event))
-                return
-            with self._dispatch:
-                if self._closed:
-                    return
-                self._stats.events += 1
-                try:
-                    driver = self._handler(sim.hello, event)
-                except Exception:
-                    log.exception("%s: handler failed on %s", self._own_id, event)
-                    self._stats.handler_errors += 1
-                    return
-                self._answer(sim, event, driver)
+            self._deliver(event, key, True)
         except Exception:
             if not self._closed:
                 log.exception("%s: unexpected error handling an event", self._own_id)
 
+    def _deliver(self, event: Intervention, key: str, may_ask: bool) -> None:
+        """A valid event to the manager, once its simulator's hello is known and the event fits
+        it. One flat frame for the common case (every frame costs on a callback's cold cache).
+        ``may_ask``: an event that does not fit may wait for the simulator's queryable."""
+        sim = self._known.get(event.sim_id)
+        if (
+            sim is None
+            or key != sim.event_key
+            or sim.hello is not self._hellos.known.get(event.sim_id)
+        ):
+            sim = self._admit(event, key)
+            if sim is None:
+                return
+        try:
+            sim.fit.check(event)
+        except ProtocolError as exc:
+            if not (may_ask and self._hellos.ask(event)):  # asked: delivered when answered
+                self._reject(exc, event.sim_id)
+            return
+        if self._handler is None:
+            self._inbox.put(Received(sim.hello, event))
+            return
+        with self._dispatch:
+            if self._closed:
+                return
+            self._stats.events += 1
+            try:
+                driver = self._handler(sim.hello, event)
+            except Exception:
+                log.exception("%s: handler failed on %s", self._own_id, event)
+                self._stats.handler_errors += 1
+                return
+            self._answer(sim, event, driver)
+
     def _admit(self, event: Intervention, key: str) -> _Sim | None:
         """The slow path of an event: a simulator seen for the first time (or with a new
         hello), or a key that does not match. Returns the simulator's record, or None when the
-        event is dropped (rejected, or no hello)."""
+        event waits for the simulator's hello or is dropped (rejected, or no hello)."""
         sim_id = event.sim_id
         if key != self.keys.event(sim_id):
             problem = f"{sim_id!r} published on key {key!r}"
@@ -312,15 +305,45 @@ class ManagerLink(BaseLink):
                 field_error("intervention.sim_id", problem, event), self.keys.sim_id_of(key)
             )
             return None
-        sim = self._known.get(sim_id)
         hello = self._hellos.known.get(sim_id)
-        if sim is None or sim.hello is not hello:
-            hello = hello or self._fetch_hello(sim_id)
-            if hello is None:
-                self._stats.no_hello += 1
-                return None
-            sim = self._known[sim_id] = _Sim(hello, sim.publisher if sim else None, key)
+        if hello is None:
+            if not self._hellos.ask(event):  # asked: delivered when answered
+                self._no_hello(sim_id, 1)
+            return None
+        with self._dispatch:
+            sim = self._known.get(sim_id)
+            if sim is None or sim.hello is not hello:
+                sim = self._known[sim_id] = _Sim(hello, sim.publisher if sim else None, key)
         return sim
+
+    def _hello_ready(
+        self, sim_id: str, hello: Hello | None, parked: list[Intervention], bad: Rejected
+    ) -> None:
+        """A hello query ended (Zenoh's thread): the parked events go on, or are dropped."""
+        try:
+            with self._mutex:
+                self._stats.hello_queries = self._hellos.queries
+            for key_sim, exc in bad:
+                self._reject(exc, key_sim)
+            if hello is None:
+                self._no_hello(sim_id, len(parked))
+                return
+            key = self.keys.event(sim_id)
+            for event in parked:
+                if not self._closed:
+                    self._deliver(event, key, False)
+        except Exception:
+            if not self._closed:
+                log.exception("%s: unexpected error after a hello query", self._own_id)
+
+    def _no_hello(self, sim_id: str, n: int) -> None:
+        with self._mutex:
+            self._stats.no_hello += n
+            say = self._log_limit.take()
+        if say:  # rate limited: a flood of made-up ids must not flood the log
+            log.warning(
+                "%s: no hello from simulator %s; its events are dropped", self._own_id, sim_id
+            )
 
     def _answer(self, sim: _Sim, event: Intervention, driver: str | None) -> None:
         """Send the manager's answer to a valid event (caller holds the dispatch lock)."""

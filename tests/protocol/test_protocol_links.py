@@ -238,12 +238,16 @@ def test_manager_reports_bad_events_to_the_sim(net: Net, peer: zenoh.Session) ->
         net.session.put(key, msgpack.packb({**good, "sim_id": "sim-b"}), congestion_control=BLOCK)
         net.session.put(key, b"\x00\x01", congestion_control=BLOCK)
         assert wait_until(lambda: len(sim.received_errors()) == 4)
+        # The event that does not fit the hello is judged once the simulator's queryable has
+        # confirmed the hello (a hello heard by put may be forged), so its error may come last.
         errs = sim.received_errors()
-        assert [e.code for e in errs] == ["version", "field", "field", "malformed"]
-        assert errs[0].message == "protocol version 2 received, this side speaks 1"
-        assert (errs[0].episode, errs[0].seq) == (0, 1)
-        assert "1 value(s), the hello declares 3" in errs[1].message
-        assert "published on key" in errs[2].message
+        assert sorted(e.code for e in errs) == ["field", "field", "malformed", "version"]
+        [version] = [e for e in errs if e.code == "version"]
+        assert version.message == "protocol version 2 received, this side speaks 1"
+        assert (version.episode, version.seq) == (0, 1)
+        messages = [e.message for e in errs if e.code == "field"]
+        assert any("1 value(s), the hello declares 3" in m for m in messages)
+        assert any("published on key" in m for m in messages)
         assert all(e.sender == "m1" and e.target == "sim-a" for e in errs)
         assert manager.stats.rejected == 4 and sim.stats.errors_received == 4
         assert sim.request(make_event(2)) is not None

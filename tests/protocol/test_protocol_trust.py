@@ -1,0 +1,104 @@
+"""A hostile or careless peer on the same fabric may spoil only its own messages: a forged hello
+does not stop a simulator, and made-up simulators do not stall the manager's event thread."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import zenoh
+from protocol_testlib import Net, make_event, make_test_hello, wait_until
+
+from protocol.hellos import MAX_QUERIES, MAX_TRACKED
+from protocol.manager_link import ManagerLink
+from protocol.messages import Hello, Intervention
+from protocol.simulator_link import SimulatorLink
+
+BLOCK = zenoh.CongestionControl.BLOCK
+
+
+def first_driver(hello: Hello, event: Intervention) -> str | None:
+    return None if event.terminal else hello.drivers[0]
+
+
+def test_a_forged_hello_put_after_the_real_one_is_not_believed(
+    net: Net, peer: zenoh.Session
+) -> None:
+    with (
+        ManagerLink(peer, net.keys, "m1", first_driver) as manager,
+        SimulatorLink(net.session, net.keys, make_test_hello(n_obs=3)) as sim,
+    ):
+        assert sim.wait_for_manager(5.0)
+        assert sim.request(make_event(0)) is not None
+        forged = make_test_hello(n_obs=5)  # another layout, the same sim id
+        with net.open_peer() as forger:
+            assert wait_until(lambda: bool(forger.info.peers_zid()))
+            for _ in range(5):
+                forger.put(net.keys.hello("sim-a"), forged.encode(), congestion_control=BLOCK)
+                time.sleep(0.1)
+            assert wait_until(lambda: manager._hellos.conflicts > 0)  # heard, not believed
+        for seq in range(1, 6):
+            assert sim.request(make_event(seq), timeout_s=2.0) is not None, seq
+        assert manager.hellos()["sim-a"] == sim.hello
+        assert manager.stats.rejected == 0
+
+
+def test_a_forged_hello_heard_first_gives_way_to_the_simulators_own(
+    net: Net, peer: zenoh.Session
+) -> None:
+    with ManagerLink(peer, net.keys, "m1", first_driver) as manager:
+        with net.open_peer() as forger:
+            assert wait_until(lambda: bool(forger.info.peers_zid()))
+            forged = make_test_hello(n_obs=5)
+
+            def heard() -> bool:  # put until the manager's subscriber is known to the forger
+                forger.put(net.keys.hello("sim-a"), forged.encode(), congestion_control=BLOCK)
+                return manager.hellos().get("sim-a") == forged
+
+            assert wait_until(heard, step_s=0.1)
+            with SimulatorLink(net.session, net.keys, make_test_hello(n_obs=3)) as sim:
+                assert sim.wait_for_manager(5.0)
+                # The real events do not fit the forged hello: the simulator's queryable is
+                # asked, its hello fits, and it is believed from then on.
+                for seq in range(4):
+                    assert sim.request(make_event(seq), timeout_s=3.0) is not None, seq
+                assert manager.hellos()["sim-a"] == sim.hello
+
+
+def test_ghost_simulators_do_not_stall_the_real_one(net: Net, peer: zenoh.Session) -> None:
+    with (
+        ManagerLink(peer, net.keys, "m1", first_driver, hello_timeout_s=1.0) as manager,
+        SimulatorLink(net.session, net.keys, make_test_hello()) as sim,
+        net.open_peer() as ghost,
+    ):
+        assert sim.wait_for_manager(5.0)
+        assert sim.request(make_event(0)) is not None
+        # A queryable that answers every hello query with silence, and events from 2,000
+        # made-up simulators: each unknown id would cost the manager a 1 s query.
+        mute = ghost.declare_queryable(net.keys.all_hellos, lambda _q: None)
+        stop = threading.Event()
+
+        def flood() -> None:
+            i = 0
+            while not stop.is_set() and i < 2000:
+                ev = make_event(0, sim_id=f"ghost-{i}")
+                ghost.put(net.keys.event(f"ghost-{i}"), ev.encode(), congestion_control=BLOCK)
+                i += 1
+
+        flooder = threading.Thread(target=flood)
+        flooder.start()
+        try:
+            waits = []
+            for seq in range(1, 21):
+                t0 = time.monotonic()
+                assert sim.request(make_event(seq), timeout_s=1.0) is not None, seq
+                waits.append(time.monotonic() - t0)
+            assert max(waits) < 0.5, waits  # never behind a ghost's query
+        finally:
+            stop.set()
+            flooder.join(10)
+            mute.undeclare()
+        book = manager._hellos
+        assert book.queries <= 2000 and len(book._parked) <= MAX_QUERIES
+        assert len(book._retry_at) <= MAX_TRACKED
+        assert manager.stats.no_hello > 0 and "ghost-0" not in manager.hellos()
