@@ -12,6 +12,8 @@ import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
+from protocol.process import PARENT_ENV
+
 
 def free_port() -> int:
     with socket.socket() as s:
@@ -99,7 +101,8 @@ def run_cell(
         ]
         if manager_config:
             mgr_cmd += ["--manager-config", str(manager_config)]
-        mgr = subprocess.Popen(mgr_cmd, stdout=out, stderr=out)
+        env = {**os.environ, PARENT_ENV: str(os.getpid())}  # it stops if this process dies
+        mgr = subprocess.Popen(mgr_cmd, stdout=out, stderr=out, env=env)
         sim_cmd += ["--prefix", prefix, "--connect", endpoint, "--sim-id", "cell-sim"]
     sim = subprocess.Popen(sim_cmd, stdout=out, stderr=out)
     try:

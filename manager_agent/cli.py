@@ -18,7 +18,7 @@ import uuid
 from manager_agent.agent import Agent, eprint
 from manager_agent.managers import load_manager
 from protocol import KeySpace, ManagerLink, TransportConfig
-from protocol.process import StopSignals
+from protocol.process import StopSignals, exit_with_parent
 
 
 def _count(text: str) -> int:
@@ -93,6 +93,7 @@ def main(argv: list[str] | None = None) -> int:
     manager_id = args.manager_id or f"manager-{uuid.uuid4().hex[:8]}"
     agent = Agent(manager, log=eprint)
     signals = StopSignals().arm()
+    exit_with_parent()  # a job's manager never outlives the job that started it
     try:
         link = ManagerLink.open(
             transport,

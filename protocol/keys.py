@@ -64,6 +64,10 @@ class KeySpace:
         """Errors a simulator reports about messages it received."""
         return f"{self.prefix}/sim/{check_id(sim_id, 'sim_id')}/error"
 
+    def stats(self, sim_id: str) -> str:
+        """The simulator's counters, served by a queryable (an optional addition to version 1)."""
+        return f"{self.prefix}/sim/{check_id(sim_id, 'sim_id')}/stats"
+
     def alive_sim(self, sim_id: str) -> str:
         """Liveliness token of one simulator."""
         return f"{self.prefix}/alive/sim/{check_id(sim_id, 'sim_id')}"
@@ -95,6 +99,11 @@ class KeySpace:
     @property
     def all_sim_errors(self) -> str:
         return f"{self.prefix}/sim/*/error"
+
+    @property
+    def all_stats(self) -> str:
+        """Every simulator's stats queryable: one ``get`` collects the counters of all."""
+        return f"{self.prefix}/sim/*/stats"
 
     @property
     def all_manager_errors(self) -> str:

@@ -244,6 +244,8 @@ class ManagerLink(BaseLink):
             self._reject(exc, self.keys.sim_id_of(str(sample.key_expr)))
             return
         self._hellos.heard(str(sample.key_expr), hello)
+        with self._mutex:
+            self._stats.hello_conflicts = self._hellos.conflicts
 
     def _on_event(self, sample: zenoh.Sample) -> None:
         # The manager's hot callback. It catches everything itself. Counters written only on
@@ -323,6 +325,7 @@ class ManagerLink(BaseLink):
         try:
             with self._mutex:
                 self._stats.hello_queries = self._hellos.queries
+                self._stats.hello_conflicts = self._hellos.conflicts
             for key_sim, exc in bad:
                 self._reject(exc, key_sim)
             if hello is None:

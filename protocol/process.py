@@ -4,7 +4,14 @@ the main loop *and* let the cleanup run to its end."""
 
 from __future__ import annotations
 
+import os
 import signal
+import threading
+from typing import Final
+
+#: Set by a parent that starts this process for a job (``experiments.processes.run_cell``):
+#: its pid. The child stops itself, cleanly, when that parent is gone (even killed -9).
+PARENT_ENV: Final = "HYBRID_PARENT_PID"
 
 
 class StopSignals:
@@ -35,3 +42,20 @@ class StopSignals:
         self.stopping = True
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
+
+
+def exit_with_parent(poll_s: float = 0.5) -> bool:
+    """When ``$HYBRID_PARENT_PID`` names this process's parent, watch it from a daemon thread
+    and send this process SIGTERM (a clean stop, see :class:`StopSignals`) once the parent has
+    gone, so a job's helper process never outlives the job. Returns whether it watches."""
+    want = os.environ.get(PARENT_ENV, "")
+    if not want.isdigit():
+        return False
+
+    def watch() -> None:  # also when the parent died while this process was starting
+        while os.getppid() == int(want):
+            threading.Event().wait(poll_s)
+        os.kill(os.getpid(), signal.SIGTERM)
+
+    threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
+    return True

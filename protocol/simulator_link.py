@@ -14,6 +14,7 @@ import time
 from collections.abc import Callable
 from typing import Any, Final, Protocol, Self
 
+import msgspec
 import zenoh
 
 from protocol.codec import decode_delegation, peek
@@ -28,12 +29,14 @@ from protocol.messages import (
     Intervention,
     check_delegation_against_hello,
 )
-from protocol.stats import SimulatorStats
+from protocol.stats import SimulatorStats, stats_to_wire
 from protocol.transport import TransportConfig, open_session
 
 #: How many recently finished (episode, seq) exchanges a simulator remembers, to tell a
 #: duplicate or late reply from a stale one.
 RECENT_EXCHANGES: Final = 256
+
+_encode_map: Final = msgspec.msgpack.Encoder().encode
 
 
 class NoManagerError(RuntimeError):
@@ -109,7 +112,8 @@ class SimulatorLink(BaseLink):
     first valid delegation for the pending (episode, seq) wins; later ones for it are
     duplicates; replies for other exchanges are late (their request timed out) or stale; a
     driver not in ``hello.drivers`` is rejected and reported. With ``accept_from`` only that
-    manager's delegations count (others: ``foreign``).
+    manager's delegations count (others: ``foreign``). Besides the hello it serves its
+    counters (``stats``) to a query on ``keys.stats(sim_id)``.
     """
 
     def __init__(
@@ -142,6 +146,7 @@ class SimulatorLink(BaseLink):
         self._drivers = fit.drivers
         self._hello_bytes = hello.encode()
         self._hello_key = keys.hello(hello.sim_id)
+        self._stats_key = keys.stats(hello.sim_id)
         # The request in flight, if any. Written only by the requesting thread; the callbacks
         # read it and settle it. _recent: how finished exchanges ended, written before the
         # exchange is cleared, so a callback that misses the exchange finds its record.
@@ -163,6 +168,9 @@ class SimulatorLink(BaseLink):
             self._declare(session.declare_subscriber(keys.delegation(sim), self._on_delegation))
             self._declare(
                 session.declare_queryable(self._hello_key, self._guard(self._on_hello_query))
+            )
+            self._declare(
+                session.declare_queryable(self._stats_key, self._guard(self._on_stats_query))
             )
             self._declare(
                 session.declare_subscriber(
@@ -342,6 +350,10 @@ class SimulatorLink(BaseLink):
         query.reply(self._hello_key, self._hello_bytes)
         with self._mutex:
             self._stats.hello_queries += 1
+
+    def _on_stats_query(self, query: zenoh.Query) -> None:
+        # An optional addition to version 1 (README.md, "Counters"): never counted itself.
+        query.reply(self._stats_key, _encode_map(stats_to_wire(self._own_id, self.stats)))
 
     def _on_manager_alive(self, sample: zenoh.Sample) -> None:
         mid = self.keys.manager_id_of(str(sample.key_expr))

@@ -18,7 +18,10 @@ The defaults encode what was measured on Zenoh 1.10 (see README.md, "Transport")
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
+import re
+import socket
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Final
@@ -166,3 +169,50 @@ def open_session(cfg: TransportConfig | None = None) -> zenoh.Session:
         zenoh.try_init_log_from_env()
         _log_initialised = True
     return zenoh.open((cfg or TransportConfig()).to_zenoh_config())
+
+
+#: A listen endpoint with port 0 (Zenoh would pick a free port and never say which).
+_ANY_PORT = re.compile(
+    r"(?P<proto>tcp|tls|ws|udp|quic)/(?P<host>\[[^\]]*\]|[^/\[\]:]+):0(?P<rest>[?#].*)?"
+)
+_DATAGRAM = ("udp", "quic")
+
+
+def _free_port(host: str, proto: str) -> int | None:
+    """A port free on ``host`` now (the OS's choice), or None when ``host`` cannot be bound."""
+    host = host.strip("[]")
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    kind = socket.SOCK_DGRAM if proto in _DATAGRAM else socket.SOCK_STREAM
+    try:
+        with socket.socket(family, kind) as sock:
+            sock.bind((host, 0))
+            return int(sock.getsockname()[1])
+    except OSError:
+        return None
+
+
+def listen_endpoints(transport: TransportConfig) -> list[str]:
+    """The endpoints a session of ``transport`` listens on (a client listens on none)."""
+    cfg = transport.to_zenoh_config()
+    mode = json.loads(cfg.get_json("mode"))
+    endpoints = json.loads(cfg.get_json("listen/endpoints"))
+    if isinstance(endpoints, dict):  # Zenoh's default: one list per mode
+        endpoints = endpoints.get(mode) or []
+    return [] if mode == "client" else [str(e) for e in endpoints]
+
+
+def with_known_ports(transport: TransportConfig) -> TransportConfig:
+    """``transport`` with every port-0 listen endpoint given a free port chosen here, so that
+    the endpoint sim-server prints is the one Zenoh listens on (zenoh-python 1.10 cannot say
+    which port it picked: its SessionInfo has no locators)."""
+    endpoints = listen_endpoints(transport)
+    resolved = []
+    for endpoint in endpoints:
+        m = _ANY_PORT.fullmatch(endpoint)
+        port = _free_port(m["host"], m["proto"]) if m else None
+        if m and port is not None:
+            endpoint = f"{m['proto']}/{m['host']}:{port}{m['rest'] or ''}"
+        resolved.append(endpoint)
+    if resolved == endpoints:
+        return transport
+    return dataclasses.replace(transport, listen=tuple(resolved))

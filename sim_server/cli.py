@@ -7,6 +7,10 @@
     sim-server render out.jsonl --index 3 --out ep3.gif          # replay a recorded episode
     sim-server describe --team night1_colorblind1                # the hello: drivers, observation layout
 
+Managed, it prints one line at start with the endpoint(s) its Zenoh session listens on
+(default ``tcp/127.0.0.1:<free port>``; choose one with ``--listen tcp/HOST:PORT``), which is
+where a manager connects.
+
 Seeds: ``A:B`` (A..B-1) or a comma list; every seed runs every task (default: every task the
 scenario's map offers). A scenario file is TOML with the keys of ``ScenarioConfig``, e.g.
 ``map = "t_junction"`` and ``map_options = { closed = "N" }`` (docs/simulator.md).
@@ -15,13 +19,18 @@ scenario's map offers). A scenario file is TOML with the keys of ``ScenarioConfi
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import sys
 import uuid
 from collections.abc import Callable
+from typing import Any
 
-from protocol import ASKING_RULES, KeySpace, SimulatorLink, TransportConfig
+import zenoh
+
+from protocol import ASKING_RULES, Hello, KeySpace, SimulatorLink, TransportConfig
 from protocol.process import StopSignals
+from protocol.transport import listen_endpoints, with_known_ports
 from sim_server.episodes import TASKS, Scenario, load_scenario
 from sim_server.server import EpisodeRunner, ManagerUnavailable
 from sim_server.teams import load_team
@@ -80,6 +89,21 @@ def check_tasks(tasks: list[str] | None, scenario: Scenario) -> list[str]:
             f"{scenario.config.team_arm}; its tasks: {list(scenario.tasks)}"
         )
     return tasks
+
+
+def open_link(
+    transport: TransportConfig, keys: KeySpace, hello: Hello, **kwargs: Any
+) -> tuple[SimulatorLink, list[str]]:
+    """The simulator's link and the endpoints its session listens on. A port chosen here and
+    taken by another process before Zenoh binds it (a rare race) is chosen again."""
+    for attempt in range(3):
+        cfg = with_known_ports(transport)
+        try:
+            return SimulatorLink.open(cfg, keys, hello, **kwargs), listen_endpoints(cfg)
+        except zenoh.ZError as exc:
+            if cfg is transport or "in use" not in str(exc) or attempt == 2:
+                raise
+    raise AssertionError("unreachable")
 
 
 def run_parser() -> argparse.ArgumentParser:
@@ -193,12 +217,15 @@ def main(argv: list[str] | None = None) -> int:
                 args.reply_timeout,
                 observe_detections=args.observe_detections,
             )
-            link = SimulatorLink.open(
-                TransportConfig.from_namespace(args),
-                KeySpace(args.prefix),
-                hello,
-                accept_from=args.accept_from,
+            transport = TransportConfig.from_namespace(args)
+            link, endpoints = open_link(
+                transport, KeySpace(args.prefix), hello, accept_from=args.accept_from
             )
+            # The one line a manager needs to reach this simulator (README.md, "Transport").
+            where = ", ".join(endpoints) or "no endpoint (client mode)"
+            if transport.connect:
+                where += f"; connecting to {', '.join(transport.connect)}"
+            eprint(f"sim-server: {sim_id} listening on {where} (prefix {args.prefix!r})")
             eprint(f"sim-server: {sim_id} running {len(episodes)} episodes of team {team.name!r}")
             runner.run_managed(episodes, link, args.manager_wait, args.max_attempts)
     except ManagerUnavailable as exc:
@@ -206,6 +233,9 @@ def main(argv: list[str] | None = None) -> int:
         code = 3
     except ValueError as exc:
         eprint(f"sim-server: {exc}")
+        code = 2
+    except zenoh.ZError as exc:  # a bad endpoint, a port in use, a client with no router
+        eprint(f"sim-server: Zenoh refused the session: {exc}")
         code = 2
     except KeyboardInterrupt:
         eprint("sim-server: interrupted; the results file holds every finished episode")
@@ -227,12 +257,14 @@ def main(argv: list[str] | None = None) -> int:
 def describe_main(argv: list[str]) -> int:
     """Print the hello a simulator of this team would send: drivers, tasks, cues and every
     observation entry with its unit (what a manager in another language needs to know)."""
-    import json
 
     ap = argparse.ArgumentParser(prog="sim-server describe", description=describe_main.__doc__)
     ap.add_argument("--team", default="night1_colorblind1")
     ap.add_argument("--scenario", default=None, metavar="SCENARIO")
     ap.add_argument("--asking-rule", choices=ASKING_RULES, default="every_step")
+    ap.add_argument(
+        "--observe-detections", action="store_true", help="as sim-server's: detects.* entries"
+    )
     args = ap.parse_args(argv)
     try:
         team = load_team(args.team)
@@ -240,7 +272,9 @@ def describe_main(argv: list[str]) -> int:
     except ValueError as exc:
         eprint(f"sim-server describe: {exc}")
         return 2
-    hello = hello_for("describe", team, scenario, args.asking_rule)
+    hello = hello_for(
+        "describe", team, scenario, args.asking_rule, observe_detections=args.observe_detections
+    )
     print(json.dumps(hello.to_wire(), indent=1, default=list))
     return 0
 

@@ -30,6 +30,7 @@ from experiments.suite.analysis import analyse_team
 from experiments.suite.cells import add_wall_time, claim_scenario, run_team, scenario_arguments
 from experiments.suite.report import figures, markdown
 from experiments.suite.spec import Suite
+from protocol.process import StopSignals
 from sim_server.results import provenance
 from sim_server.teams import load_team
 
@@ -75,6 +76,7 @@ def main(argv: list[str] | None = None) -> int:
         )
 
     t0 = time.perf_counter()
+    StopSignals().arm()  # SIGTERM too unwinds, so a running cell stops its processes
     with tqdm(
         total=sum(map(episodes_of, suite.teams)), desc=f"suite {suite.name}", unit="ep"
     ) as bar:

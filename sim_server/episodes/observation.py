@@ -8,7 +8,9 @@ fired and the current driver. Never the drivers' actions; their detections only 
 ``observe_detections``, an option beyond the paper's external-observation assumption: for
 each driver and car, whether that driver detects it at this step (its draw, held for its
 glance, which a causal manager otherwise cannot know).
-Scales keep entries near [-1, 1]: distances over ``DIST`` m, speeds over the straight limit.
+Scales keep entries near [-1, 1]: distances over ``DIST`` m, times over ``TIME`` s, speeds over
+the straight-section limit ``v_max_straight`` (9.5 m/s by default). Every unit string says its
+scale before the first ": " and what the entry is after it (protocol/README.md, "obs").
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from protocol import CUES
 from sim_server.cars.interaction import CROSS, closest_contact
 from sim_server.episodes.scenario import TASKS
 from sim_server.perception import CONTEXT_FEATURE_NAMES, context_features
+from sim_server.perception.features import CONTEXT_FEATURE_UNITS
 
 if TYPE_CHECKING:
     from sim_server.episodes.episode import Episode
@@ -29,23 +32,43 @@ if TYPE_CHECKING:
 DIST = 50.0  # m, the sensing radius: the scale of every distance
 TIME = 10.0  # s, the scale of arrival times
 SECTIONS = ("straight", "left", "right")
+SECTION_KINDS = {"straight": "no turn", "left": "a left turn", "right": "a right turn"}
+#: Each other car's entries: (name, unit). A unit string is the unit or scale before the first
+#: ": " (``bool`` 0/1, ``1`` a plain number, ``m/50`` metres over 50, ...), then what it is.
+#: ``{v}`` is the speed scale, v_max_straight in m/s.
 _CAR_FIELDS = (
-    ("present", "bool"),
-    ("rel_x", f"m/{DIST:g} (team frame, ahead)"),
-    ("rel_y", f"m/{DIST:g} (team frame, left)"),
-    ("rel_heading_cos", "1"),
-    ("rel_heading_sin", "1"),
-    ("speed", "(m/s)/v_max_straight"),
-    ("color_r", "1/255"),
-    ("color_g", "1/255"),
-    ("color_b", "1/255"),
-    ("crosses", "bool: path crosses or merges ahead"),
-    ("shares", "bool: on a shared lane with the team"),
-    ("distance", f"m/{DIST:g} interaction distance (1 = none)"),
-    ("team_to_conflict", f"m/{DIST:g} team to the conflict point"),
-    ("car_to_conflict", f"m/{DIST:g} car to the conflict point"),
-    ("team_eta", f"s/{TIME:g} team's arrival at the conflict point (1 = never)"),
-    ("car_eta", f"s/{TIME:g} car's arrival at the conflict point (1 = never)"),
+    ("present", "bool: 1 while car k drives on the map (0: gone or none, and so is every entry)"),
+    ("rel_x", f"m/{DIST:g}: car's position ahead of the team car (team frame), clipped to [-1, 1]"),
+    ("rel_y", f"m/{DIST:g}: car's position left of the team car (team frame), clipped to [-1, 1]"),
+    ("rel_heading_cos", "1: cosine of the car's heading minus the team car's"),
+    ("rel_heading_sin", "1: sine of the car's heading minus the team car's"),
+    ("speed", "(m/s)/{v}: the car's speed over v_max_straight"),
+    ("color_r", "1/255: red component of the car's colour"),
+    ("color_g", "1/255: green component of the car's colour"),
+    ("color_b", "1/255: blue component of the car's colour"),
+    ("crosses", "bool: 1 when the car's path crosses or merges into the team's ahead"),
+    ("shares", "bool: 1 when the car is on a lane it shares with the team car"),
+    ("distance", f"m/{DIST:g}: the pair's interaction distance, clipped to [0, 1] (1 = none)"),
+    (
+        "team_to_conflict",
+        f"m/{DIST:g}: team car's distance to the conflict point, clipped to [-1, 1] "
+        "(< 0: past it; 1 = none)",
+    ),
+    (
+        "car_to_conflict",
+        f"m/{DIST:g}: car's distance to the conflict point, clipped to [-1, 1] "
+        "(< 0: past it; 1 = none)",
+    ),
+    (
+        "team_eta",
+        f"s/{TIME:g}: team car's time to the conflict point at its speed, clipped to [0, 1] "
+        "(0 = there or past; 1 = never or none)",
+    ),
+    (
+        "car_eta",
+        f"s/{TIME:g}: car's time to the conflict point at its speed, clipped to [0, 1] "
+        "(0 = there or past; 1 = never or none)",
+    ),
 )
 
 
@@ -73,28 +96,58 @@ class ObservationBuilder:
         self.scenario, self.team, self.observe_contexts = scenario, team, observe_contexts
         self.observe_detections = observe_detections
         self.n_others = scenario.config.n_background
+        v = f"{scenario.params.v_max_straight:g}"  # the speed scale, m/s
         names: list[tuple[str, str]] = [
-            ("team.progress", "fraction of the way to the goal"),
-            ("team.speed", "(m/s)/v_max_straight"),
-            ("team.speed_limit", "(m/s)/v_max_straight"),
-            ("team.heading_cos", "1 (world frame)"),
-            ("team.heading_sin", "1 (world frame)"),
-            ("team.next_turn", f"m/{DIST:g} to the next section change (1 = none)"),
-            ("team.time", "fraction of the time limit"),
+            ("team.progress", "fraction: of the route from the start to the goal covered"),
+            ("team.speed", f"(m/s)/{v}: the team car's speed over v_max_straight"),
+            (
+                "team.speed_limit",
+                f"(m/s)/{v}: the current section's speed limit over v_max_straight",
+            ),
+            ("team.heading_cos", "1: cosine of the team car's heading (world frame)"),
+            ("team.heading_sin", "1: sine of the team car's heading (world frame)"),
+            (
+                "team.next_turn",
+                f"m/{DIST:g}: distance along the route to the next section change, "
+                "clipped to [0, 1] (1 = none)",
+            ),
+            ("team.time", "fraction: of the episode's time limit elapsed (step / max steps)"),
         ]
-        names += [(f"team.section.{s}", "bool") for s in SECTIONS]
-        names += [(f"team.task.{t}", "bool") for t in TASKS]
+        names += [
+            (
+                f"team.section.{s}",
+                f"bool: 1 when the team car is on a {s} section ({SECTION_KINDS[s]})",
+            )
+            for s in SECTIONS
+        ]
+        names += [(f"team.task.{t}", f"bool: 1 when the episode's task is {t!r}") for t in TASKS]
         for k in range(1, self.n_others + 1):
-            names += [(f"car{k}.{f}", u) for f, u in _CAR_FIELDS]
+            names += [
+                (f"car{k}.{f}", u.replace("{v}", v).replace("car k", f"car {k}"))
+                for f, u in _CAR_FIELDS
+            ]
         for d in team.drivers:
             names += [
-                (f"context.{d.name}.{f}", "see perception docs") for f in CONTEXT_FEATURE_NAMES
+                (f"context.{d.name}.{f}", CONTEXT_FEATURE_UNITS[f]) for f in CONTEXT_FEATURE_NAMES
             ]
-        names += [(f"cue.{c}", "bool") for c in CUES]
-        names += [(f"driver.{d.name}", "bool (all 0 at the start)") for d in team.drivers]
+        names += [
+            (
+                f"cue.{c}",
+                f"bool: 1 when cue {c!r} fires at this point, as the event's cues say (an aborted "
+                "terminal event keeps the flags of the event left unanswered)",
+            )
+            for c in CUES
+        ]
+        names += [
+            (f"driver.{d.name}", f"bool: 1 when {d.name!r} is in control (all 0 at the start)")
+            for d in team.drivers
+        ]
         if observe_detections:
             names += [
-                (f"detects.{d.name}.car{k}", "bool: this driver detects car k now (0: absent)")
+                (
+                    f"detects.{d.name}.car{k}",
+                    f"bool: 1 when {d.name!r} detects car {k} now (0: car {k} absent)",
+                )
                 for d in team.drivers
                 for k in range(1, self.n_others + 1)
             ]

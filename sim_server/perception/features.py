@@ -22,6 +22,7 @@ Severity features (neutral value in brackets):
 from __future__ import annotations
 
 from sim_server.perception.base import Context
+from sim_server.perception.formulas import REDMEAN_MAX
 
 #: Kinds with a one-hot slot of their own; every other kind shares "kind_other". Fixed: adding
 #: to it changes the manager's observation layout and invalidates trained managers.
@@ -51,6 +52,33 @@ CONTEXT_FEATURE_NAMES: tuple[str, ...] = (
 
 #: Metres that scale the sensing radius feature.
 RADIUS_SCALE = 100.0
+
+#: The unit of each context feature, as the hello's ``obs_units`` says it: the unit (or scale)
+#: before the first ": ", what the number is after it (the docstring above, entry by entry).
+CONTEXT_FEATURE_UNITS: dict[str, str] = {
+    **{f"kind_{k}": f"bool: 1 when this driver's context kind is {k!r}" for k in BUILTIN_KINDS},
+    "kind_other": "bool: 1 when this driver's context kind is none of the built-in ones",
+    "sensing_radius": f"m/{RADIUS_SCALE:g}: the driver's sensing radius (nothing beyond it is seen)",
+    "decay_tau": "1: tau/(tau + sensing radius), tau the detection decay length (1 = no decay)",
+    "headlight_range": "1: lit range / sensing radius, at most 1 (0 = no headlights)",
+    "headlight_half_angle": "deg/180: half-angle of the lit cone (0 = no headlights)",
+    **{
+        f"masked_{side}": f"fraction: of the sensing disc's 90 deg quadrant {where} hidden by masks"
+        for side, where in (
+            ("front", "ahead"),
+            ("left", "to the left"),
+            ("rear", "behind"),
+            ("right", "to the right"),
+        )
+    },
+    **{
+        f"blind_{c}": f"1/255: {name} component of the colour the driver is blind to (0 if none)"
+        for c, name in (("r", "red"), ("g", "green"), ("b", "blue"))
+    },
+    "color_miss_p0": "probability: of missing a car of exactly the blindness colour (0 if none)",
+    "color_d0": f"1/{REDMEAN_MAX:.1f}: redmean colour distance from the blindness colour at "
+    "which misses stop (REDMEAN_MAX, black vs white)",
+}
 
 NEUTRAL_SEVERITY: dict[str, float] = {name: 0.0 for name in SEVERITY_FEATURE_NAMES}
 NEUTRAL_SEVERITY["decay_tau"] = 1.0

@@ -15,12 +15,15 @@ def test_default_prefix_and_every_key() -> None:
     assert k.delegation("s1") == "hdt/sim/s1/delegation"
     assert k.hello("s1") == "hdt/sim/s1/hello"
     assert k.sim_error("s1") == "hdt/sim/s1/error"
+    assert k.stats("s1") == "hdt/sim/s1/stats"
     assert k.manager_error("m1") == "hdt/manager/m1/error"
     assert k.alive_sim("s1") == "hdt/alive/sim/s1"
     assert k.alive_manager("m1") == "hdt/alive/manager/m1"
     assert k.all_events == "hdt/sim/*/event"
     assert k.all_hellos == "hdt/sim/*/hello"
     assert k.all_sim_errors == "hdt/sim/*/error"
+    assert k.all_stats == "hdt/sim/*/stats"
+    assert k.all_delegations == "hdt/sim/*/delegation"
     assert k.all_manager_errors == "hdt/manager/*/error"
     assert k.alive_sims == "hdt/alive/sim/*"
     assert k.alive_managers == "hdt/alive/manager/*"
@@ -32,6 +35,9 @@ def test_keys_are_valid_zenoh_key_expressions_and_patterns_match() -> None:
     assert pattern.includes(zenoh.KeyExpr(k.event("sim.0")))
     assert not pattern.includes(zenoh.KeyExpr(k.delegation("sim.0")))
     assert not pattern.includes(zenoh.KeyExpr(k.hello("sim.0")))
+    assert not pattern.includes(zenoh.KeyExpr(k.stats("sim.0")))
+    assert zenoh.KeyExpr(k.all_stats).includes(zenoh.KeyExpr(k.stats("sim.0")))
+    assert not zenoh.KeyExpr(k.all_hellos).includes(zenoh.KeyExpr(k.stats("sim.0")))
     assert zenoh.KeyExpr(k.alive_managers).includes(zenoh.KeyExpr(k.alive_manager("m")))
     assert not zenoh.KeyExpr(k.alive_managers).includes(zenoh.KeyExpr(k.alive_sim("m")))
     # No version in any key: a peer of another version is heard (and rejected loudly).
@@ -66,6 +72,7 @@ def test_parsing_ids_back() -> None:
     assert k.sim_id_of(k.event("s1")) == "s1"
     assert k.sim_id_of(k.alive_sim("s2")) == "s2"
     assert k.sim_id_of(k.sim_error("s3")) == "s3"
+    assert k.sim_id_of(k.stats("s4")) == "s4"
     assert k.manager_id_of(k.manager_error("m1")) == "m1"
     assert k.manager_id_of(k.alive_manager("m2")) == "m2"
     for junk in ("p/q/sim/s1", "other/sim/s1/event", "p/q/sim/s1/event/x", "p/q/alive/sim/a/b"):

@@ -36,7 +36,7 @@ def test_a_forged_hello_put_after_the_real_one_is_not_believed(
             for _ in range(5):
                 forger.put(net.keys.hello("sim-a"), forged.encode(), congestion_control=BLOCK)
                 time.sleep(0.1)
-            assert wait_until(lambda: manager._hellos.conflicts > 0)  # heard, not believed
+            assert wait_until(lambda: manager.stats.hello_conflicts > 0)  # heard, not believed
         for seq in range(1, 6):
             assert sim.request(make_event(seq), timeout_s=2.0) is not None, seq
         assert manager.hellos()["sim-a"] == sim.hello
@@ -46,23 +46,22 @@ def test_a_forged_hello_put_after_the_real_one_is_not_believed(
 def test_a_forged_hello_heard_first_gives_way_to_the_simulators_own(
     net: Net, peer: zenoh.Session
 ) -> None:
-    with ManagerLink(peer, net.keys, "m1", first_driver) as manager:
-        with net.open_peer() as forger:
-            assert wait_until(lambda: bool(forger.info.peers_zid()))
-            forged = make_test_hello(n_obs=5)
+    with ManagerLink(peer, net.keys, "m1", first_driver) as manager, net.open_peer() as forger:
+        assert wait_until(lambda: bool(forger.info.peers_zid()))
+        forged = make_test_hello(n_obs=5)
 
-            def heard() -> bool:  # put until the manager's subscriber is known to the forger
-                forger.put(net.keys.hello("sim-a"), forged.encode(), congestion_control=BLOCK)
-                return manager.hellos().get("sim-a") == forged
+        def heard() -> bool:  # put until the manager's subscriber is known to the forger
+            forger.put(net.keys.hello("sim-a"), forged.encode(), congestion_control=BLOCK)
+            return manager.hellos().get("sim-a") == forged
 
-            assert wait_until(heard, step_s=0.1)
-            with SimulatorLink(net.session, net.keys, make_test_hello(n_obs=3)) as sim:
-                assert sim.wait_for_manager(5.0)
-                # The real events do not fit the forged hello: the simulator's queryable is
-                # asked, its hello fits, and it is believed from then on.
-                for seq in range(4):
-                    assert sim.request(make_event(seq), timeout_s=3.0) is not None, seq
-                assert manager.hellos()["sim-a"] == sim.hello
+        assert wait_until(heard, step_s=0.1)
+        with SimulatorLink(net.session, net.keys, make_test_hello(n_obs=3)) as sim:
+            assert sim.wait_for_manager(5.0)
+            # The real events do not fit the forged hello: the simulator's queryable is
+            # asked, its hello fits, and it is believed from then on.
+            for seq in range(4):
+                assert sim.request(make_event(seq), timeout_s=3.0) is not None, seq
+            assert manager.hellos()["sim-a"] == sim.hello
 
 
 def test_ghost_simulators_do_not_stall_the_real_one(net: Net, peer: zenoh.Session) -> None:
