@@ -50,6 +50,10 @@ class TransportConfig:
     shared_memory: bool = False
     #: ``transport/link/tx/lease``: how long a silent peer lives on (liveliness, links).
     lease_ms: int = 2000
+    #: ``transport/link/rx/max_message_size``: Zenoh drops a larger message before it is
+    #: reassembled (its default is 1 GiB: one hostile put could cost that much memory). Four
+    #: times the protocol's payload limit (``MAX_PAYLOAD_BYTES``, 256 KiB).
+    max_message_bytes: int = 1024 * 1024
     #: ``connect/retry``: first and longest wait between attempts to reach a ``connect``
     #: endpoint that does not answer (peer and router modes).
     connect_retry_ms: tuple[int, int] = (250, 1000)
@@ -96,6 +100,7 @@ class TransportConfig:
         cfg.insert_json5("scouting/multicast/enabled", json.dumps(self.multicast_scouting))
         cfg.insert_json5("transport/shared_memory/enabled", json.dumps(self.shared_memory))
         cfg.insert_json5("transport/link/tx/lease", str(int(self.lease_ms)))
+        cfg.insert_json5("transport/link/rx/max_message_size", str(int(self.max_message_bytes)))
         return cfg
 
     # --- command line --------------------------------------------------------------------------

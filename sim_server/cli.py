@@ -24,6 +24,7 @@ import math
 import sys
 import uuid
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import zenoh
@@ -41,16 +42,27 @@ def eprint(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
 
-def parse_seeds(text: str) -> list[int]:
+def parse_seeds(text: str) -> range | list[int]:
+    """``A:B`` (a lazy range: a billion seeds cost nothing until they run) or a comma list;
+    never empty."""
     try:
         if ":" in text:
             a, b = text.split(":", 1)
-            return list(range(int(a), int(b)))
-        return [int(x) for x in text.split(",") if x.strip()]
+            seeds: range | list[int] = range(int(a), int(b))
+        else:
+            seeds = [int(x) for x in text.split(",") if x.strip()]
     except ValueError:
         raise argparse.ArgumentTypeError(
             f"seeds must be A:B or a comma list, got {text!r}"
         ) from None
+    if not seeds:
+        raise argparse.ArgumentTypeError(f"no seeds in {text!r} (A:B runs A..B-1, so B > A)")
+    return seeds
+
+
+def seeds_text(seeds: range | list[int]) -> str | list[int]:
+    """How a results header records the seeds: ``"A:B"`` for a range, else the list."""
+    return f"{seeds.start}:{seeds.stop}" if isinstance(seeds, range) else list(seeds)
 
 
 def parse_tasks(text: str) -> list[str]:
@@ -122,7 +134,7 @@ def run_parser() -> argparse.ArgumentParser:
     ap.add_argument(
         "--tasks", type=parse_tasks, default=None, help="comma list (default: the map's tasks)"
     )
-    ap.add_argument("--seeds", type=parse_seeds, default=list(range(10)))
+    ap.add_argument("--seeds", type=parse_seeds, default=range(10))
     ap.add_argument("--results", default=None, help="JSON Lines results file (appended)")
     ap.add_argument(
         "--solo", default=None, metavar="DRIVER", help="no manager: this driver throughout"
@@ -174,7 +186,7 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         eprint(f"sim-server: {exc}")
         return 2
-    episodes = [(task, seed) for seed in args.seeds for task in args.tasks]
+    episodes = ((task, seed) for seed in args.seeds for task in args.tasks)
     sim_id = args.sim_id or f"sim-{uuid.uuid4().hex[:8]}"
     header = {
         "sim_id": sim_id,
@@ -187,11 +199,15 @@ def main(argv: list[str] | None = None) -> int:
         "observe_detections": args.observe_detections,
         "scenario": scenario.config.to_mapping(),
         "tasks": args.tasks,
-        "seeds": args.seeds,
+        "seeds": seeds_text(args.seeds),
     }
-    from sim_server.results import ResultsWriter
+    from sim_server.results import ResultsError, ResultsWriter
 
-    writer = ResultsWriter(args.results, header) if args.results else None
+    try:
+        writer = ResultsWriter(args.results, header) if args.results else None
+    except ResultsError as exc:
+        eprint(f"sim-server: {exc}")
+        return 2
     runner = EpisodeRunner(
         scenario,
         team,
@@ -226,13 +242,17 @@ def main(argv: list[str] | None = None) -> int:
             if transport.connect:
                 where += f"; connecting to {', '.join(transport.connect)}"
             eprint(f"sim-server: {sim_id} listening on {where} (prefix {args.prefix!r})")
-            eprint(f"sim-server: {sim_id} running {len(episodes)} episodes of team {team.name!r}")
+            n = len(args.seeds) * len(args.tasks)
+            eprint(f"sim-server: {sim_id} running {n} episodes of team {team.name!r}")
             runner.run_managed(episodes, link, args.manager_wait, args.max_attempts)
     except ManagerUnavailable as exc:
         eprint(f"sim-server: {exc}; stopping ({runner.stats.finished} episodes finished)")
         code = 3
     except ValueError as exc:
         eprint(f"sim-server: {exc}")
+        code = 2
+    except ResultsError as exc:  # e.g. the disk is full: every line written so far stays
+        eprint(f"sim-server: {exc}; stopping ({runner.stats.finished} episodes finished)")
         code = 2
     except zenoh.ZError as exc:  # a bad endpoint, a port in use, a client with no router
         eprint(f"sim-server: Zenoh refused the session: {exc}")
@@ -286,6 +306,13 @@ def render_main(argv: list[str]) -> int:
     ap.add_argument("--out", required=True, help=".gif, .mp4 or .png (last frame)")
     ap.add_argument("--fps", type=int, default=10)
     args = ap.parse_args(argv)
+    out = Path(args.out)
+    if out.suffix not in (".gif", ".mp4", ".png"):
+        eprint(f"sim-server render: --out {args.out}: the name must end in .gif, .mp4 or .png")
+        return 2
+    if not out.parent.is_dir():
+        eprint(f"sim-server render: --out {args.out}: no folder {out.parent}")
+        return 2
     from sim_server.render import render_episode
     from sim_server.results import read_episodes_with_runs
     from sim_server.teams import build_team

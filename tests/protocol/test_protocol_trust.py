@@ -79,14 +79,16 @@ def test_ghost_simulators_do_not_stall_the_real_one(net: Net, peer: zenoh.Sessio
 
         def flood() -> None:
             i = 0
-            while not stop.is_set() and i < 2000:
-                ev = make_event(0, sim_id=f"ghost-{i}")
-                ghost.put(net.keys.event(f"ghost-{i}"), ev.encode(), congestion_control=BLOCK)
+            while not stop.is_set():
+                sim_id = f"ghost-{i % 2000}"
+                ev = make_event(0, sim_id=sim_id)
+                ghost.put(net.keys.event(sim_id), ev.encode(), congestion_control=BLOCK)
                 i += 1
 
         flooder = threading.Thread(target=flood)
         flooder.start()
         try:
+            assert wait_until(lambda: manager.stats.hello_queries > 1)  # the flood arrives
             waits = []
             for seq in range(1, 21):
                 t0 = time.monotonic()
@@ -101,3 +103,22 @@ def test_ghost_simulators_do_not_stall_the_real_one(net: Net, peer: zenoh.Sessio
         assert book.queries <= 2000 and len(book._parked) <= MAX_QUERIES
         assert len(book._retry_at) <= MAX_TRACKED
         assert manager.stats.no_hello > 0 and "ghost-0" not in manager.hellos()
+
+
+def test_a_huge_put_is_dropped_by_the_transport_before_it_is_reassembled(
+    net: Net, peer: zenoh.Session
+) -> None:
+    with (
+        ManagerLink(peer, net.keys, "m1", first_driver) as manager,
+        SimulatorLink(net.session, net.keys, make_test_hello()) as sim,
+        net.open_peer() as flooder,
+    ):
+        assert sim.wait_for_manager(5.0)
+        assert sim.request(make_event(0)) is not None
+        flooder.put(net.keys.event("sim-a"), b"\x00" * (8 * 1024 * 1024), congestion_control=BLOCK)
+        flooder.put(net.keys.event("sim-a"), b"\x00" * 300_000, congestion_control=BLOCK)
+        # The 300 KB one reaches the protocol (oversized); the 8 MB one never arrives.
+        assert wait_until(lambda: manager.stats.rejected_by_code.get("oversized") == 1)
+        time.sleep(0.3)
+        assert manager.stats.rejected == 1
+        assert sim.request(make_event(1)) is not None  # the link is up

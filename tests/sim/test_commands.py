@@ -115,3 +115,35 @@ def test_sim_server_refuses_a_nonpositive_wait_or_count(args, message):
         [str(BIN / "sim-server"), *args], capture_output=True, text=True, timeout=60
     )
     assert done.returncode == 2 and message in done.stderr
+
+
+SOLO = ["--team", "night1_none", "--solo", "ai", "--tasks", "left"]
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        ([*SOLO, "--seeds", "5:2"], "no seeds in '5:2'"),
+        ([*SOLO, "--seeds", ""], "no seeds in ''"),
+        ([*SOLO, "--seeds", "0:2", "--results", "/dev/full"], "No space left on device"),
+        ([*SOLO, "--seeds", "0:2", "--results", "/proc/nowhere/r.jsonl"], "cannot write results"),
+        (["render", "r.jsonl", "--out", "x.txt"], "must end in .gif, .mp4 or .png"),
+        (["render", "r.jsonl", "--out", "/no/such/dir/x.png"], "no folder /no/such/dir"),
+    ],
+    ids=["empty-range", "empty-list", "disk-full", "bad-path", "render-kind", "render-folder"],
+)
+def test_bad_input_is_one_line_and_runs_nothing(tmp_path, args, message):
+    done = subprocess.run(
+        [str(BIN / "sim-server"), *args], capture_output=True, text=True, timeout=60, cwd=tmp_path
+    )
+    assert done.returncode == 2, done.stderr
+    assert message in done.stderr and "Traceback" not in done.stderr
+    assert list(tmp_path.iterdir()) == []  # nothing half-written
+
+
+def test_a_billion_seeds_cost_nothing_before_they_run(tmp_path):
+    from sim_server.cli import parse_seeds, seeds_text
+
+    seeds = parse_seeds("0:1000000000")
+    assert len(seeds) == 10**9 and seeds_text(seeds) == "0:1000000000"
+    assert seeds_text(parse_seeds("3,5")) == [3, 5]
