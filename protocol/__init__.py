@@ -34,7 +34,12 @@ from protocol.messages import (
     make_hello,
 )
 from protocol.process import StopSignals
-from protocol.simulator_link import DelegationChannel, NoManagerError, SimulatorLink
+from protocol.simulator_link import (
+    DelegationChannel,
+    NoManagerError,
+    SimIdInUseError,
+    SimulatorLink,
+)
 from protocol.stats import ManagerStats, SimulatorStats
 from protocol.transport import TransportConfig, open_session
 from protocol.version import PROTOCOL_VERSION
@@ -77,6 +82,7 @@ __all__ = [
     "NoManagerError",
     "ProtocolError",
     "Received",
+    "SimIdInUseError",
     "SimulatorLink",
     "SimulatorStats",
     "StopSignals",

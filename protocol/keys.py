@@ -77,6 +77,14 @@ class KeySpace:
         """Errors a manager reports about messages it received."""
         return f"{self.prefix}/manager/{check_id(manager_id, 'manager_id')}/error"
 
+    def sim_instance(self, sim_id: str, instance: str) -> str:
+        """Liveliness token of one running simulator process under its id (an optional addition
+        to version 1): two processes with the same sim id see each other's."""
+        return f"{self.alive_sim(sim_id)}/instance/{check_id(instance, 'instance')}"
+
+    def sim_instances(self, sim_id: str) -> str:
+        return f"{self.alive_sim(sim_id)}/instance/*"
+
     def alive_manager(self, manager_id: str) -> str:
         """Liveliness token of one manager."""
         return f"{self.prefix}/alive/manager/{check_id(manager_id, 'manager_id')}"

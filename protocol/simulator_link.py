@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 import threading
 import time
+import uuid
 from collections.abc import Callable
 from typing import Any, Final, Protocol, Self
 
@@ -46,6 +47,11 @@ class NoManagerError(RuntimeError):
     for "the manager was slow"; the recommended reaction is to end the episode with outcome
     ``aborted`` and :meth:`SimulatorLink.wait_for_manager` before the next one.
     """
+
+
+class SimIdInUseError(RuntimeError):
+    """Another simulator process runs under the same sim id and prefix: each would apply the
+    delegations meant for the other, so both stop (``request`` and ``publish`` raise this)."""
 
 
 class DelegationChannel(Protocol):
@@ -182,6 +188,18 @@ class SimulatorLink(BaseLink):
                     keys.alive_managers, self._guard(self._on_manager_alive), history=True
                 )
             )
+            # Two processes with one sim id would each apply the other's delegations: each
+            # announces its own instance, and stops on seeing another's.
+            self._instance = uuid.uuid4().hex[:12]
+            self._other_instance: str | None = None
+            self._declare(
+                session.liveliness().declare_subscriber(
+                    keys.sim_instances(sim), self._guard(self._on_instance), history=True
+                )
+            )
+            self._declare(
+                session.liveliness().declare_token(keys.sim_instance(sim, self._instance))
+            )
             self._declare(session.liveliness().declare_token(keys.alive_sim(sim)))
             session.put(self._hello_key, self._hello_bytes, congestion_control=block)
         except BaseException:
@@ -219,6 +237,8 @@ class SimulatorLink(BaseLink):
         payload = event.encode()
         if self._closed:
             raise LinkClosedError("the simulator link is closed")
+        if self._other_instance is not None:
+            raise self._in_use()
         if self._exchange is not None:
             raise RuntimeError("request() called while another request is waiting")
         key = (event.episode, event.seq)
@@ -246,6 +266,8 @@ class SimulatorLink(BaseLink):
             return None
         if aborted == "closed":
             raise LinkClosedError("the simulator link was closed during a request")
+        if aborted == "in use":
+            raise self._in_use()
         st.no_manager += 1
         raise NoManagerError(f"{self.hello.sim_id}: {aborted} (episode {key[0]}, seq {key[1]})")
 
@@ -255,6 +277,8 @@ class SimulatorLink(BaseLink):
         payload = event.encode()
         if self._closed:
             raise LinkClosedError("the simulator link is closed")
+        if self._other_instance is not None and not event.terminal:
+            raise self._in_use()
         self._stats.events_published += 1
         self._event_pub.put(payload)
         self._last_publish = time.monotonic()
@@ -355,6 +379,22 @@ class SimulatorLink(BaseLink):
         # An optional addition to version 1 (README.md, "Counters"): never counted itself.
         query.reply(self._stats_key, _encode_map(stats_to_wire(self._own_id, self.stats)))
 
+    def _in_use(self) -> SimIdInUseError:
+        return SimIdInUseError(
+            f"sim id {self.hello.sim_id!r} is used by another simulator under prefix "
+            f"{self.keys.prefix!r} (instance {self._other_instance}); give each a --sim-id of its own"
+        )
+
+    def _on_instance(self, sample: zenoh.Sample) -> None:
+        other = str(sample.key_expr).rsplit("/", 1)[-1]
+        if sample.kind != zenoh.SampleKind.PUT or other == self._instance:
+            return
+        self._other_instance = other
+        log.error("%s: another simulator uses this sim id (instance %s)", self._own_id, other)
+        ex = self._exchange
+        if ex is not None:
+            ex.settle(None, "in use")
+
     def _on_manager_alive(self, sample: zenoh.Sample) -> None:
         mid = self.keys.manager_id_of(str(sample.key_expr))
         if mid is None:
@@ -375,6 +415,7 @@ __all__ = [
     "DelegationChannel",
     "LinkClosedError",
     "NoManagerError",
+    "SimIdInUseError",
     "SimulatorLink",
     "SimulatorStats",
 ]

@@ -29,7 +29,7 @@ from typing import Any
 
 import zenoh
 
-from protocol import ASKING_RULES, Hello, KeySpace, SimulatorLink, TransportConfig
+from protocol import ASKING_RULES, Hello, KeySpace, SimIdInUseError, SimulatorLink, TransportConfig
 from protocol.process import StopSignals
 from protocol.transport import listen_endpoints, with_known_ports
 from sim_server.episodes import TASKS, Scenario, load_scenario
@@ -250,6 +250,9 @@ def main(argv: list[str] | None = None) -> int:
         code = 3
     except ValueError as exc:
         eprint(f"sim-server: {exc}")
+        code = 2
+    except SimIdInUseError as exc:  # two processes, one --sim-id: neither may go on
+        eprint(f"sim-server: {exc}; stopping ({runner.stats.finished} episodes finished)")
         code = 2
     except ResultsError as exc:  # e.g. the disk is full: every line written so far stays
         eprint(f"sim-server: {exc}; stopping ({runner.stats.finished} episodes finished)")

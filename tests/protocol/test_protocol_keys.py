@@ -19,6 +19,8 @@ def test_default_prefix_and_every_key() -> None:
     assert k.manager_error("m1") == "hdt/manager/m1/error"
     assert k.alive_sim("s1") == "hdt/alive/sim/s1"
     assert k.alive_manager("m1") == "hdt/alive/manager/m1"
+    assert k.sim_instance("s1", "ab12") == "hdt/alive/sim/s1/instance/ab12"
+    assert k.sim_instances("s1") == "hdt/alive/sim/s1/instance/*"
     assert k.all_events == "hdt/sim/*/event"
     assert k.all_hellos == "hdt/sim/*/hello"
     assert k.all_sim_errors == "hdt/sim/*/error"

@@ -122,3 +122,23 @@ def test_a_huge_put_is_dropped_by_the_transport_before_it_is_reassembled(
         time.sleep(0.3)
         assert manager.stats.rejected == 1
         assert sim.request(make_event(1)) is not None  # the link is up
+
+
+def test_two_simulators_with_one_sim_id_both_stop(net: Net, peer: zenoh.Session) -> None:
+    import pytest
+
+    from protocol.simulator_link import SimIdInUseError
+
+    with ManagerLink(peer, net.keys, "m1", first_driver):
+        first = SimulatorLink(net.session, net.keys, make_test_hello())
+        assert first.wait_for_manager(5.0)
+        assert first.request(make_event(0)) is not None
+        second = SimulatorLink(peer, net.keys, make_test_hello())  # the same id
+        try:
+            for link in (first, second):
+                assert wait_until(lambda link=link: link._other_instance is not None), link
+                with pytest.raises(SimIdInUseError, match="is used by another simulator"):
+                    link.request(make_event(1))
+        finally:
+            first.close()
+            second.close()
