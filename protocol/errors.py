@@ -20,9 +20,11 @@ VERSION: Final = "version"
 UNKNOWN_TYPE: Final = "unknown_type"
 #: A field is missing, has the wrong type, or a value outside its domain.
 FIELD: Final = "field"
+#: The message's authentication tag is missing or wrong (a link with a shared secret).
+AUTH: Final = "auth"
 
 #: Every code a receiver of this version can produce.
-CODES: Final = (OVERSIZED, MALFORMED, VERSION, UNKNOWN_TYPE, FIELD)
+CODES: Final = (OVERSIZED, MALFORMED, VERSION, UNKNOWN_TYPE, FIELD, AUTH)
 
 
 class ProtocolError(ValueError):

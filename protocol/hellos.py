@@ -22,8 +22,9 @@ from typing import Final
 
 import zenoh
 
+from protocol.auth import Signer, attachment_of
 from protocol.codec import decode_hello
-from protocol.errors import ProtocolError
+from protocol.errors import AUTH, ProtocolError
 from protocol.keys import KeySpace
 from protocol.messages import Hello, HelloFit, Intervention
 
@@ -41,7 +42,11 @@ Rejected = list[tuple[str | None, ProtocolError]]
 
 
 def query_hellos(
-    session: zenoh.Session, keys: KeySpace, sim_id: str | None, timeout_s: float
+    session: zenoh.Session,
+    keys: KeySpace,
+    sim_id: str | None,
+    timeout_s: float,
+    signer: Signer | None = None,
 ) -> tuple[dict[str, Hello], Rejected]:
     """Ask the hello queryable of ``sim_id`` (None: of every simulator under the prefix), and
     wait for the replies. Returns the valid hellos by sim id (a hello must come from its own
@@ -50,18 +55,22 @@ def query_hellos(
     found: dict[str, Hello] = {}
     bad: Rejected = []
     for reply in session.get(keys.hello(sim_id) if sim_id else keys.all_hellos, timeout=timeout_s):
-        hello = _read(keys, reply, bad)
+        hello = _read(keys, reply, bad, signer)
         if hello is not None:
             found[hello.sim_id] = hello
     return found, bad
 
 
-def _read(keys: KeySpace, reply: zenoh.Reply, bad: Rejected) -> Hello | None:
+def _read(keys: KeySpace, reply: zenoh.Reply, bad: Rejected, signer: Signer | None) -> Hello | None:
     if reply.ok is None:
         return None
-    key_sim = keys.sim_id_of(str(reply.ok.key_expr))
+    key = str(reply.ok.key_expr)
+    key_sim = keys.sim_id_of(key)
+    data = reply.ok.payload.to_bytes()
     try:
-        hello = decode_hello(reply.ok.payload.to_bytes())
+        if signer is not None and not signer.verify(key, data, attachment_of(reply.ok)):
+            raise ProtocolError(AUTH, f"a hello on {key!r} without a valid authentication tag")
+        hello = decode_hello(data)
     except ProtocolError as exc:
         bad.append((key_sim, exc))
         return None
@@ -76,9 +85,15 @@ class HelloBook:
     """The hellos a manager believes, by sim id, and the queries that find them (thread-safe)."""
 
     def __init__(
-        self, session: zenoh.Session, keys: KeySpace, timeout_s: float, on_ready: OnReady
+        self,
+        session: zenoh.Session,
+        keys: KeySpace,
+        timeout_s: float,
+        on_ready: OnReady,
+        signer: Signer | None = None,
     ) -> None:
         self._session, self._keys, self._timeout_s = session, keys, timeout_s
+        self._signer = signer
         self._on_ready = on_ready
         self._lock = threading.Lock()
         self.known: dict[str, Hello] = {}
@@ -138,7 +153,9 @@ class HelloBook:
     def _answered(self, sim_id: str, replies: list[zenoh.Reply]) -> None:
         """The query ended (Zenoh's thread): believe the reply the parked events fit best."""
         bad: Rejected = []
-        candidates = [h for r in replies if (h := _read(self._keys, r, bad)) is not None]
+        candidates = [
+            h for r in replies if (h := _read(self._keys, r, bad, self._signer)) is not None
+        ]
         now = time.monotonic()
         with self._lock:
             parked = self._parked.pop(sim_id, [])

@@ -26,8 +26,9 @@ from typing import Any, Self
 
 import zenoh
 
+from protocol.auth import Signer, attachment_of
 from protocol.codec import decode_error
-from protocol.errors import ProtocolError
+from protocol.errors import AUTH, ProtocolError
 from protocol.messages import ErrorMessage
 
 log = logging.getLogger("protocol")
@@ -60,8 +61,16 @@ class BaseLink:
 
     _stats: Any
 
-    def __init__(self, session: zenoh.Session, own_id: str, max_errors_per_s: float) -> None:
+    def __init__(
+        self,
+        session: zenoh.Session,
+        own_id: str,
+        max_errors_per_s: float,
+        signer: Signer | None = None,
+    ) -> None:
         self._session = session
+        self._signer = signer
+        self._error_key = ""
         self._own_id = own_id
         self._own_session = False
         self._mutex = threading.Lock()
@@ -101,14 +110,28 @@ class BaseLink:
                 st.errors_suppressed += 1
         if send and self._error_pub is not None:
             log.warning("%s rejected a message (from %s): %s", self._own_id, target or "?", exc)
-            msg = ErrorMessage.from_exception(self._own_id, exc, target)
-            self._error_pub.put(msg.encode())
+            payload = ErrorMessage.from_exception(self._own_id, exc, target).encode()
+            self._error_pub.put(payload, attachment=self._tag(self._error_key, payload))
         else:
             log.debug("%s rejected a message: %s", self._own_id, exc)
 
+    def _tag(self, key: str, payload: bytes) -> bytes | None:
+        """The authentication tag to attach to ``payload`` put on ``key`` (None: no secret)."""
+        return None if self._signer is None else self._signer.sign(key, payload)
+
+    def _forged(self, key: str, payload: bytes, sample: Any) -> ProtocolError | None:
+        """With a shared secret: the ``auth`` error of a message whose tag is wrong."""
+        signer = self._signer
+        if signer is None or signer.verify(key, payload, attachment_of(sample)):
+            return None
+        return ProtocolError(AUTH, f"a message on {key!r} without a valid authentication tag")
+
     def _on_error_sample(self, sample: zenoh.Sample) -> None:
+        data = sample.payload.to_bytes()
+        if self._forged(str(sample.key_expr), data, sample) is not None:
+            return  # never answered: answering an error could loop between peers
         try:
-            err = decode_error(sample.payload.to_bytes())
+            err = decode_error(data)
         except ProtocolError:
             return  # an unreadable error report: answering it could loop between peers
         if not self._error_is_for_me(err):

@@ -22,6 +22,7 @@ from typing import Any, Final, Self
 import msgspec
 import zenoh
 
+from protocol.auth import Signer
 from protocol.codec import decode_hello, decode_intervention
 from protocol.errors import ProtocolError
 from protocol.hellos import HelloBook, Rejected
@@ -53,10 +54,13 @@ class _Sim:
     """What the manager knows about one simulator: its hello (and what events must fit) and
     its delegation publisher."""
 
-    __slots__ = ("event_key", "fit", "hello", "publisher")
+    __slots__ = ("event_key", "fit", "hello", "publisher", "reply_key")
 
-    def __init__(self, hello: Hello, publisher: zenoh.Publisher | None, event_key: str) -> None:
+    def __init__(
+        self, hello: Hello, publisher: zenoh.Publisher | None, event_key: str, reply_key: str
+    ) -> None:
         self.hello = hello
+        self.reply_key = reply_key
         self.fit = HelloFit(hello)
         self.publisher = publisher
         self.event_key = event_key
@@ -86,8 +90,12 @@ class ManagerLink(BaseLink):
         express: bool = True,
         hello_timeout_s: float = 1.0,
         max_errors_per_s: float = 20.0,
+        signer: Signer | None = None,
     ) -> None:
-        super().__init__(session, check_id(manager_id, "manager_id"), max_errors_per_s)
+        """``signer``: the fabric's shared secret (``protocol.auth``): every reply is signed,
+        and an event, hello or hello reply without a valid tag is rejected."""
+        super().__init__(session, check_id(manager_id, "manager_id"), max_errors_per_s, signer)
+        self._error_key = keys.manager_error(manager_id)
         if sims != "*":
             check_id(sims, "sims")
         self.keys = keys
@@ -100,7 +108,7 @@ class ManagerLink(BaseLink):
         self._express = express
         self._stats = ManagerStats()
         self._dispatch = threading.RLock()
-        self._hellos = HelloBook(session, keys, hello_timeout_s, self._hello_ready)
+        self._hellos = HelloBook(session, keys, hello_timeout_s, self._hello_ready, signer)
         self._log_limit = RateLimit(1.0)  # "no hello" lines per second
         self._known: dict[str, _Sim] = {}
         self._sims: set[str] = set()
@@ -150,7 +158,8 @@ class ManagerLink(BaseLink):
         sims: str = "*",
         **kwargs: Any,
     ) -> Self:
-        """A link on a session of its own, closed with the link."""
+        """A link on a session of its own, closed with the link (and the transport's secret)."""
+        kwargs.setdefault("signer", transport.signer())
         session = open_session(transport)
         try:
             link = cls(session, keys, manager_id, handler, sims, **kwargs)
@@ -238,10 +247,13 @@ class ManagerLink(BaseLink):
             super()._on_error_sample(sample)
 
     def _on_hello(self, sample: zenoh.Sample) -> None:
+        key, data = str(sample.key_expr), sample.payload.to_bytes()
         try:
-            hello = decode_hello(sample.payload.to_bytes())
+            if self._signer is not None and (bad := self._forged(key, data, sample)):
+                raise bad
+            hello = decode_hello(data)
         except ProtocolError as exc:
-            self._reject(exc, self.keys.sim_id_of(str(sample.key_expr)))
+            self._reject(exc, self.keys.sim_id_of(key))
             return
         self._hellos.heard(str(sample.key_expr), hello)
         with self._mutex:
@@ -252,8 +264,11 @@ class ManagerLink(BaseLink):
         # this thread are bumped without the mutex (one writer); `stats` reads them under it.
         try:
             key = str(sample.key_expr)
+            data = sample.payload.to_bytes()
             try:
-                event = decode_intervention(sample.payload.to_bytes())
+                if self._signer is not None and (bad := self._forged(key, data, sample)):
+                    raise bad
+                event = decode_intervention(data)
             except ProtocolError as exc:
                 self._reject(exc, self.keys.sim_id_of(key))
                 return
@@ -315,7 +330,9 @@ class ManagerLink(BaseLink):
         with self._dispatch:
             sim = self._known.get(sim_id)
             if sim is None or sim.hello is not hello:
-                sim = self._known[sim_id] = _Sim(hello, sim.publisher if sim else None, key)
+                sim = self._known[sim_id] = _Sim(
+                    hello, sim.publisher if sim else None, key, self.keys.delegation(sim_id)
+                )
         return sim
 
     def _hello_ready(
@@ -370,24 +387,24 @@ class ManagerLink(BaseLink):
         pub = sim.publisher
         if pub is None:
             pub = sim.publisher = self._session.declare_publisher(
-                self.keys.delegation(event.sim_id),
+                sim.reply_key,
                 congestion_control=zenoh.CongestionControl.BLOCK,
                 express=self._express,
             )
         # Every field was validated already (the event, the driver against the hello, the id).
-        pub.put(
-            _encode(
-                _trusted(
-                    Delegation,
-                    event.sim_id,
-                    event.episode,
-                    event.seq,
-                    driver,
-                    self._own_id,
-                    protocol=PROTOCOL_VERSION,
-                )
+        reply = _encode(
+            _trusted(
+                Delegation,
+                event.sim_id,
+                event.episode,
+                event.seq,
+                driver,
+                self._own_id,
+                protocol=PROTOCOL_VERSION,
             )
         )
+        signer = self._signer
+        pub.put(reply, attachment=None if signer is None else signer.sign(sim.reply_key, reply))
         st.replies += 1
 
     def _on_sim_alive(self, sample: zenoh.Sample) -> None:

@@ -18,6 +18,7 @@ from typing import Any, Final, Protocol, Self
 import msgspec
 import zenoh
 
+from protocol.auth import Signer
 from protocol.codec import decode_delegation, peek
 from protocol.errors import ProtocolError
 from protocol.keys import KeySpace, check_id
@@ -133,12 +134,14 @@ class SimulatorLink(BaseLink):
         express: bool = True,
         max_errors_per_s: float = 20.0,
         linger_s: float = 0.2,
+        signer: Signer | None = None,
     ) -> None:
         """``linger_s``: how long ``close`` lets the last published event travel before the
         liveliness token goes. Zenoh delivers data and liveliness on different paths, so a
         manager could otherwise see the simulator vanish before its terminal event arrives,
-        and drop that episode."""
-        super().__init__(session, hello.sim_id, max_errors_per_s)
+        and drop that episode. ``signer``: the fabric's shared secret (``protocol.auth``):
+        everything sent is signed, and a delegation without a valid tag is rejected."""
+        super().__init__(session, hello.sim_id, max_errors_per_s, signer)
         self._linger_s = linger_s
         self._last_publish = -math.inf
         self.keys = keys
@@ -152,6 +155,10 @@ class SimulatorLink(BaseLink):
         self._drivers = fit.drivers
         self._hello_bytes = hello.encode()
         self._hello_key = keys.hello(hello.sim_id)
+        self._hello_tag = self._tag(self._hello_key, self._hello_bytes)
+        self._event_key = keys.event(hello.sim_id)
+        self._delegation_key = keys.delegation(hello.sim_id)
+        self._error_key = keys.sim_error(hello.sim_id)
         self._stats_key = keys.stats(hello.sim_id)
         # The request in flight, if any. Written only by the requesting thread; the callbacks
         # read it and settle it. _recent: how finished exchanges ended, written before the
@@ -201,14 +208,20 @@ class SimulatorLink(BaseLink):
                 session.liveliness().declare_token(keys.sim_instance(sim, self._instance))
             )
             self._declare(session.liveliness().declare_token(keys.alive_sim(sim)))
-            session.put(self._hello_key, self._hello_bytes, congestion_control=block)
+            session.put(
+                self._hello_key,
+                self._hello_bytes,
+                congestion_control=block,
+                attachment=self._hello_tag,
+            )
         except BaseException:
             self._undeclare_all()
             raise
 
     @classmethod
     def open(cls, transport: TransportConfig, keys: KeySpace, hello: Hello, **kwargs: Any) -> Self:
-        """A link on a session of its own, closed with the link."""
+        """A link on a session of its own, closed with the link (and the transport's secret)."""
+        kwargs.setdefault("signer", transport.signer())
         session = open_session(transport)
         try:
             link = cls(session, keys, hello, **kwargs)
@@ -249,7 +262,7 @@ class SimulatorLink(BaseLink):
             ex.settle(None, "closed")
         elif not self._manager_present():
             ex.settle(None, "no manager alive")  # nobody to answer: publish, do not wait
-        self._event_pub.put(payload)
+        self._event_pub.put(payload, attachment=self._tag(self._event_key, payload))
         self._last_publish = time.monotonic()
         ex.wait(timeout_s)
         result, aborted = ex.result, ex.aborted
@@ -280,7 +293,7 @@ class SimulatorLink(BaseLink):
         if self._other_instance is not None and not event.terminal:
             raise self._in_use()
         self._stats.events_published += 1
-        self._event_pub.put(payload)
+        self._event_pub.put(payload, attachment=self._tag(self._event_key, payload))
         self._last_publish = time.monotonic()
 
     def managers_alive(self) -> set[str]:
@@ -332,6 +345,10 @@ class SimulatorLink(BaseLink):
         try:
             data = sample.payload.to_bytes()
             try:
+                if self._signer is not None and (
+                    bad := self._forged(self._delegation_key, data, sample)
+                ):
+                    raise bad
                 d = decode_delegation(data)
             except ProtocolError as exc:
                 self._reject(exc, peek(data, "manager_id"))
@@ -371,13 +388,14 @@ class SimulatorLink(BaseLink):
             self._reject(exc, d.manager_id)
 
     def _on_hello_query(self, query: zenoh.Query) -> None:
-        query.reply(self._hello_key, self._hello_bytes)
+        query.reply(self._hello_key, self._hello_bytes, attachment=self._hello_tag)
         with self._mutex:
             self._stats.hello_queries += 1
 
     def _on_stats_query(self, query: zenoh.Query) -> None:
         # An optional addition to version 1 (README.md, "Counters"): never counted itself.
-        query.reply(self._stats_key, _encode_map(stats_to_wire(self._own_id, self.stats)))
+        payload = _encode_map(stats_to_wire(self._own_id, self.stats))
+        query.reply(self._stats_key, payload, attachment=self._tag(self._stats_key, payload))
 
     def _in_use(self) -> SimIdInUseError:
         return SimIdInUseError(

@@ -28,6 +28,8 @@ from typing import Final
 
 import zenoh
 
+from protocol.auth import Signer
+
 MODES: Final = ("peer", "client", "router")
 #: Where a peer listens when no ``listen`` endpoint is given: loopback, a free port.
 DEFAULT_LISTEN: Final = ("tcp/127.0.0.1:0",)
@@ -54,6 +56,9 @@ class TransportConfig:
     #: reassembled (its default is 1 GiB: one hostile put could cost that much memory). Four
     #: times the protocol's payload limit (``MAX_PAYLOAD_BYTES``, 256 KiB).
     max_message_bytes: int = 1024 * 1024
+    #: A file holding the fabric's shared secret (``protocol/auth.py``): the links sign what
+    #: they send and reject what is not signed. None: no authentication (version 1's default).
+    auth_key_file: str | None = None
     #: ``connect/retry``: first and longest wait between attempts to reach a ``connect``
     #: endpoint that does not answer (peer and router modes).
     connect_retry_ms: tuple[int, int] = (250, 1000)
@@ -103,10 +108,15 @@ class TransportConfig:
         cfg.insert_json5("transport/link/rx/max_message_size", str(int(self.max_message_bytes)))
         return cfg
 
+    def signer(self) -> Signer | None:
+        """The signer of ``auth_key_file`` (None without one); a bad file is a ValueError."""
+        return None if self.auth_key_file is None else Signer.from_file(self.auth_key_file)
+
     # --- command line --------------------------------------------------------------------------
     @staticmethod
     def add_arguments(parser: argparse.ArgumentParser) -> None:
-        """Add ``--mode --listen --connect --zenoh-config --multicast-scouting --lease-ms``."""
+        """Add ``--mode --listen --connect --zenoh-config --multicast-scouting --lease-ms
+        --auth-key-file``."""
         group = parser.add_argument_group("Zenoh transport")
         group.add_argument("--mode", choices=MODES, default=None, help="Zenoh mode (peer)")
         group.add_argument(
@@ -135,6 +145,13 @@ class TransportConfig:
         group.add_argument(
             "--lease-ms", type=int, default=2000, help="link lease: a hung peer is dropped after it"
         )
+        group.add_argument(
+            "--auth-key-file",
+            default=None,
+            metavar="FILE",
+            help="the fabric's shared secret (>= 16 bytes): sign every message, reject unsigned "
+            "ones (protocol/README.md, Security)",
+        )
 
     @classmethod
     def from_namespace(cls, ns: argparse.Namespace) -> TransportConfig:
@@ -145,6 +162,7 @@ class TransportConfig:
             config_file=ns.zenoh_config,
             multicast_scouting=bool(ns.multicast_scouting),
             lease_ms=int(ns.lease_ms),
+            auth_key_file=getattr(ns, "auth_key_file", None),
         )
 
     @classmethod

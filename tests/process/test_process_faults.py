@@ -244,3 +244,40 @@ def test_simulator_killed_mid_episode_manager_drops_it_and_serves_the_next(lab):
     # Every other episode ended normally and was learned from; the half one was not.
     assert summary["ended"] == len(done1) + len(done2)
     assert summary["link"]["sims_lost"] >= 1  # sim-1; sim-2's exit may beat the SIGINT or not
+
+
+def test_signed_processes_run_and_an_unsigned_manager_is_refused(lab):
+    """``--auth-key-file`` on both programs: a signed run completes; a manager without the
+    secret is heard by nobody (its answers are rejected, code ``auth``), so nothing it says is
+    recorded, and the simulator stops for want of a manager that it can believe."""
+    key = lab.tmp / "fabric.key"
+    key.write_bytes(b"a shared secret for this test run\n")
+    endpoint = lab.endpoint()
+    lab.manager("always-human", "--auth-key-file", str(key), listen=[endpoint])
+    results = lab.tmp / "signed.jsonl"
+    sim = lab.sim("--auth-key-file", str(key), connect=[endpoint], results=results, tasks="left")
+    assert sim.wait(30) == 0, sim.tail()
+    _, episodes = lab.read_results(results)
+    assert [e["outcome"] != "aborted" for e in episodes] == [True, True]
+    assert set(_decisions(episodes)) == {"human"}
+
+    other = lab.endpoint()
+    lab.manager("always-ai", listen=[other], manager_id="intruder")  # no secret
+    refused = lab.tmp / "refused.jsonl"
+    sim2 = lab.sim(
+        "--auth-key-file",
+        str(key),
+        "--max-attempts",
+        "1",
+        sim_id="sim-b",
+        connect=[other],
+        results=refused,
+        tasks="left",
+        manager_wait=2.0,
+    )
+    code = sim2.wait(60)
+    assert code != 0, sim2.tail()
+    assert lab.sim_stats(sim2)["rejected_by_code"].get("auth", 0) >= 1
+    if refused.exists():
+        _, attempts = lab.read_results(refused)
+        assert all(e["outcome"] == "aborted" for e in attempts)  # never a decision believed
