@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import json
 import logging
-import os
+from pathlib import Path
 
 import pytest
 
@@ -57,12 +57,8 @@ def test_a_path_that_cannot_be_written_is_one_line(tmp_path, case) -> None:
     elif case == "under_a_file":
         (tmp_path / "file").write_text("x")
         path = tmp_path / "file" / "r.jsonl"
-    else:
-        if os.geteuid() == 0:
-            pytest.skip("root writes to read-only directories")
-        ro = tmp_path / "ro"
-        ro.mkdir(mode=0o500)
-        path = ro / "r.jsonl"
+    else:  # a folder nobody may write to, root included (sysfs)
+        path = Path("/sys/fs/r.jsonl")
     with pytest.raises(ResultsError) as info:
         ResultsWriter(path, {"team": "a"})
     text = str(info.value)

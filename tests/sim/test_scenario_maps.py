@@ -81,6 +81,55 @@ def test_the_default_scenario_keeps_its_episodes():
     assert h.hexdigest() == "2f4f76315b2d37d82264357c9c0872238ab4dee1678acc2529c18baa1a8985a9"
 
 
+def _digest(sc: Scenario) -> str:
+    """Layouts (30 seeds) and mixed-driver episodes (5 seeds) of every task, hashed."""
+    h = hashlib.sha256()
+    for seed in range(30):
+        for task in sc.tasks:
+            lay = sc.layout(task, seed, highlight=((200, 30, 30),))
+            cars = [(c.path.name, round(c.s, 6), round(c.v, 6), c.color) for c in lay.cars]
+            h.update(repr(cars).encode())
+            h.update(repr((round(lay.s_goal, 6), lay.max_steps)).encode())
+    team = load_team("night1_colorblind1")
+    for seed in range(5):
+        for task in sc.tasks:
+            r = Episode(sc, team, task, seed).run(lambda p: "human" if p.seq % 2 else "ai")
+            h.update(
+                repr((r.outcome, r.onset_counts, r.decisions, r.background_collisions)).encode()
+            )
+    return h.hexdigest()
+
+
+@pytest.mark.parametrize(
+    ("scenario", "digest"),
+    [
+        ("four_way", "beef307b95a619d1010279b8fa9e3469ff654db79977107827ae24c8ac589051"),
+        ("t_junction", "fe9093ce65b9bf86a50aa33c14ad8abccd562a8e2310be00effb92910692d247"),
+        (
+            {**T_JUNCTION, "map_options": {"closed": "W"}, "team_arm": "N", "n_background": 3},
+            "36d316b917274bc4647a8e0d21cc20c783904f16f62d47ace9305ae8c428b49f",
+        ),
+        (
+            {"arm_cells": 2, "n_background": 3},
+            "d007323350a83ef0a1b585ce377bc64667ca95a5097ef0cff0de19253390772d",
+        ),
+        (
+            {"plugins": ["long_t_map"], "map": "test_long_t", "map_options": {"stem": "S"}},
+            "cd968bc9851510c5d2b3547576f79a1cf2f5414fdc1d88420bc896d06f81dbc8",
+        ),
+        (  # a grid of one junction is the four-way junction
+            {"map": "grid_junction", "map_options": {"columns": 1, "rows": 1, "focus": [0, 0]}},
+            "beef307b95a619d1010279b8fa9e3469ff654db79977107827ae24c8ac589051",
+        ),
+    ],
+)
+def test_the_one_junction_maps_keep_their_episodes(scenario, digest, monkeypatch):
+    """Background traffic at every junction of a grid changed no episode of a map with one
+    junction: the digests were computed with the code before that change (commit 35e85b5)."""
+    monkeypatch.syspath_prepend(str(PLUGINS))
+    assert _digest(Scenario(load_scenario(scenario))) == digest
+
+
 def test_a_t_junction_offers_the_maneuvers_of_its_stem_and_runs_them():
     sc = Scenario(load_scenario({**T_JUNCTION, "n_background": 3}))
     assert sc.tasks == ("left", "right")
