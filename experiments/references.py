@@ -12,13 +12,12 @@ from __future__ import annotations
 import json
 import multiprocessing
 import os
-import threading
-import time
 from collections.abc import Iterator, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from functools import lru_cache
 from typing import Any
 
+from protocol.process import watch_parent
 from sim_server.episodes import Episode, Scenario, load_scenario
 from sim_server.references import LookaheadBudget, lookahead, oracle
 from sim_server.teams import Team, load_team
@@ -32,13 +31,7 @@ def default_workers() -> int:
 def _exit_with_parent(parent: int) -> None:
     """In a worker: exit as soon as the process that started the pool is gone. A pool worker
     outlives a parent killed by a signal (no shutdown runs) and would go on burning a core."""
-
-    def watch() -> None:
-        while os.getppid() == parent:
-            time.sleep(0.5)
-        os._exit(1)
-
-    threading.Thread(target=watch, daemon=True).start()
+    watch_parent(parent, lambda: os._exit(1))
 
 
 @lru_cache(maxsize=8)

@@ -70,6 +70,7 @@ from protocol import (
     open_session,
     query_hellos,
 )
+from protocol.auth import Signer
 from protocol.keys import check_id
 
 #: Seconds between the env's checks of the simulator's liveliness while it waits.
@@ -82,13 +83,17 @@ class SimulatorUnavailable(RuntimeError):
 
 
 def fetch_hello(
-    session: zenoh.Session, keys: KeySpace, sim_id: str | None, timeout_s: float
+    session: zenoh.Session,
+    keys: KeySpace,
+    sim_id: str | None,
+    timeout_s: float,
+    signer: Signer | None = None,
 ) -> Hello:
     """The hello of ``sim_id`` (or of the only simulator under the prefix), retried until
     ``timeout_s``: the simulator may start after the env."""
     deadline = time.monotonic() + timeout_s
     while True:
-        found, _bad = query_hellos(session, keys, sim_id, timeout_s=1.0)
+        found, _bad = query_hellos(session, keys, sim_id, timeout_s=1.0, signer=signer)
         if len(found) == 1:
             return next(iter(found.values()))
         if len(found) > 1:
@@ -148,11 +153,14 @@ class RemoteManagerEnv(gym.Env[np.ndarray, np.int64]):
         self.reward_mode = reward_mode
         self._init_seed = seed
         self._links: list[ManagerLink] = []  # the link, once declared
+        self._signer = self.transport.signer()  # the fabric's secret, if it has one
         self._session = open_session(self.transport)
         # Closes the session at close(), at garbage collection, or at interpreter exit.
         self._finalizer = weakref.finalize(self, _close_quietly, self._links, self._session)
         try:
-            self.hello = fetch_hello(self._session, self.keys, sim_id, hello_timeout_s)
+            self.hello = fetch_hello(
+                self._session, self.keys, sim_id, hello_timeout_s, self._signer
+            )
         except BaseException:
             self._finalizer()
             raise
@@ -251,7 +259,9 @@ class RemoteManagerEnv(gym.Env[np.ndarray, np.int64]):
         if not self._finalizer.alive:
             raise RuntimeError("the env is closed")
         if self._link is None:
-            self._link = ManagerLink(self._session, self.keys, self.manager_id, None, self.sim_id)
+            self._link = ManagerLink(
+                self._session, self.keys, self.manager_id, None, self.sim_id, signer=self._signer
+            )
             self._links.append(self._link)
 
     def _send(self, event: Intervention, driver: str) -> None:

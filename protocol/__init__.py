@@ -7,6 +7,7 @@ Imports neither the simulator nor torch: a manager can be written with this pack
 (see ``protocol/examples/minimal_manager.py``) or, in another language, from README.md.
 """
 
+from protocol.auth import Signer
 from protocol.codec import (
     decode,
     decode_delegation,
@@ -16,6 +17,7 @@ from protocol.codec import (
     encode,
 )
 from protocol.errors import CODES, ProtocolError
+from protocol.fit import check_delegation_against_hello, check_event_against_hello
 from protocol.hellos import query_hellos
 from protocol.inbox import Received
 from protocol.keys import DEFAULT_PREFIX, KeySpace, is_key_safe
@@ -29,8 +31,6 @@ from protocol.messages import (
     Hello,
     Intervention,
     Message,
-    check_delegation_against_hello,
-    check_event_against_hello,
     make_hello,
 )
 from protocol.process import StopSignals
@@ -82,6 +82,7 @@ __all__ = [
     "NoManagerError",
     "ProtocolError",
     "Received",
+    "Signer",
     "SimIdInUseError",
     "SimulatorLink",
     "SimulatorStats",

@@ -19,6 +19,7 @@ import msgpack
 import msgspec
 
 from protocol.errors import FIELD, MALFORMED, OVERSIZED, UNKNOWN_TYPE, VERSION, ProtocolError
+from protocol.keys import MAX_ID_LEN
 from protocol.messages import (
     MAX_ARRAY_LEN,
     MAX_MAP_LEN,
@@ -50,11 +51,6 @@ _UNPACK_KW: Final[dict[str, Any]] = {
     "max_map_len": MAX_MAP_LEN,
     "max_ext_len": 0,
 }
-
-_DECODERS: Final = {cls: msgspec.msgpack.Decoder(cls).decode for cls in MESSAGE_CLASSES.values()}
-_DECODE_ANY: Final = msgspec.msgpack.Decoder(
-    Hello | Intervention | Delegation | ErrorMessage
-).decode
 _MsgspecError: Final = msgspec.MsgspecError
 
 
@@ -160,7 +156,7 @@ def peek(data: Bytes, name: str) -> str | None:
     try:
         m = msgpack.unpackb(data, **_UNPACK_KW) if len(data) <= MAX_PAYLOAD_BYTES else None
         value = m.get(name) if type(m) is dict else None
-        return value if type(value) is str and len(value) <= 128 else None
+        return value if type(value) is str and len(value) <= MAX_ID_LEN else None
     except Exception:
         return None
 

@@ -25,8 +25,9 @@ import zenoh
 from protocol.auth import Signer, attachment_of
 from protocol.codec import decode_hello
 from protocol.errors import AUTH, ProtocolError
+from protocol.fit import HelloFit
 from protocol.keys import KeySpace
-from protocol.messages import Hello, HelloFit, Intervention
+from protocol.messages import Hello, Intervention
 
 #: After a query that got no hello, or that confirmed a hello, the same simulator is not asked
 #: again for this long: its events are dropped (or judged by the hello believed) meanwhile.
@@ -39,6 +40,9 @@ MAX_PARKED: Final = 8
 MAX_TRACKED: Final = 1024
 
 Rejected = list[tuple[str | None, ProtocolError]]
+#: Every queryable that matches answers: a mute one declared "complete" by another peer must
+#: not hide the simulator's own (Zenoh's default target asks the best matching one only).
+_ALL: Final = zenoh.QueryTarget.ALL
 
 
 def query_hellos(
@@ -54,7 +58,8 @@ def query_hellos(
     ``timeout_s``: for a program's start (the remote Gymnasium env), never inside a callback."""
     found: dict[str, Hello] = {}
     bad: Rejected = []
-    for reply in session.get(keys.hello(sim_id) if sim_id else keys.all_hellos, timeout=timeout_s):
+    key = keys.hello(sim_id) if sim_id else keys.all_hellos
+    for reply in session.get(key, target=_ALL, timeout=timeout_s):
         hello = _read(keys, reply, bad, signer)
         if hello is not None:
             found[hello.sim_id] = hello
@@ -101,15 +106,21 @@ class HelloBook:
         self.conflicts = 0  # hellos heard that disagreed with the one believed
         self._confirmed_at: dict[str, float] = {}  # when a query last gave the believed hello
         self._retry_at: dict[str, float] = {}
-        self._parked: dict[str, list[Intervention]] = {}  # per query in flight
+        #: The events waiting, per simulator whose query runs (read it, never write it: a
+        #: link's hot path checks ``sim_id in book.parked`` to keep the events in order).
+        self.parked: dict[str, list[Intervention]] = {}
+        self._forgotten: set[str] = set()  # simulators that left while their query ran
 
     def heard(self, key: str, hello: Hello) -> None:
         """A hello put on ``key``: believed if it names its key's simulator and none other is
-        believed for it (a differing one waits for the simulator's events to decide)."""
+        believed for it (a differing one waits for the simulator's events to decide). At most
+        MAX_TRACKED simulators are remembered: beyond, a put for a new id is not kept."""
         if self._keys.sim_id_of(key) != hello.sim_id:
             return
         with self._lock:
             old = self.known.get(hello.sim_id)
+            if old is None and len(self.known) >= MAX_TRACKED:
+                return
             if old is None or old == hello:
                 self.known[hello.sim_id] = hello
             else:
@@ -121,7 +132,7 @@ class HelloBook:
         sim_id = event.sim_id
         now = time.monotonic()
         with self._lock:
-            parked = self._parked.get(sim_id)
+            parked = self.parked.get(sim_id)
             if parked is not None:
                 if len(parked) >= MAX_PARKED:
                     return False
@@ -130,45 +141,68 @@ class HelloBook:
             if (
                 self._retry_at.get(sim_id, 0.0) > now
                 or self._confirmed_at.get(sim_id, -RETRY_AFTER_S) > now - RETRY_AFTER_S
-                or len(self._parked) >= MAX_QUERIES
+                or len(self.parked) >= MAX_QUERIES
             ):
                 return False
-            self._parked[sim_id] = [event]
+            self.parked[sim_id] = [event]
+            self._forgotten.discard(sim_id)
             self.queries += 1
         replies: list[zenoh.Reply] = []
-        self._session.get(
-            self._keys.hello(sim_id),
-            zenoh.handlers.Callback(replies.append, lambda: self._answered(sim_id, replies)),
-            timeout=self._timeout_s,
-        )
+        try:
+            self._session.get(
+                self._keys.hello(sim_id),
+                zenoh.handlers.Callback(replies.append, lambda: self._answered(sim_id, replies)),
+                target=_ALL,
+                timeout=self._timeout_s,
+            )
+        except Exception:  # e.g. the session is closing: the query never runs
+            with self._lock:
+                self.parked.pop(sim_id, None)
+            return False
         return True
 
     def forget(self, sim_id: str) -> None:
-        """The simulator left: its next hello starts afresh."""
+        """The simulator left: its next hello starts afresh (a query in flight is void)."""
         with self._lock:
             self.known.pop(sim_id, None)
             self._confirmed_at.pop(sim_id, None)
             self._retry_at.pop(sim_id, None)
+            if sim_id in self.parked:
+                self._forgotten.add(sim_id)
 
     def _answered(self, sim_id: str, replies: list[zenoh.Reply]) -> None:
-        """The query ended (Zenoh's thread): believe the reply the parked events fit best."""
+        """The query ended (Zenoh's thread): believe the reply the parked events fit best, then
+        hand on the parked events, and any that arrive meanwhile, in order."""
         bad: Rejected = []
         candidates = [
             h for r in replies if (h := _read(self._keys, r, bad, self._signer)) is not None
         ]
         now = time.monotonic()
         with self._lock:
-            parked = self._parked.pop(sim_id, [])
-            fits = [h for h in candidates if all(_fits(h, ev) for ev in parked)]
+            parked = self.parked.get(sim_id, [])
+            batch, parked[:] = parked[:], []
+            if sim_id in self._forgotten:  # it left during the query
+                self._forgotten.discard(sim_id)
+                self.parked.pop(sim_id, None)
+                return
+            fits = [h for h in candidates if all(_fits(h, ev) for ev in batch)]
             hello = (fits or candidates or [None])[0]
             if hello is None:
                 self._retry_at[sim_id] = now + RETRY_AFTER_S
+                hello = self.known.get(sim_id)  # one may have been heard meanwhile
             else:
                 self.known[sim_id] = hello
                 self._confirmed_at[sim_id] = now
             for table in (self._retry_at, self._confirmed_at):
                 _bound(table, now)
-        self._on_ready(sim_id, hello, parked, bad)
+        while batch:
+            self._on_ready(sim_id, hello, batch, bad)
+            bad = []
+            with self._lock:  # events parked while these were handed on go next
+                parked = self.parked.get(sim_id, [])
+                batch, parked[:] = parked[:], []
+                if not batch:
+                    self.parked.pop(sim_id, None)
 
 
 def _fits(hello: Hello, event: Intervention) -> bool:

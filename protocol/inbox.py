@@ -39,8 +39,13 @@ class Inbox:
     def put(self, item: Received | str) -> None:
         with self._arrived:
             if len(self._items) >= MAX_WAITING:
-                self._items.popleft()
-                self.dropped += 1
+                # The oldest *event* goes: a loss must still be told.
+                oldest = next(
+                    (i for i, x in enumerate(self._items) if not isinstance(x, str)), None
+                )
+                if oldest is not None:
+                    del self._items[oldest]
+                    self.dropped += 1
             self._items.append(item)
             self._arrived.notify()
 
@@ -57,24 +62,27 @@ class Inbox:
     ) -> list[Received]:
         """Up to ``most`` events, waiting up to ``timeout_s`` (None: for ever) for the first."""
         deadline = None if timeout_s is None else time.monotonic() + timeout_s
-        out: list[Received] = []
-        while not out:
+        while True:
             with self._arrived:
                 while not self._items:
                     if self.closed:
                         raise LinkClosedError("the manager link is closed")
                     left = None if deadline is None else deadline - time.monotonic()
                     if left is not None and left <= 0:
-                        return out
+                        return []
                     # Never an untimed wait: a signal handler must be able to end it.
                     self._arrived.wait(0.5 if left is None else min(left, 0.5))
-                taken = [self._items.popleft() for _ in range(min(most, len(self._items)))]
-            for item in taken:
-                if isinstance(item, str):
-                    on_lost(item)
+                head = self._items[0]
+                if isinstance(head, str):
+                    lost = self._items.popleft()
                 else:
-                    out.append(item)
-        return out
+                    # Events up to the next loss, which stays for the next call: the manager
+                    # must see every event before the loss that follows them.
+                    out: list[Received] = []
+                    while self._items and len(out) < most and not isinstance(self._items[0], str):
+                        out.append(self._items.popleft())  # type: ignore[arg-type]
+                    return out
+            on_lost(lost)  # outside the lock, on the taking thread
 
 
 __all__ = ["MAX_WAITING", "Inbox", "Received"]

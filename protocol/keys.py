@@ -13,6 +13,9 @@ from typing import Final
 #: Identifiers that appear inside keys (sim ids, manager ids) must be one key chunk with no
 #: wildcard or reserved character, so that ``*`` in a subscription matches exactly one of them.
 ID_PATTERN: Final = re.compile(r"[A-Za-z0-9_.\-]+")
+#: The longest id (sim, manager, instance, a prefix chunk): one definition for the keys and
+#: the messages that carry ids.
+MAX_ID_LEN: Final = 128
 _PREFIX_CHUNK: Final = re.compile(r"[A-Za-z0-9_.\-]+")
 
 DEFAULT_PREFIX: Final = "hdt"
@@ -20,13 +23,17 @@ DEFAULT_PREFIX: Final = "hdt"
 
 def is_key_safe(value: object) -> bool:
     """True when ``value`` can be used as a sim or manager id inside a key."""
-    return type(value) is str and ID_PATTERN.fullmatch(value) is not None
+    return (
+        type(value) is str and len(value) <= MAX_ID_LEN and ID_PATTERN.fullmatch(value) is not None
+    )
 
 
 def check_id(value: object, what: str) -> str:
     """Return ``value`` if it is key-safe, else raise ``ValueError`` naming ``what``."""
     if not is_key_safe(value):
-        raise ValueError(f"{what} must match [A-Za-z0-9_.-]+, got {value!r}")
+        raise ValueError(
+            f"{what} must match [A-Za-z0-9_.-]+ (at most {MAX_ID_LEN} characters), got {value!r}"
+        )
     return value  # type: ignore[return-value]
 
 

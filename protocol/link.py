@@ -30,6 +30,7 @@ from protocol.auth import Signer, attachment_of
 from protocol.codec import decode_error
 from protocol.errors import AUTH, ProtocolError
 from protocol.messages import ErrorMessage
+from protocol.transport import TransportConfig, open_session
 
 log = logging.getLogger("protocol")
 
@@ -80,6 +81,21 @@ class BaseLink:
         self._error_pub: zenoh.Publisher | None = None
         self._received_errors: deque[ErrorMessage] = deque(maxlen=64)
         self._on_error: Callable[[ErrorMessage], None] | None = None
+
+    @classmethod
+    def open(cls, transport: TransportConfig, *args: Any, **kwargs: Any) -> Self:
+        """A link on a session of its own, closed with the link; it signs with the transport's
+        secret (``auth_key_file``) unless given a ``signer``. The other arguments are the
+        constructor's, after the session."""
+        kwargs.setdefault("signer", transport.signer())
+        session = open_session(transport)
+        try:
+            link = cls(session, *args, **kwargs)
+        except BaseException:
+            session.close()
+            raise
+        link._own_session = True
+        return link
 
     def _declare(self, entity: Any) -> Any:
         self._entities.append(entity)

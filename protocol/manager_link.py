@@ -17,7 +17,7 @@ from __future__ import annotations
 import contextlib
 import threading
 from collections.abc import Callable
-from typing import Any, Final, Self
+from typing import Final
 
 import msgspec
 import zenoh
@@ -25,6 +25,7 @@ import zenoh
 from protocol.auth import Signer
 from protocol.codec import decode_hello, decode_intervention
 from protocol.errors import ProtocolError
+from protocol.fit import HelloFit
 from protocol.hellos import HelloBook, Rejected
 from protocol.inbox import MAX_WAITING, Inbox, Received
 from protocol.keys import KeySpace, check_id
@@ -33,13 +34,11 @@ from protocol.messages import (
     Delegation,
     ErrorMessage,
     Hello,
-    HelloFit,
     Intervention,
     _encode,
     field_error,
 )
 from protocol.stats import ManagerStats
-from protocol.transport import TransportConfig, open_session
 from protocol.version import PROTOCOL_VERSION
 
 #: ``handler(hello, event) -> driver | None`` of a push-mode manager.
@@ -54,12 +53,18 @@ class _Sim:
     """What the manager knows about one simulator: its hello (and what events must fit) and
     its delegation publisher."""
 
-    __slots__ = ("event_key", "fit", "hello", "publisher", "reply_key")
+    __slots__ = ("event_key", "fit", "hello", "last", "publisher", "reply_key")
 
     def __init__(
-        self, hello: Hello, publisher: zenoh.Publisher | None, event_key: str, reply_key: str
+        self,
+        hello: Hello,
+        publisher: zenoh.Publisher | None,
+        event_key: str,
+        reply_key: str,
+        last: tuple[int, int] = (-1, -1),
     ) -> None:
         self.hello = hello
+        self.last = last  # the (episode, seq) last handed on: a simulator's only grow
         self.reply_key = reply_key
         self.fit = HelloFit(hello)
         self.publisher = publisher
@@ -109,6 +114,7 @@ class ManagerLink(BaseLink):
         self._stats = ManagerStats()
         self._dispatch = threading.RLock()
         self._hellos = HelloBook(session, keys, hello_timeout_s, self._hello_ready, signer)
+        self._parked = self._hellos.parked  # simulators whose events wait for a hello query
         self._log_limit = RateLimit(1.0)  # "no hello" lines per second
         self._known: dict[str, _Sim] = {}
         self._sims: set[str] = set()
@@ -148,27 +154,6 @@ class ManagerLink(BaseLink):
             self._undeclare_all()
             raise
 
-    @classmethod
-    def open(
-        cls,
-        transport: TransportConfig,
-        keys: KeySpace,
-        manager_id: str,
-        handler: Handler | None = None,
-        sims: str = "*",
-        **kwargs: Any,
-    ) -> Self:
-        """A link on a session of its own, closed with the link (and the transport's secret)."""
-        kwargs.setdefault("signer", transport.signer())
-        session = open_session(transport)
-        try:
-            link = cls(session, keys, manager_id, handler, sims, **kwargs)
-        except BaseException:
-            session.close()
-            raise
-        link._own_session = True
-        return link
-
     # --- the manager's calls ---------------------------------------------------------------------
     def sims_alive(self) -> set[str]:
         """Ids of the simulators whose liveliness token is present now."""
@@ -202,8 +187,8 @@ class ManagerLink(BaseLink):
     def reply(self, event: Intervention, driver: str | None) -> None:
         """Pull mode: answer an event taken by ``recv`` (None abstains; a terminal event's
         answer is only counted). A driver not in the hello is logged and counted, not sent."""
-        sim = self._known.get(event.sim_id)
-        with self._dispatch:
+        with self._dispatch:  # the simulator's record as it is now, not as it was
+            sim = self._known.get(event.sim_id)
             if sim is None or self._closed:
                 return  # the simulator left since: nobody waits for this answer
             self._answer(sim, event, driver)
@@ -280,22 +265,26 @@ class ManagerLink(BaseLink):
     def _deliver(self, event: Intervention, key: str, may_ask: bool) -> None:
         """A valid event to the manager, once its simulator's hello is known and the event fits
         it. One flat frame for the common case (every frame costs on a callback's cold cache).
-        ``may_ask``: an event that does not fit may wait for the simulator's queryable."""
-        sim = self._known.get(event.sim_id)
-        if (
-            sim is None
-            or key != sim.event_key
-            or sim.hello is not self._hellos.known.get(event.sim_id)
-        ):
+        ``may_ask``: false for the events a hello query held back (they are handed on now)."""
+        sim_id = event.sim_id
+        if may_ask and sim_id in self._parked and self._hellos.ask(event):
+            return  # behind the events that wait for its simulator's hello: order is kept
+        sim = self._known.get(sim_id)
+        if sim is None or key != sim.event_key or sim.hello is not self._hellos.known.get(sim_id):
             sim = self._admit(event, key)
             if sim is None:
                 return
         try:
             sim.fit.check(event)
         except ProtocolError as exc:
-            if not (may_ask and self._hellos.ask(event)):  # asked: delivered when answered
-                self._reject(exc, event.sim_id)
+            if not (may_ask and self._hellos.ask(event)):  # asked: handed on when answered
+                self._reject(exc, sim_id)
             return
+        here = (event.episode, event.seq)
+        if here <= sim.last:  # a replayed or reordered copy: the manager saw this point
+            self._stats.replayed += 1
+            return
+        sim.last = here
         if self._handler is None:
             self._inbox.put(Received(sim.hello, event))
             return
@@ -331,7 +320,11 @@ class ManagerLink(BaseLink):
             sim = self._known.get(sim_id)
             if sim is None or sim.hello is not hello:
                 sim = self._known[sim_id] = _Sim(
-                    hello, sim.publisher if sim else None, key, self.keys.delegation(sim_id)
+                    hello,
+                    sim.publisher if sim else None,
+                    key,
+                    self.keys.delegation(sim_id),
+                    sim.last if sim else (-1, -1),
                 )
         return sim
 

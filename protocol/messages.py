@@ -18,7 +18,7 @@ from typing import Annotated, Any, ClassVar, Final, Literal, Self, TypeAlias
 import msgspec
 
 from protocol.errors import FIELD, ProtocolError
-from protocol.keys import ID_PATTERN
+from protocol.keys import ID_PATTERN, MAX_ID_LEN
 from protocol.version import PROTOCOL_VERSION
 from protocol.vocabulary import CUES, TERMINAL_CUES, AskingRule, Cue, Outcome
 
@@ -45,7 +45,7 @@ NonEmpty = Annotated[str, msgspec.Meta(min_length=1, max_length=MAX_STR_LEN)]
 #: A key-safe id (``[A-Za-z0-9_.-]+``). The pattern is checked by ``_check`` against a cache of
 #: ids already seen, not by msgspec: ids repeat in every message, and a set lookup costs a tenth
 #: of a regular expression on the links' hot paths.
-Id = Annotated[str, msgspec.Meta(min_length=1, max_length=256)]
+Id = Annotated[str, msgspec.Meta(min_length=1, max_length=MAX_ID_LEN)]
 Names = Annotated[tuple[NonEmpty, ...], msgspec.Meta(min_length=1, max_length=MAX_ARRAY_LEN)]
 Texts = Annotated[tuple[Text, ...], msgspec.Meta(max_length=MAX_ARRAY_LEN)]
 Cues = Annotated[tuple[Cue, ...], msgspec.Meta(max_length=len(CUES))]
@@ -309,68 +309,6 @@ MESSAGE_CLASSES: Final[dict[str, type]] = {
 MESSAGE_TYPES: Final = tuple(MESSAGE_CLASSES)
 
 
-# --- the rules that need the simulator's hello -------------------------------------------------
-
-
-class HelloFit:
-    """What an event must fit given its simulator's hello, computed once per hello: both links
-    hold one and check every event with it (the simulator its own, the manager each received).
-    The common case is one flat test; only a failure is worded, by naming the field."""
-
-    __slots__ = ("cues", "drivers", "hello", "n_obs", "sim_id", "tasks")
-
-    def __init__(self, hello: Hello) -> None:
-        self.hello = hello
-        self.sim_id = hello.sim_id
-        self.n_obs = len(hello.obs_names)
-        self.drivers = frozenset(hello.drivers)
-        self.tasks = frozenset(hello.tasks)
-        self.cues = frozenset(hello.cues)
-
-    def check(self, event: Intervention) -> None:
-        """Raise a ``field`` error unless ``event`` fits the hello."""
-        if (
-            event.sim_id == self.sim_id
-            and len(event.obs) == self.n_obs
-            and event.task in self.tasks
-            and (event.driver is None or event.driver in self.drivers)
-            and self.cues.issuperset(event.cues)
-        ):
-            return
-        hello = self.hello
-        if event.sim_id != hello.sim_id:
-            problem = f"{event.sim_id!r} does not match the hello's {hello.sim_id!r}"
-            raise field_error("intervention.sim_id", problem, event)
-        if len(event.obs) != self.n_obs:
-            problem = f"{len(event.obs)} value(s), the hello declares {self.n_obs} obs_names"
-            raise field_error("intervention.obs", problem, event)
-        if event.driver is not None and event.driver not in self.drivers:
-            problem = f"{show(event.driver)} is not one of {list(hello.drivers)}"
-            raise field_error("intervention.driver", problem, event)
-        if event.task not in self.tasks:
-            problem = f"{show(event.task)} not in {list(hello.tasks)}"
-            raise field_error("intervention.task", problem, event)
-        extra = sorted(set(event.cues) - self.cues)
-        problem = f"{extra} not in the hello's cues {list(hello.cues)}"
-        raise field_error("intervention.cues", problem, event)
-
-
-def check_event_against_hello(event: Intervention, hello: Hello) -> None:
-    """The rules an event must follow given its simulator's hello (code ``field``); a message
-    on its own cannot know them. (A link checks many events: it keeps a :class:`HelloFit`.)"""
-    HelloFit(hello).check(event)
-
-
-def check_delegation_against_hello(delegation: Delegation, hello: Hello) -> None:
-    """A delegation must name this simulator and one of its drivers (code ``field``)."""
-    if delegation.sim_id != hello.sim_id:
-        problem = f"{delegation.sim_id!r} sent to simulator {hello.sim_id!r}"
-        raise field_error("delegation.sim_id", problem, delegation)
-    if delegation.driver not in hello.drivers:
-        problem = f"{show(delegation.driver)} is not one of {list(hello.drivers)}"
-        raise field_error("delegation.driver", problem, delegation)
-
-
 def make_hello(
     sim_id: str,
     *,
@@ -403,11 +341,8 @@ __all__ = [
     "Delegation",
     "ErrorMessage",
     "Hello",
-    "HelloFit",
     "Intervention",
     "Message",
-    "check_delegation_against_hello",
-    "check_event_against_hello",
     "make_hello",
 ]
 

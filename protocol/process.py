@@ -7,6 +7,7 @@ from __future__ import annotations
 import os
 import signal
 import threading
+from collections.abc import Callable
 from typing import Final
 
 #: Set by a parent that starts this process for a job (``experiments.processes.run_cell``):
@@ -44,18 +45,39 @@ class StopSignals:
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
 
 
-def exit_with_parent(poll_s: float = 0.5) -> bool:
-    """When ``$HYBRID_PARENT_PID`` names this process's parent, watch it from a daemon thread
-    and send this process SIGTERM (a clean stop, see :class:`StopSignals`) once the parent has
-    gone, so a job's helper process never outlives the job. Returns whether it watches."""
+def watch_parent(parent: int, on_gone: Callable[[], None], poll_s: float = 0.5) -> None:
+    """Call ``on_gone`` from a daemon thread once process ``parent`` is no longer this
+    process's parent (it died, even by SIGKILL, and this process was adopted)."""
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            threading.Event().wait(poll_s)
+        on_gone()
+
+    threading.Thread(target=watch, name="watch-parent", daemon=True).start()
+
+
+def exit_with_parent() -> bool:
+    """When ``$HYBRID_PARENT_PID`` names the process that started this one, stop this one
+    cleanly (SIGTERM, see :class:`StopSignals`) once that parent has gone, so a job's helper
+    never outlives the job. Also when the parent died while this one was starting. A variable
+    inherited from further up (the named process alive, but not the parent) is ignored.
+    Returns whether it watches."""
     want = os.environ.get(PARENT_ENV, "")
     if not want.isdigit():
         return False
+    if os.getppid() != int(want) and _alive(int(want)):
+        return False  # inherited: not this process's job
 
-    def watch() -> None:  # also when the parent died while this process was starting
-        while os.getppid() == int(want):
-            threading.Event().wait(poll_s)
-        os.kill(os.getpid(), signal.SIGTERM)
+    watch_parent(int(want), lambda: os.kill(os.getpid(), signal.SIGTERM))
+    return True
 
-    threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
     return True

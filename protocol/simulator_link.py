@@ -11,9 +11,8 @@ from __future__ import annotations
 import math
 import threading
 import time
-import uuid
 from collections.abc import Callable
-from typing import Any, Final, Protocol, Self
+from typing import Final, Protocol
 
 import msgspec
 import zenoh
@@ -21,18 +20,18 @@ import zenoh
 from protocol.auth import Signer
 from protocol.codec import decode_delegation, peek
 from protocol.errors import ProtocolError
+from protocol.exchange import Exchange
+from protocol.fit import HelloFit, check_delegation_against_hello
+from protocol.instances import OneInstance, SimIdInUseError
 from protocol.keys import KeySpace, check_id
 from protocol.link import BaseLink, LinkClosedError, log
 from protocol.messages import (
     Delegation,
     ErrorMessage,
     Hello,
-    HelloFit,
     Intervention,
-    check_delegation_against_hello,
 )
 from protocol.stats import SimulatorStats, stats_to_wire
-from protocol.transport import TransportConfig, open_session
 
 #: How many recently finished (episode, seq) exchanges a simulator remembers, to tell a
 #: duplicate or late reply from a stale one.
@@ -48,11 +47,6 @@ class NoManagerError(RuntimeError):
     for "the manager was slow"; the recommended reaction is to end the episode with outcome
     ``aborted`` and :meth:`SimulatorLink.wait_for_manager` before the next one.
     """
-
-
-class SimIdInUseError(RuntimeError):
-    """Another simulator process runs under the same sim id and prefix: each would apply the
-    delegations meant for the other, so both stop (``request`` and ``publish`` raise this)."""
 
 
 class DelegationChannel(Protocol):
@@ -74,44 +68,7 @@ class DelegationChannel(Protocol):
     def wait_for_manager(self, timeout_s: float, manager_id: str | None = None) -> bool: ...
 
 
-class _Exchange:
-    """One request's rendezvous between the simulator's thread and Zenoh's callback threads.
-
-    Exactly one party settles it: the delegation callback (a valid answer), the liveliness
-    callback or ``close`` (an abort), or the waiter itself when its timeout passes. ``_claim``
-    is a non-blocking lock acquire, atomic without any mutex, so the hot path takes no lock
-    but the one it waits on. A fresh exchange per request means that a late signal can only
-    touch a finished exchange, never the next one.
-    """
-
-    __slots__ = ("_claim", "_done", "aborted", "key", "result")
-
-    def __init__(self, key: tuple[int, int]) -> None:
-        self.key = key
-        self.result: Delegation | None = None
-        self.aborted: str | None = None
-        self._claim = threading.Lock()
-        self._done = threading.Lock()
-        self._done.acquire()
-
-    def settle(self, result: Delegation | None, aborted: str | None = None) -> bool:
-        """Settle with an answer or an abort reason; False if somebody settled first."""
-        if not self._claim.acquire(False):
-            return False
-        self.result = result
-        self.aborted = aborted
-        self._done.release()  # last: the waiter needs the GIL as soon as it wakes
-        return True
-
-    def wait(self, timeout_s: float) -> None:
-        """Return once settled, settling as a timeout (result None) when it runs out."""
-        if not self._done.acquire(timeout=timeout_s) and not self.settle(None):
-            # Settled in the instant the timeout ran out: its fields are set before the
-            # release, which is imminent.
-            self._done.acquire(timeout=5.0)
-
-
-class SimulatorLink(BaseLink):
+class SimulatorLink(OneInstance, BaseLink):
     """The simulator's end: publishes events, waits for delegations, serves its hello.
 
     ``request`` and ``publish`` are called by one thread at a time (a simulator's episode is
@@ -163,7 +120,7 @@ class SimulatorLink(BaseLink):
         # The request in flight, if any. Written only by the requesting thread; the callbacks
         # read it and settle it. _recent: how finished exchanges ended, written before the
         # exchange is cleared, so a callback that misses the exchange finds its record.
-        self._exchange: _Exchange | None = None
+        self._exchange: Exchange | None = None
         self._recent: dict[tuple[int, int], str] = {}
         self._managers: set[str] = set()
         self._managers_changed = threading.Condition(self._mutex)
@@ -195,18 +152,7 @@ class SimulatorLink(BaseLink):
                     keys.alive_managers, self._guard(self._on_manager_alive), history=True
                 )
             )
-            # Two processes with one sim id would each apply the other's delegations: each
-            # announces its own instance, and stops on seeing another's.
-            self._instance = uuid.uuid4().hex[:12]
-            self._other_instance: str | None = None
-            self._declare(
-                session.liveliness().declare_subscriber(
-                    keys.sim_instances(sim), self._guard(self._on_instance), history=True
-                )
-            )
-            self._declare(
-                session.liveliness().declare_token(keys.sim_instance(sim, self._instance))
-            )
+            self._declare_instance(session, keys, sim)
             self._declare(session.liveliness().declare_token(keys.alive_sim(sim)))
             session.put(
                 self._hello_key,
@@ -217,19 +163,6 @@ class SimulatorLink(BaseLink):
         except BaseException:
             self._undeclare_all()
             raise
-
-    @classmethod
-    def open(cls, transport: TransportConfig, keys: KeySpace, hello: Hello, **kwargs: Any) -> Self:
-        """A link on a session of its own, closed with the link (and the transport's secret)."""
-        kwargs.setdefault("signer", transport.signer())
-        session = open_session(transport)
-        try:
-            link = cls(session, keys, hello, **kwargs)
-        except BaseException:
-            session.close()
-            raise
-        link._own_session = True
-        return link
 
     # --- the simulator's calls -----------------------------------------------------------------
     def request(self, event: Intervention, timeout_s: float | None = None) -> Delegation | None:
@@ -255,7 +188,7 @@ class SimulatorLink(BaseLink):
         if self._exchange is not None:
             raise RuntimeError("request() called while another request is waiting")
         key = (event.episode, event.seq)
-        ex = self._exchange = _Exchange(key)
+        ex = self._exchange = Exchange(key)
         # Checked after the exchange is visible, so a manager that vanishes (or a close) in
         # between is seen either here or by its callback, which settles the exchange.
         if self._closed:
@@ -396,22 +329,6 @@ class SimulatorLink(BaseLink):
         # An optional addition to version 1 (README.md, "Counters"): never counted itself.
         payload = _encode_map(stats_to_wire(self._own_id, self.stats))
         query.reply(self._stats_key, payload, attachment=self._tag(self._stats_key, payload))
-
-    def _in_use(self) -> SimIdInUseError:
-        return SimIdInUseError(
-            f"sim id {self.hello.sim_id!r} is used by another simulator under prefix "
-            f"{self.keys.prefix!r} (instance {self._other_instance}); give each a --sim-id of its own"
-        )
-
-    def _on_instance(self, sample: zenoh.Sample) -> None:
-        other = str(sample.key_expr).rsplit("/", 1)[-1]
-        if sample.kind != zenoh.SampleKind.PUT or other == self._instance:
-            return
-        self._other_instance = other
-        log.error("%s: another simulator uses this sim id (instance %s)", self._own_id, other)
-        ex = self._exchange
-        if ex is not None:
-            ex.settle(None, "in use")
 
     def _on_manager_alive(self, sample: zenoh.Sample) -> None:
         mid = self.keys.manager_id_of(str(sample.key_expr))

@@ -84,6 +84,9 @@ class ManagerStats:
     rejected_by_code: dict[str, int] = field(default_factory=dict)
     # valid events dropped because their simulator's hello could not be obtained
     no_hello: int = 0
+    # valid events dropped because their (episode, seq) was not after the last one handed on
+    # for their simulator: a replayed or reordered copy
+    replayed: int = 0
     # hello queries sent: to simulators whose hello the manager lacked, or whose event did
     # not fit the hello believed
     hello_queries: int = 0

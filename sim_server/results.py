@@ -87,6 +87,7 @@ class ResultsWriter:
         if cut:
             head["after_truncated_line"] = True
         self._put(("\n" if cut else "") + json.dumps(head, separators=(",", ":")) + "\n")
+        self._after_header = self._f.tell()
 
     def write(self, record: dict[str, Any]) -> None:
         self._put(json.dumps(record, separators=(",", ":")) + "\n")
@@ -97,8 +98,11 @@ class ResultsWriter:
 
     def close(self) -> None:
         with contextlib.suppress(OSError):  # a failed write was reported when it failed
-            if self._records == 0:
-                self._f.truncate(self._start)  # no episode: take the header back
+            # No episode: take the header back, unless another writer appended since.
+            if self._records == 0 and os.fstat(self._f.fileno()).st_size == self._after_header:
+                self._f.truncate(self._start)
+            else:
+                self._created = False  # keep the file: it holds another writer's lines
             self._f.close()
         if self._records == 0 and self._created:
             self.path.unlink(missing_ok=True)

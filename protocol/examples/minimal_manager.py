@@ -80,8 +80,9 @@ def main(argv: list[str] | None = None) -> int:
         signal.signal(signum, lambda *_: stop.set())
 
     policy = MinimalPolicy(args.policy, args.seed)
+    transport = TransportConfig.from_namespace(args)
     with (
-        open_session(TransportConfig.from_namespace(args)) as session,
+        open_session(transport) as session,
         ManagerLink(
             session,
             KeySpace(args.prefix),
@@ -89,6 +90,7 @@ def main(argv: list[str] | None = None) -> int:
             policy,
             args.sim,
             on_sim_lost=policy.sim_lost,
+            signer=transport.signer(),  # --auth-key-file: sign and check every message
         ) as link,
     ):
         print(f"{manager_id}: ready on prefix {args.prefix!r}", flush=True)

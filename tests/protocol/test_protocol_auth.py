@@ -85,3 +85,31 @@ def test_a_link_without_the_secret_is_not_heard(net: Net, peer: zenoh.Session) -
         assert sim.request(make_event(0), timeout_s=0.5) is None  # its reply is not believed
         assert wait_until(lambda: sim.stats.rejected_by_code.get("auth", 0) == 1)
         assert unsigned.stats.replies == 1  # it did answer: the simulator refused the answer
+
+
+def test_with_a_secret_a_forged_instance_token_stops_nobody(net: Net, peer: zenoh.Session) -> None:
+    with (
+        ManagerLink(peer, net.keys, "m1", first_driver, signer=SECRET),
+        SimulatorLink(net.session, net.keys, make_test_hello(), signer=SECRET) as sim,
+        net.open_peer() as forger,
+    ):
+        assert sim.wait_for_manager(5.0)
+        token = forger.liveliness().declare_token(net.keys.sim_instance("sim-a", "forged"))
+        time.sleep(1.5)  # the clash check's query has ended
+        assert sim._other_instance is None
+        assert sim.request(make_event(0)) is not None
+        token.undeclare()
+
+
+def test_with_a_secret_two_signed_simulators_with_one_id_both_stop(
+    net: Net, peer: zenoh.Session
+) -> None:
+    with ManagerLink(peer, net.keys, "m1", first_driver, signer=SECRET):
+        first = SimulatorLink(net.session, net.keys, make_test_hello(), signer=SECRET)
+        second = SimulatorLink(peer, net.keys, make_test_hello(), signer=SECRET)
+        try:
+            for link in (first, second):
+                assert wait_until(lambda link=link: link._other_instance is not None), link
+        finally:
+            first.close()
+            second.close()

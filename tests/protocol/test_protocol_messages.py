@@ -20,14 +20,13 @@ from protocol.codec import (
     encode,
 )
 from protocol.errors import CODES, ProtocolError
+from protocol.fit import check_delegation_against_hello, check_event_against_hello
 from protocol.messages import (
     MAX_PAYLOAD_BYTES,
     Delegation,
     ErrorMessage,
     Hello,
     Intervention,
-    check_delegation_against_hello,
-    check_event_against_hello,
 )
 from protocol.version import PROTOCOL_VERSION
 from protocol.vocabulary import CUES

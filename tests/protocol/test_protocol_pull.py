@@ -122,3 +122,17 @@ def test_pull_calls_refused_in_push_mode_and_after_close(net: Net) -> None:
     with pytest.raises(LinkClosedError):
         pull.recv(5.0)  # a waiting recv ends when the link closes
     closer.join()
+
+
+def test_the_inbox_tells_a_loss_only_after_the_events_before_it() -> None:
+    from protocol.inbox import Inbox, Received
+
+    hello = make_test_hello()
+    inbox, told = Inbox(), []
+    inbox.put(Received(hello, make_event(3, terminal=True, outcome="goal")))
+    inbox.put("sim-a")
+    inbox.put(Received(hello, make_event(0, sim_id="sim-b")))
+    first = inbox.take(0.0, 10, told.append)
+    assert [r.event.seq for r in first] == [3] and told == []  # the terminal event first
+    second = inbox.take(0.0, 10, told.append)
+    assert told == ["sim-a"] and [r.event.sim_id for r in second] == ["sim-b"]

@@ -100,7 +100,7 @@ def test_ghost_simulators_do_not_stall_the_real_one(net: Net, peer: zenoh.Sessio
             flooder.join(10)
             mute.undeclare()
         book = manager._hellos
-        assert book.queries <= 2000 and len(book._parked) <= MAX_QUERIES
+        assert book.queries <= 2000 and len(book.parked) <= MAX_QUERIES
         assert len(book._retry_at) <= MAX_TRACKED
         assert manager.stats.no_hello > 0 and "ghost-0" not in manager.hellos()
 
@@ -142,3 +142,45 @@ def test_two_simulators_with_one_sim_id_both_stop(net: Net, peer: zenoh.Session)
         finally:
             first.close()
             second.close()
+
+
+def test_a_mute_complete_queryable_does_not_hide_the_simulators_hello(
+    net: Net, peer: zenoh.Session
+) -> None:
+    with (
+        SimulatorLink(net.session, net.keys, make_test_hello()) as sim,
+        net.open_peer() as ghost,
+    ):
+        mute = ghost.declare_queryable(net.keys.all_hellos, lambda _q: None, complete=True)
+        time.sleep(0.3)
+        # A manager that joins late must ask for the hello; the mute queryable is asked too.
+        with ManagerLink(peer, net.keys, "m1", first_driver, hello_timeout_s=0.5) as manager:
+            assert sim.wait_for_manager(5.0)
+            assert sim.request(make_event(0), timeout_s=3.0) is not None
+            assert manager.hellos()["sim-a"] == sim.hello
+        mute.undeclare()
+
+
+def test_a_replayed_event_is_handed_on_once(net: Net, peer: zenoh.Session) -> None:
+    seen: list[int] = []
+
+    def handler(hello: Hello, event: Intervention) -> str | None:
+        seen.append(event.seq)
+        return first_driver(hello, event)
+
+    with (
+        ManagerLink(peer, net.keys, "m1", handler) as manager,
+        SimulatorLink(net.session, net.keys, make_test_hello()) as sim,
+        net.open_peer() as replayer,
+    ):
+        assert sim.wait_for_manager(5.0)
+        assert sim.request(make_event(0)) is not None
+        assert sim.request(make_event(1)) is not None
+        assert wait_until(lambda: bool(replayer.info.peers_zid()))
+        for seq in (0, 1, 1):  # copies of what the simulator already sent
+            replayer.put(
+                net.keys.event("sim-a"), make_event(seq).encode(), congestion_control=BLOCK
+            )
+        assert wait_until(lambda: manager.stats.replayed == 3)
+        assert seen == [0, 1]
+        assert sim.request(make_event(2)) is not None and seen == [0, 1, 2]
