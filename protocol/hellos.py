@@ -205,6 +205,28 @@ class HelloBook:
                     self.parked.pop(sim_id, None)
 
 
+class SimRecord:
+    """What a manager knows about one simulator it serves: the hello it believes (and what
+    events must fit), the last (episode, seq) it handed on, and its delegation publisher."""
+
+    __slots__ = ("event_key", "fit", "hello", "last", "publisher", "reply_key")
+
+    def __init__(
+        self,
+        hello: Hello,
+        publisher: zenoh.Publisher | None,
+        event_key: str,
+        reply_key: str,
+        last: tuple[int, int] = (-1, -1),
+    ) -> None:
+        self.hello = hello
+        self.last = last  # the (episode, seq) last handed on: a simulator's only grow
+        self.reply_key = reply_key
+        self.fit = HelloFit(hello)
+        self.publisher = publisher
+        self.event_key = event_key
+
+
 def _fits(hello: Hello, event: Intervention) -> bool:
     try:
         HelloFit(hello).check(event)
@@ -223,4 +245,4 @@ def _bound(table: dict[str, float], now: float) -> None:
         del table[next(iter(table))]
 
 
-__all__ = ["MAX_PARKED", "MAX_QUERIES", "RETRY_AFTER_S", "HelloBook", "query_hellos"]
+__all__ = ["MAX_PARKED", "MAX_QUERIES", "RETRY_AFTER_S", "HelloBook", "SimRecord", "query_hellos"]

@@ -17,16 +17,13 @@ from __future__ import annotations
 import contextlib
 import threading
 from collections.abc import Callable
-from typing import Final
 
-import msgspec
 import zenoh
 
 from protocol.auth import Signer
 from protocol.codec import decode_hello, decode_intervention
 from protocol.errors import ProtocolError
-from protocol.fit import HelloFit
-from protocol.hellos import HelloBook, Rejected
+from protocol.hellos import HelloBook, Rejected, SimRecord
 from protocol.inbox import MAX_WAITING, Inbox, Received
 from protocol.keys import KeySpace, check_id
 from protocol.link import BaseLink, RateLimit, log
@@ -39,36 +36,9 @@ from protocol.messages import (
     field_error,
 )
 from protocol.stats import ManagerStats
-from protocol.version import PROTOCOL_VERSION
 
 #: ``handler(hello, event) -> driver | None`` of a push-mode manager.
 Handler = Callable[[Hello, Intervention], "str | None"]
-
-#: msgspec's own constructor, without the schema's second validation (``_Schema.__call__``):
-#: for a reply whose every field was validated already.
-_trusted: Final = msgspec.StructMeta.__call__
-
-
-class _Sim:
-    """What the manager knows about one simulator: its hello (and what events must fit) and
-    its delegation publisher."""
-
-    __slots__ = ("event_key", "fit", "hello", "last", "publisher", "reply_key")
-
-    def __init__(
-        self,
-        hello: Hello,
-        publisher: zenoh.Publisher | None,
-        event_key: str,
-        reply_key: str,
-        last: tuple[int, int] = (-1, -1),
-    ) -> None:
-        self.hello = hello
-        self.last = last  # the (episode, seq) last handed on: a simulator's only grow
-        self.reply_key = reply_key
-        self.fit = HelloFit(hello)
-        self.publisher = publisher
-        self.event_key = event_key
 
 
 class ManagerLink(BaseLink):
@@ -116,7 +86,7 @@ class ManagerLink(BaseLink):
         self._hellos = HelloBook(session, keys, hello_timeout_s, self._hello_ready, signer)
         self._parked = self._hellos.parked  # simulators whose events wait for a hello query
         self._log_limit = RateLimit(1.0)  # "no hello" lines per second
-        self._known: dict[str, _Sim] = {}
+        self._known: dict[str, SimRecord] = {}
         self._sims: set[str] = set()
         self._sims_changed = threading.Condition(self._mutex)
         one = None if sims == "*" else sims
@@ -300,7 +270,7 @@ class ManagerLink(BaseLink):
                 return
             self._answer(sim, event, driver)
 
-    def _admit(self, event: Intervention, key: str) -> _Sim | None:
+    def _admit(self, event: Intervention, key: str) -> SimRecord | None:
         """The slow path of an event: a simulator seen for the first time (or with a new
         hello), or a key that does not match. Returns the simulator's record, or None when the
         event waits for the simulator's hello or is dropped (rejected, or no hello)."""
@@ -319,7 +289,7 @@ class ManagerLink(BaseLink):
         with self._dispatch:
             sim = self._known.get(sim_id)
             if sim is None or sim.hello is not hello:
-                sim = self._known[sim_id] = _Sim(
+                sim = self._known[sim_id] = SimRecord(
                     hello,
                     sim.publisher if sim else None,
                     key,
@@ -358,7 +328,7 @@ class ManagerLink(BaseLink):
                 "%s: no hello from simulator %s; its events are dropped", self._own_id, sim_id
             )
 
-    def _answer(self, sim: _Sim, event: Intervention, driver: str | None) -> None:
+    def _answer(self, sim: SimRecord, event: Intervention, driver: str | None) -> None:
         """Send the manager's answer to a valid event (caller holds the dispatch lock)."""
         st = self._stats
         if event.terminal:
@@ -384,18 +354,7 @@ class ManagerLink(BaseLink):
                 congestion_control=zenoh.CongestionControl.BLOCK,
                 express=self._express,
             )
-        # Every field was validated already (the event, the driver against the hello, the id).
-        reply = _encode(
-            _trusted(
-                Delegation,
-                event.sim_id,
-                event.episode,
-                event.seq,
-                driver,
-                self._own_id,
-                protocol=PROTOCOL_VERSION,
-            )
-        )
+        reply = _encode(Delegation.echo(event, driver, self._own_id))
         signer = self._signer
         pub.put(reply, attachment=None if signer is None else signer.sign(sim.reply_key, reply))
         st.replies += 1

@@ -272,6 +272,21 @@ class Delegation(_Message, tag="delegation"):
         """The delegation that answers ``event``: echoes its sim id, episode and seq."""
         return cls(event.sim_id, event.episode, event.seq, driver, manager_id)
 
+    @classmethod
+    def echo(cls, event: Intervention, driver: str, manager_id: str) -> Delegation:
+        """``answer`` without the second validation, for a link's hot path: ``event`` was
+        validated, ``driver`` checked against the hello and ``manager_id`` at the link's start.
+        msgspec's own constructor (``_Schema.__call__`` is what validates)."""
+        return msgspec.StructMeta.__call__(
+            cls,
+            event.sim_id,
+            event.episode,
+            event.seq,
+            driver,
+            manager_id,
+            protocol=PROTOCOL_VERSION,
+        )
+
 
 class _AnyVersion(_Message, kw_only=True):
     protocol: int  # type: ignore[assignment]  # the sender's version, whatever it is
