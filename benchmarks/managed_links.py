@@ -79,6 +79,9 @@ class References:
 
     bare: BareRequester
     protocol_only: SimulatorLink
+    #: The protocol-only twin lives through every pass, so its episodes are numbered on across
+    #: them: a manager drops an event whose (episode, seq) it has seen (a replay).
+    twin_episode: int = -1
 
 
 class TimedLink:
@@ -99,7 +102,9 @@ class TimedLink:
             return self._remote(event, timeout_s)
         refs = self.refs
         payload = event.encode()  # built outside every timing
-        twin = event.replace(sim_id=refs.protocol_only.hello.sim_id)
+        if event.seq == 0:
+            refs.twin_episode += 1
+        twin = event.replace(sim_id=refs.protocol_only.hello.sim_id, episode=refs.twin_episode)
         arms: list[Callable[[], Any]] = [
             lambda: self._timed(self.bare_s, lambda: refs.bare.request(payload, 2.0)),
             lambda: self._timed(self.protocol_s, lambda: refs.protocol_only.request(twin, 2.0)),
