@@ -97,6 +97,26 @@ class BaseLink:
         link._own_session = True
         return link
 
+    def _peer_seen(
+        self,
+        peers: set[str],
+        changed: threading.Condition,
+        peer: str,
+        sample: zenoh.Sample,
+        lost: str,
+    ) -> bool:
+        """Record a liveliness sample of ``peer`` in ``peers`` (counting a departure in the stats
+        field ``lost``) and wake who waits on ``changed``; True when the peer went away."""
+        gone = sample.kind != zenoh.SampleKind.PUT
+        with self._mutex:
+            if gone:
+                peers.discard(peer)
+                setattr(self._stats, lost, getattr(self._stats, lost) + 1)
+            else:
+                peers.add(peer)
+            changed.notify_all()
+        return gone
+
     def _declare(self, entity: Any) -> Any:
         self._entities.append(entity)
         return entity

@@ -363,14 +363,7 @@ class ManagerLink(BaseLink):
         sim_id = self.keys.sim_id_of(str(sample.key_expr))
         if sim_id is None:
             return
-        with self._mutex:
-            if sample.kind == zenoh.SampleKind.PUT:
-                self._sims.add(sim_id)
-            else:
-                self._sims.discard(sim_id)
-                self._stats.sims_lost += 1
-            self._sims_changed.notify_all()
-        if sample.kind == zenoh.SampleKind.PUT:
+        if not self._peer_seen(self._sims, self._sims_changed, sim_id, sample, "sims_lost"):
             return
         with self._dispatch:
             # A restarted simulator may come back with another hello: forget this one.

@@ -334,13 +334,7 @@ class SimulatorLink(OneInstance, BaseLink):
         mid = self.keys.manager_id_of(str(sample.key_expr))
         if mid is None:
             return
-        with self._mutex:
-            if sample.kind == zenoh.SampleKind.PUT:
-                self._managers.add(mid)
-            else:
-                self._managers.discard(mid)
-                self._stats.managers_lost += 1
-            self._managers_changed.notify_all()
+        self._peer_seen(self._managers, self._managers_changed, mid, sample, "managers_lost")
         ex = self._exchange
         if ex is not None and not self._manager_present():
             ex.settle(None, f"manager {mid} vanished and no other is alive")

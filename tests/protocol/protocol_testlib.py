@@ -16,10 +16,14 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import msgpack
+import pytest
 import zenoh
 
+from protocol.codec import decode
+from protocol.errors import CODES, ProtocolError
 from protocol.keys import KeySpace
-from protocol.messages import Hello, Intervention, make_hello
+from protocol.messages import Delegation, ErrorMessage, Hello, Intervention, make_hello
 from protocol.transport import TransportConfig, open_session
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -125,3 +129,40 @@ def stop(proc: subprocess.Popen[str], timeout_s: float = 10.0) -> tuple[int, dic
     out, err = proc.communicate(timeout=timeout_s)
     lines = [ln for ln in out.splitlines() if ln.startswith("{")]
     return proc.returncode, (json.loads(lines[-1]) if lines else {}), err
+
+
+# --- messages and rejections, for the message tests ------------------------------------------
+
+HELLO = make_test_hello()
+EVENT = make_event(3)
+START = make_event(0)
+TERMINAL = make_event(9, terminal=True, outcome="collision")
+DELEGATION = Delegation.answer(EVENT, "human", "mgr-1")
+ERROR = ErrorMessage("sim-a", "field", "delegation.driver: bad", 0, 3, "mgr-1")
+ALL = [HELLO, EVENT, START, TERMINAL, DELEGATION, ERROR]
+#: Stands for "remove this field" in ``wire``.
+DEL = object()
+
+
+def wire(msg: object, /, **changes: object) -> bytes:
+    """The message's wire map with some fields changed (or removed, with ``DEL``)."""
+    m = msg.to_wire()  # type: ignore[attr-defined]
+    for key, value in changes.items():
+        if value is DEL:
+            m.pop(key)
+        else:
+            m[key] = value
+    return msgpack.packb(m)
+
+
+def rejects(data: bytes, code: str, *fragments: str, decoder=decode) -> ProtocolError:
+    """Decoding ``data`` fails with ``code``, one line, naming every fragment."""
+    with pytest.raises(ProtocolError) as info:
+        decoder(data)
+    err = info.value
+    assert err.code == code, err
+    assert err.code in CODES
+    assert "\n" not in str(err) and "\r" not in str(err)
+    for fragment in fragments:
+        assert fragment in err.message, (fragment, err.message)
+    return err

@@ -10,7 +10,18 @@ import re
 
 import msgpack
 import pytest
-from protocol_testlib import make_event, make_test_hello
+from protocol_testlib import (
+    DEL,
+    DELEGATION,
+    ERROR,
+    EVENT,
+    HELLO,
+    START,
+    TERMINAL,
+    make_event,
+    rejects,
+    wire,
+)
 
 from protocol.codec import (
     decode,
@@ -18,7 +29,7 @@ from protocol.codec import (
     decode_error,
     decode_intervention,
 )
-from protocol.errors import CODES, ProtocolError
+from protocol.errors import ProtocolError
 from protocol.fit import check_delegation_against_hello, check_event_against_hello
 from protocol.messages import (
     Delegation,
@@ -26,41 +37,6 @@ from protocol.messages import (
     Hello,
     Intervention,
 )
-
-HELLO = make_test_hello()
-EVENT = make_event(3)
-START = make_event(0)
-TERMINAL = make_event(9, terminal=True, outcome="collision")
-DELEGATION = Delegation.answer(EVENT, "human", "mgr-1")
-ERROR = ErrorMessage("sim-a", "field", "delegation.driver: bad", 0, 3, "mgr-1")
-ALL = [HELLO, EVENT, START, TERMINAL, DELEGATION, ERROR]
-
-
-def wire(msg: object, /, **changes: object) -> bytes:
-    """The message's wire map with some fields changed (or removed, with a _DEL value)."""
-    m = msg.to_wire()  # type: ignore[attr-defined]
-    for key, value in changes.items():
-        if value is _DEL:
-            m.pop(key)
-        else:
-            m[key] = value
-    return msgpack.packb(m)
-
-
-_DEL = object()
-
-
-def rejects(data: bytes, code: str, *fragments: str, decoder=decode) -> ProtocolError:
-    with pytest.raises(ProtocolError) as info:
-        decoder(data)
-    err = info.value
-    assert err.code == code, err
-    assert err.code in CODES
-    assert "\n" not in str(err) and "\r" not in str(err)
-    for fragment in fragments:
-        assert fragment in err.message, (fragment, err.message)
-    return err
-
 
 # --- field rejections -------------------------------------------------------------------------
 
@@ -82,7 +58,7 @@ EVENT_FIELDS = field_names(Intervention)
     + [(ERROR, f) for f in ("sender", "code", "message")],
 )
 def test_missing_field(message: object, name: str) -> None:
-    err = rejects(wire(message, **{name: _DEL}), "field", name, "missing")
+    err = rejects(wire(message, **{name: DEL}), "field", name, "missing")
     assert err.message.startswith(f"{message.TYPE}.{name}")  # type: ignore[attr-defined]
 
 
@@ -176,7 +152,7 @@ def test_legal_event_shapes() -> None:
         assert decode_intervention(ev.encode()) == ev
 
 
-BAD_DELEGATION_VALUES = [
+BADDELEGATION_VALUES = [
     ("sim_id", "a b", "str matching"),
     ("episode", -3, "int >= 0"),
     ("seq", None, "got nil"),
@@ -187,7 +163,7 @@ BAD_DELEGATION_VALUES = [
 ]
 
 
-@pytest.mark.parametrize(("name", "value", "fragment"), BAD_DELEGATION_VALUES)
+@pytest.mark.parametrize(("name", "value", "fragment"), BADDELEGATION_VALUES)
 def test_bad_delegation_field(name: str, value: object, fragment: str) -> None:
     rejects(wire(DELEGATION, **{name: value}), "field", f"delegation.{name}", fragment)
     rejects(wire(DELEGATION, **{name: value}), "field", decoder=decode_delegation)

@@ -4,7 +4,18 @@ from __future__ import annotations
 
 import msgpack
 import pytest
-from protocol_testlib import make_event, make_test_hello
+from protocol_testlib import (
+    ALL,
+    DEL,
+    DELEGATION,
+    ERROR,
+    EVENT,
+    HELLO,
+    TERMINAL,
+    make_event,
+    rejects,
+    wire,
+)
 
 from protocol.codec import (
     decode,
@@ -14,50 +25,14 @@ from protocol.codec import (
     decode_intervention,
     encode,
 )
-from protocol.errors import CODES, ProtocolError
+from protocol.errors import ProtocolError
 from protocol.messages import (
     MAX_PAYLOAD_BYTES,
     Delegation,
-    ErrorMessage,
     Hello,
     Intervention,
 )
 from protocol.version import PROTOCOL_VERSION
-
-HELLO = make_test_hello()
-EVENT = make_event(3)
-START = make_event(0)
-TERMINAL = make_event(9, terminal=True, outcome="collision")
-DELEGATION = Delegation.answer(EVENT, "human", "mgr-1")
-ERROR = ErrorMessage("sim-a", "field", "delegation.driver: bad", 0, 3, "mgr-1")
-ALL = [HELLO, EVENT, START, TERMINAL, DELEGATION, ERROR]
-
-
-def wire(msg: object, /, **changes: object) -> bytes:
-    """The message's wire map with some fields changed (or removed, with a _DEL value)."""
-    m = msg.to_wire()  # type: ignore[attr-defined]
-    for key, value in changes.items():
-        if value is _DEL:
-            m.pop(key)
-        else:
-            m[key] = value
-    return msgpack.packb(m)
-
-
-_DEL = object()
-
-
-def rejects(data: bytes, code: str, *fragments: str, decoder=decode) -> ProtocolError:
-    with pytest.raises(ProtocolError) as info:
-        decoder(data)
-    err = info.value
-    assert err.code == code, err
-    assert err.code in CODES
-    assert "\n" not in str(err) and "\r" not in str(err)
-    for fragment in fragments:
-        assert fragment in err.message, (fragment, err.message)
-    return err
-
 
 # --- round trips ------------------------------------------------------------------------------
 
@@ -156,12 +131,12 @@ def test_version_must_be_an_int(bad: object) -> None:
 
 
 def test_missing_version() -> None:
-    rejects(wire(EVENT, protocol=_DEL), "version", "missing field 'protocol'")
+    rejects(wire(EVENT, protocol=DEL), "version", "missing field 'protocol'")
 
 
 def test_unknown_and_missing_type() -> None:
     rejects(wire(EVENT, type="reward"), "unknown_type", "'reward'", "intervention")
-    rejects(wire(EVENT, type=_DEL), "unknown_type", "missing field 'type'")
+    rejects(wire(EVENT, type=DEL), "unknown_type", "missing field 'type'")
     rejects(wire(EVENT, type={"a": 1}), "unknown_type")
 
 
