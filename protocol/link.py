@@ -124,9 +124,13 @@ class BaseLink:
     @property
     def stats(self) -> Any:
         with self._mutex:
+            self._refresh_stats()
             snap = replace(self._stats)
             snap.rejected_by_code = dict(self._stats.rejected_by_code)
             return snap
+
+    def _refresh_stats(self) -> None:
+        """Copy into the counters what other parts count (caller holds the mutex)."""
 
     def received_errors(self) -> list[ErrorMessage]:
         """The last (up to 64) error messages peers sent about this side, oldest first."""

@@ -193,6 +193,10 @@ class ManagerLink(BaseLink):
         return out
 
     # --- callbacks (Zenoh threads) ----------------------------------------------------------------
+    def _refresh_stats(self) -> None:
+        self._stats.hello_queries = self._hellos.queries  # counted by the book, as sent
+        self._stats.hello_conflicts = self._hellos.conflicts
+
     def _error_is_for_me(self, err: ErrorMessage) -> bool:
         # A simulator that could not read who sent a bad delegation reports target None.
         return err.target is None or err.target == self._own_id
@@ -211,8 +215,6 @@ class ManagerLink(BaseLink):
             self._reject(exc, self.keys.sim_id_of(key))
             return
         self._hellos.heard(str(sample.key_expr), hello)
-        with self._mutex:
-            self._stats.hello_conflicts = self._hellos.conflicts
 
     def _on_event(self, sample: zenoh.Sample) -> None:
         # The manager's hot callback. It catches everything itself. Counters written only on
@@ -303,9 +305,6 @@ class ManagerLink(BaseLink):
     ) -> None:
         """A hello query ended (Zenoh's thread): the parked events go on, or are dropped."""
         try:
-            with self._mutex:
-                self._stats.hello_queries = self._hellos.queries
-                self._stats.hello_conflicts = self._hellos.conflicts
             for key_sim, exc in bad:
                 self._reject(exc, key_sim)
             if hello is None:
