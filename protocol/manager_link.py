@@ -85,6 +85,7 @@ class ManagerLink(BaseLink):
         self._dispatch = threading.RLock()
         self._hellos = HelloBook(session, keys, hello_timeout_s, self._hello_ready, signer)
         self._parked = self._hellos.parked  # simulators whose events wait for a hello query
+        self._believed = self._hellos.known  # the hellos believed, by sim id
         self._log_limit = RateLimit(1.0)  # "no hello" lines per second
         self._known: dict[str, SimRecord] = {}
         self._sims: set[str] = set()
@@ -242,7 +243,7 @@ class ManagerLink(BaseLink):
         if may_ask and sim_id in self._parked and self._hellos.ask(event):
             return  # behind the events that wait for its simulator's hello: order is kept
         sim = self._known.get(sim_id)
-        if sim is None or key != sim.event_key or sim.hello is not self._hellos.known.get(sim_id):
+        if sim is None or key != sim.event_key or sim.hello is not self._believed.get(sim_id):
             sim = self._admit(event, key)
             if sim is None:
                 return

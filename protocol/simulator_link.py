@@ -181,6 +181,7 @@ class SimulatorLink(OneInstance, BaseLink):
         elif not 0.0 <= timeout_s <= threading.TIMEOUT_MAX:  # a negative one waits for ever
             raise ValueError(f"timeout_s must be >= 0 and finite, got {timeout_s!r}")
         payload = event.encode()
+        signer = self._signer  # None: no secret (and no tag)
         if self._closed:
             raise LinkClosedError("the simulator link is closed")
         if self._other_instance is not None:
@@ -195,7 +196,7 @@ class SimulatorLink(OneInstance, BaseLink):
             ex.settle(None, "closed")
         elif not self._manager_present():
             ex.settle(None, "no manager alive")  # nobody to answer: publish, do not wait
-        self._event_pub.put(payload, attachment=self._tag(self._event_key, payload))
+        self._event_pub.put(payload, attachment=signer and signer.sign(self._event_key, payload))
         self._last_publish = time.monotonic()
         ex.wait(timeout_s)
         result, aborted = ex.result, ex.aborted
@@ -221,12 +222,13 @@ class SimulatorLink(OneInstance, BaseLink):
         """Publish an event without waiting: terminal events, or events nobody must answer."""
         self._check(event)
         payload = event.encode()
+        signer = self._signer  # None: no secret (and no tag)
         if self._closed:
             raise LinkClosedError("the simulator link is closed")
         if self._other_instance is not None and not event.terminal:
             raise self._in_use()
         self._stats.events_published += 1
-        self._event_pub.put(payload, attachment=self._tag(self._event_key, payload))
+        self._event_pub.put(payload, attachment=signer and signer.sign(self._event_key, payload))
         self._last_publish = time.monotonic()
 
     def managers_alive(self) -> set[str]:
