@@ -6,7 +6,7 @@
   through: the simulator does not even *see* it (no duplicate, no foreign, no stale), while the
   legitimate manager's delegations are all accepted. The same forger with the manager's
   credentials does get through: the control that shows the test can fail;
-* only simulator identities may publish intervention events.
+* only simulator identities may publish intervention events, each only under its own sim id.
 """
 
 from __future__ import annotations
@@ -99,3 +99,41 @@ def test_only_simulators_may_publish_interventions(stacks) -> None:
     finally:
         listener.close()
     assert heard == [f"{stack.prefix}/sim/sim-2/event"] * 5
+
+
+def test_a_simulator_identity_speaks_for_its_own_sim_id_only(stacks) -> None:
+    """sim-1's credentials may not publish sim-2's events, nor hold sim-2's tokens."""
+    stack = stacks()
+    stack.router()
+    heard: list[str] = []
+    tokens: list[str] = []
+    listener = client(stack.endpoint(), "observer")
+    try:
+        listener.declare_subscriber(
+            f"{stack.prefix}/sim/*/event", lambda s: heard.append(str(s.key_expr))
+        )
+        listener.liveliness().declare_subscriber(
+            f"{stack.prefix}/alive/sim/**", lambda s: tokens.append(str(s.key_expr))
+        )
+        for identity, target in (("sim-1", "sim-2"), ("sim-1", "sim-1")):
+            key = f"{stack.prefix}/sim/{target}/event"
+            pub = tool(
+                stack, f"pub-{identity}-{target}", identity, "publish", "--key", key, "--count", "3"
+            )
+            assert pub.popen.wait(30) == 0
+            assert "zenoh_tool: sent 3" in pub.err()
+        forger = client(stack.endpoint(), "sim-1")
+        try:
+            forger.liveliness().declare_token(f"{stack.prefix}/alive/sim/sim-2/instance/x")
+            forger.liveliness().declare_token(f"{stack.prefix}/alive/sim/sim-1/instance/y")
+            deadline = time.monotonic() + 2.0
+            while (len(heard) < 3 or not tokens) and time.monotonic() < deadline:
+                time.sleep(0.02)
+            time.sleep(0.3)
+        finally:
+            forger.close()
+    finally:
+        listener.close()
+    assert heard == [f"{stack.prefix}/sim/sim-1/event"] * 3
+    assert tokens[:1] == [f"{stack.prefix}/alive/sim/sim-1/instance/y"]
+    assert f"{stack.prefix}/alive/sim/sim-2/instance/x" not in tokens
