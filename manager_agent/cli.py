@@ -19,6 +19,7 @@ from manager_agent.agent import Agent, eprint
 from manager_agent.managers import load_manager
 from protocol import KeySpace, ManagerLink, TransportConfig
 from protocol.process import StopSignals, exit_with_parent
+from protocol.transport import zenoh_error_text
 
 
 def _count(text: str) -> int:
@@ -104,7 +105,7 @@ def main(argv: list[str] | None = None) -> int:
             on_sim_lost=agent.sim_lost,
         )
     except Exception as exc:
-        eprint(f"manager-agent: cannot open the Zenoh link: {exc}")
+        eprint(f"manager-agent: cannot open the Zenoh link: {zenoh_error_text(exc)}")
         return 2
     eprint(
         f"manager-agent: {manager_id} serving {args.sims!r} under {args.prefix!r} with {manager.name}"

@@ -24,6 +24,7 @@ import re
 import socket
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Final
 
 import zenoh
@@ -155,6 +156,10 @@ class TransportConfig:
 
     @classmethod
     def from_namespace(cls, ns: argparse.Namespace) -> TransportConfig:
+        """From the flags of ``add_arguments``; a ``--zenoh-config`` that is not a readable file
+        is a one-line ValueError."""
+        if ns.zenoh_config and not Path(ns.zenoh_config).is_file():
+            raise ValueError(f"--zenoh-config {ns.zenoh_config}: no such file")
         return cls(
             mode=ns.mode,
             listen=tuple(ns.listen),
@@ -172,6 +177,13 @@ class TransportConfig:
         cls.add_arguments(parser)
         ns, _ = parser.parse_known_args(list(argv))
         return cls.from_namespace(ns)
+
+
+def zenoh_error_text(exc: BaseException) -> str:
+    """Zenoh's error message on one line, without the Rust source location it appends
+    (``... at /root/.cargo/.../orchestrator.rs:447.``): the cause, for a one-line report."""
+    text = " ".join(str(exc).split())
+    return re.sub(r"\s+at /\S+\.rs:\d+\.?", "", text).strip() or type(exc).__name__
 
 
 _log_initialised = False

@@ -31,7 +31,7 @@ import zenoh
 
 from protocol import ASKING_RULES, Hello, KeySpace, SimIdInUseError, SimulatorLink, TransportConfig
 from protocol.process import StopSignals
-from protocol.transport import listen_endpoints, with_known_ports
+from protocol.transport import listen_endpoints, with_known_ports, zenoh_error_text
 from sim_server.episodes import TASKS, Scenario, load_scenario
 from sim_server.server import EpisodeRunner, ManagerUnavailable
 from sim_server.teams import load_team
@@ -258,7 +258,7 @@ def main(argv: list[str] | None = None) -> int:
         eprint(f"sim-server: {exc}; stopping ({runner.stats.finished} episodes finished)")
         code = 2
     except zenoh.ZError as exc:  # a bad endpoint, a port in use, a client with no router
-        eprint(f"sim-server: Zenoh refused the session: {exc}")
+        eprint(f"sim-server: Zenoh refused the session: {zenoh_error_text(exc)}")
         code = 2
     except KeyboardInterrupt:
         eprint("sim-server: interrupted; the results file holds every finished episode")

@@ -129,8 +129,17 @@ SOLO = ["--team", "night1_none", "--solo", "ai", "--tasks", "left"]
         ([*SOLO, "--seeds", "0:2", "--results", "/proc/nowhere/r.jsonl"], "cannot write results"),
         (["render", "r.jsonl", "--out", "x.txt"], "must end in .gif, .mp4 or .png"),
         (["render", "r.jsonl", "--out", "/no/such/dir/x.png"], "no folder /no/such/dir"),
+        (["--seeds", "0:1", "--zenoh-config", "/no/such.json5"], "--zenoh-config /no/such.json5"),
     ],
-    ids=["empty-range", "empty-list", "disk-full", "bad-path", "render-kind", "render-folder"],
+    ids=[
+        "empty-range",
+        "empty-list",
+        "disk-full",
+        "bad-path",
+        "render-kind",
+        "render-folder",
+        "zenoh-config",
+    ],
 )
 def test_bad_input_is_one_line_and_runs_nothing(tmp_path, args, message):
     done = subprocess.run(
@@ -147,3 +156,21 @@ def test_a_billion_seeds_cost_nothing_before_they_run(tmp_path):
     seeds = parse_seeds("0:1000000000")
     assert len(seeds) == 10**9 and seeds_text(seeds) == "0:1000000000"
     assert seeds_text(parse_seeds("3,5")) == [3, 5]
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--zenoh-config", "/no/such.json5"], "--zenoh-config /no/such.json5: no such file"),
+        (["--mode", "client", "--connect", "tcp/127.0.0.1:1"], "Unable to connect"),
+        (["--auth-key-file", "/no/such.key"], "cannot read the shared secret /no/such.key"),
+    ],
+    ids=["zenoh-config", "unreachable-router", "secret"],
+)
+def test_manager_agent_says_why_it_cannot_start_in_one_line(args, message):
+    done = subprocess.run(
+        [str(BIN / "manager-agent"), *args], capture_output=True, text=True, timeout=60
+    )
+    assert done.returncode == 2, done.stderr
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0] and ".rs:" not in lines[0], lines
