@@ -27,6 +27,7 @@ from protocol.codec import decode_hello
 from protocol.errors import AUTH, ProtocolError
 from protocol.fit import HelloFit
 from protocol.keys import KeySpace
+from protocol.link import log
 from protocol.messages import Hello, Intervention
 
 #: After a query that got no hello, or that confirmed a hello, the same simulator is not asked
@@ -173,6 +174,14 @@ class HelloBook:
     def _answered(self, sim_id: str, replies: list[zenoh.Reply]) -> None:
         """The query ended (Zenoh's thread): believe the reply the parked events fit best, then
         hand on the parked events, and any that arrive meanwhile, in order."""
+        try:
+            self._hand_on(sim_id, replies)
+        except Exception:  # never out of Zenoh's thread, never a query slot held for good
+            with self._lock:
+                self.parked.pop(sim_id, None)
+            log.exception("hello query for %s: unexpected error", sim_id)
+
+    def _hand_on(self, sim_id: str, replies: list[zenoh.Reply]) -> None:
         bad: Rejected = []
         candidates = [
             h for r in replies if (h := _read(self._keys, r, bad, self._signer)) is not None

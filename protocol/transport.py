@@ -86,6 +86,8 @@ class TransportConfig:
 
     def to_zenoh_config(self) -> zenoh.Config:
         """The ``zenoh.Config`` this describes (every key checked to exist in Zenoh 1.10)."""
+        if self.config_file and not Path(self.config_file).is_file():  # Zenoh's own is unclear
+            raise ValueError(f"--zenoh-config {self.config_file}: no such file")
         cfg = zenoh.Config.from_file(self.config_file) if self.config_file else zenoh.Config()
         if self.mode is not None or not self.config_file:
             cfg.insert_json5("mode", json.dumps(self.effective_mode))
@@ -156,10 +158,6 @@ class TransportConfig:
 
     @classmethod
     def from_namespace(cls, ns: argparse.Namespace) -> TransportConfig:
-        """From the flags of ``add_arguments``; a ``--zenoh-config`` that is not a readable file
-        is a one-line ValueError."""
-        if ns.zenoh_config and not Path(ns.zenoh_config).is_file():
-            raise ValueError(f"--zenoh-config {ns.zenoh_config}: no such file")
         return cls(
             mode=ns.mode,
             listen=tuple(ns.listen),
