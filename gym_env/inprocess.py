@@ -48,7 +48,7 @@ from manager_agent.learning.reward import RewardConfig
 from protocol import ASKING_RULES
 from sim_server.episodes import TASKS, DecisionPoint, Episode, EpisodeResult, Scenario
 from sim_server.episodes.observation import ObservationBuilder
-from sim_server.episodes.scenario import ScenarioConfig, load_scenario
+from sim_server.episodes.scenario_config import ScenarioConfig, load_scenario
 from sim_server.teams import Team, load_team
 
 #: Episode seeds the env trains on by default: below ``experiments.train_inprocess.TEST_SEED0``

@@ -2,7 +2,8 @@
 the manager's observation at those points."""
 
 from sim_server.episodes.episode import DecisionPoint, Episode, EpisodeResult, Snapshot
-from sim_server.episodes.scenario import TASKS, Scenario, ScenarioConfig, load_scenario
+from sim_server.episodes.scenario import TASKS, Scenario
+from sim_server.episodes.scenario_config import ScenarioConfig, load_scenario
 
 __all__ = [
     "TASKS",
