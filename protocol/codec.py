@@ -21,6 +21,7 @@ import msgspec
 from protocol.errors import FIELD, MALFORMED, OVERSIZED, UNKNOWN_TYPE, VERSION, ProtocolError
 from protocol.keys import MAX_ID_LEN
 from protocol.messages import (
+    INT64_MAX,
     MAX_ARRAY_LEN,
     MAX_MAP_LEN,
     MAX_PAYLOAD_BYTES,
@@ -269,7 +270,8 @@ def _tname(value: object) -> str:
 def _context(m: dict[str, Any]) -> dict[str, int | None]:
     """Best-effort episode and seq of a rejected message, for the error report."""
     return {
-        k: v if type(v := m.get(k)) is int and 0 <= v < 2**63 else None for k in ("episode", "seq")
+        k: v if type(v := m.get(k)) is int and 0 <= v <= INT64_MAX else None
+        for k in ("episode", "seq")
     }
 
 

@@ -194,7 +194,7 @@ class HelloBook:
                 self._forgotten.discard(sim_id)
                 self.parked.pop(sim_id, None)
                 return
-            fits = [h for h in candidates if all(_fits(h, ev) for ev in batch)]
+            fits = [h for h in candidates if _fits_all(HelloFit(h), batch)]
             hello = (fits or candidates or [None])[0]
             if hello is None:
                 self._retry_at[sim_id] = now + RETRY_AFTER_S
@@ -236,9 +236,11 @@ class SimRecord:
         self.event_key = event_key
 
 
-def _fits(hello: Hello, event: Intervention) -> bool:
+def _fits_all(fit: HelloFit, events: list[Intervention]) -> bool:
+    """Whether every event fits the hello (one HelloFit per candidate, not per event)."""
     try:
-        HelloFit(hello).check(event)
+        for event in events:
+            fit.check(event)
     except ProtocolError:
         return False
     return True

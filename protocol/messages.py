@@ -30,11 +30,9 @@ MAX_PAYLOAD_BYTES: Final = 256 * 1024
 MAX_STR_LEN: Final = 64 * 1024
 MAX_ARRAY_LEN: Final = 32 * 1024
 MAX_MAP_LEN: Final = 256
-#: Integer fields fit a signed 64-bit integer, so that any language can hold them; ``seed`` may
-#: also be any unsigned 64-bit value (numpy-style seeds).
+#: Counts fit a signed 64-bit integer, so that any language can hold them (``seed`` may be any
+#: int64 or uint64: all that msgpack carries).
 INT64_MAX: Final = 2**63 - 1
-INT64_MIN: Final = -(2**63)
-UINT64_MAX: Final = 2**64 - 1
 
 # --- field types: the wire constraints --------------------------------------------------------
 
