@@ -28,7 +28,8 @@ from tqdm import tqdm
 
 from experiments.suite.analysis import analyse_team
 from experiments.suite.cells import add_wall_time, claim_scenario, run_team, scenario_arguments
-from experiments.suite.report import figures, markdown
+from experiments.suite.figures import figures
+from experiments.suite.report import markdown
 from experiments.suite.spec import Suite
 from protocol.process import StopSignals
 from sim_server.results import provenance
