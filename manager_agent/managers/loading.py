@@ -57,8 +57,12 @@ def load_manager(spec: str, **kwargs: Any) -> Manager:
     if spec.startswith("always-"):
         return AlwaysManager(spec[len("always-") :])
     if spec == "sac":
-        from manager_agent.policies.sac_manager import SACManager  # torch only when asked for
-
+        try:  # torch only when asked for: the 'manager' extra
+            from manager_agent.policies.sac_manager import SACManager
+        except ImportError as exc:
+            raise ValueError(
+                f"manager 'sac' needs torch ({exc}): pip install 'hybrid-delegation[manager]'"
+            ) from None
         return _construct(SACManager, spec, **kwargs)
     if spec in _REGISTRY:
         return _construct(_REGISTRY[spec], spec, **kwargs)
