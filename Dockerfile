@@ -9,7 +9,7 @@ COPY manager_agent manager_agent
 COPY protocol protocol
 COPY experiments experiments
 COPY benchmarks benchmarks
-RUN pip install --no-cache-dir .
+RUN pip install --no-cache-dir ".[manager]"
 # Mount points of docker-compose.yml: results (sim-server), checkpoints (SAC manager) and the
 # Zenoh configs with their credentials, which are mounted, never baked into the image.
 RUN mkdir -p /results /checkpoints /deploy
