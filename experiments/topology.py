@@ -25,12 +25,12 @@ from experiments.processes import free_port, program, stop
 
 ROOT = Path(__file__).resolve().parents[1]
 DEPLOY = ROOT / "deploy"
-ROUTER_CONFIG = DEPLOY / "router.json5"
 
 
-def client_config(identity: str) -> Path:
-    """The client JSON5 file of one identity (user/password for the router's ACL)."""
-    return DEPLOY / "clients" / f"{identity}.json5"
+def client_config(identity: str, deploy: Path = DEPLOY) -> Path:
+    """The client JSON5 file of one identity (user/password for the router's ACL) in a
+    deployment folder (``deploy/generate.py`` writes one for any number of simulators)."""
+    return deploy / "clients" / f"{identity}.json5"
 
 
 def rss_kib(pid: int) -> int:
@@ -119,8 +119,9 @@ class Proc:
 class Stack:
     """A router and the programs of one deployment, on ``host`` and a free port.
 
-    ``acl``: the router runs ``deploy/router.json5`` (user/password + access control) and each
+    ``acl``: the router runs ``<deploy>/router.json5`` (user/password + access control) and each
     program authenticates with its identity's client config; otherwise an open router.
+    ``deploy``: the deployment folder (default: the checked-in ``deploy/``).
     ``wrap``: a command prefix per role (``ip netns exec NS``), for the network-namespace test.
     """
 
@@ -134,8 +135,10 @@ class Stack:
         port: int | None = None,
         wrap: dict[str, Sequence[str]] | None = None,
         env: dict[str, str] | None = None,
+        deploy: Path = DEPLOY,
     ) -> None:
         self.log_dir = Path(log_dir)
+        self.deploy = Path(deploy)
         self.log_dir.mkdir(parents=True, exist_ok=True)
         self.acl = acl
         self.port = port or free_port()
@@ -159,7 +162,7 @@ class Stack:
         argv = [sys.executable, str(DEPLOY / "router.py")]
         argv += ["--listen", self.endpoint(listen_host)]
         if self.acl:
-            argv += ["--config", str(ROUTER_CONFIG)]
+            argv += ["--config", str(self.deploy / "router.json5")]
         proc = self.start("router", argv)
         proc.wait_text("router: ready", 20.0)
         return proc
@@ -174,7 +177,7 @@ class Stack:
             self.prefix,
         ]
         if self.acl:
-            args += ["--zenoh-config", str(client_config(identity))]
+            args += ["--zenoh-config", str(client_config(identity, self.deploy))]
         return args
 
     def manager(
