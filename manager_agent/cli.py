@@ -3,6 +3,7 @@
     manager-agent --manager random --seed 0 --listen tcp/127.0.0.1:7447
     manager-agent --manager always-ai --connect tcp/10.0.0.5:7447 --sims sim-3
     manager-agent --manager my_pkg.mine:MyManager --manager-config mine.toml
+    manager-agent --list-managers                # the names --manager takes, entry points too
 
 Runs until Ctrl-C / SIGTERM (or --episodes terminal events), then closes its session cleanly.
 """
@@ -10,16 +11,55 @@ Runs until Ctrl-C / SIGTERM (or --episodes terminal events), then closes its ses
 from __future__ import annotations
 
 import argparse
+import logging
 import sys
 import time
 import tomllib
 import uuid
+from collections.abc import Sequence
+from importlib.metadata import entry_points
 
-from manager_agent.agent import Agent, eprint
+from manager_agent.agent import Agent
 from manager_agent.managers import load_manager
+from manager_agent.managers.loading import _REGISTRY, ENTRY_POINT_GROUP
 from protocol import KeySpace, ManagerLink, TransportConfig
 from protocol.process import StopSignals, exit_with_parent
+from protocol.program import (
+    ProgramParser,
+    add_common_options,
+    add_list_option,
+    quiet_broken_pipe,
+    setup_logging,
+)
 from protocol.transport import zenoh_error_text
+
+log = logging.getLogger("manager_agent.cli")
+ALWAYS = "always-"
+IMPORT_PATH = "package.module:Class"
+
+
+def manager_names(drivers: Sequence[str] | None = None) -> list[str]:
+    """The names ``--manager`` takes: the registered ones, ``always-<driver>`` (one per driver
+    when the team's ``drivers`` are known), ``sac``, the entry points of group
+    ``hybrid_delegation.managers`` (other packages add theirs), and any import path."""
+    always = [f"{ALWAYS}{d}" for d in drivers] if drivers is not None else [f"{ALWAYS}<driver>"]
+    found = sorted({ep.name for ep in entry_points(group=ENTRY_POINT_GROUP)})
+    return [*sorted(_REGISTRY), *always, "sac", *found, IMPORT_PATH]
+
+
+def check_manager_name(spec: str, drivers: Sequence[str]) -> None:
+    """Refuse a ``--manager`` that cannot serve a team of ``drivers``, before any process
+    starts: one line naming the known ones. An import path is only checked for its shape (the
+    manager's own process imports it and says why it cannot)."""
+    known = manager_names(drivers)
+    if spec in known or (":" in spec and all(spec.partition(":")[::2])):
+        return
+    raise ValueError(f"unknown manager {spec!r} for drivers {list(drivers)}; known: {known}")
+
+
+def manager_listing() -> list[str]:
+    """``--list-managers``: one name per line (the one definition: :func:`manager_names`)."""
+    return manager_names()
 
 
 def _count(text: str) -> int:
@@ -29,24 +69,31 @@ def _count(text: str) -> int:
     return int(text)
 
 
-def parse_args(argv: list[str] | None) -> argparse.Namespace:
-    ap = argparse.ArgumentParser(
-        prog="manager-agent",
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+def add_manager_options(ap: argparse.ArgumentParser) -> None:
+    """``--manager``, ``--manager-config`` and ``--list-managers``, as every program that
+    starts a manager takes them."""
     ap.add_argument(
         "--manager",
         default="random",
-        help="random | always-<driver> | sac | package.module:Class | an entry point",
+        help="random | always-<driver> | sac | package.module:Class | an entry point "
+        "(--list-managers)",
     )
     ap.add_argument(
         "--manager-config",
         default=None,
         metavar="TOML",
-        help="keyword arguments for the manager (a TOML table)",
+        help="keyword arguments for the manager, a TOML table (default: none)",
     )
-    ap.add_argument("--seed", type=int, default=0)
+    add_list_option(
+        ap, "--list-managers", manager_listing, "print the manager names --manager takes and exit"
+    )
+
+
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    ap = ProgramParser(prog="manager-agent", description=__doc__)
+    add_common_options(ap)
+    add_manager_options(ap)
+    ap.add_argument("--seed", type=int, default=0, help="the manager's seed (every draw it makes)")
     ap.add_argument("--manager-id", default=None, help="key-safe id (default: random)")
     ap.add_argument("--prefix", default="hdt", help="key prefix shared with the simulators")
     ap.add_argument("--sims", default="*", help="serve one simulator id, or * for all")
@@ -74,25 +121,27 @@ def serve_batch(link: ManagerLink, agent: Agent, timeout_s: float) -> None:
             link.reply(got.event, driver)
 
 
+@quiet_broken_pipe
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
+    setup_logging(args)
     kwargs: dict = {"seed": args.seed}
     if args.manager_config:
         try:
             with open(args.manager_config, "rb") as f:
                 kwargs.update(tomllib.load(f))
         except (OSError, tomllib.TOMLDecodeError) as exc:
-            eprint(f"manager-agent: bad --manager-config {args.manager_config}: {exc}")
+            log.error("manager-agent: bad --manager-config %s: %s", args.manager_config, exc)
             return 2
     try:
         manager = load_manager(args.manager, **kwargs)
         transport = TransportConfig.from_namespace(args)
         keys = KeySpace(args.prefix)
     except ValueError as exc:
-        eprint(f"manager-agent: {exc}")
+        log.error("manager-agent: %s", exc)
         return 2
     manager_id = args.manager_id or f"manager-{uuid.uuid4().hex[:8]}"
-    agent = Agent(manager, log=eprint)
+    agent = Agent(manager, log=log.warning)  # a dropped episode or a failed decision
     signals = StopSignals().arm()
     exit_with_parent()  # a job's manager never outlives the job that started it
     try:
@@ -105,9 +154,9 @@ def main(argv: list[str] | None = None) -> int:
             on_sim_lost=agent.sim_lost,
         )
     except Exception as exc:
-        eprint(f"manager-agent: cannot open the Zenoh link: {zenoh_error_text(exc)}")
+        log.error("manager-agent: cannot open the Zenoh link: %s", zenoh_error_text(exc))
         return 2
-    eprint(
+    log.info(
         f"manager-agent: {manager_id} serving {args.sims!r} under {args.prefix!r} with {manager.name}"
     )
     try:
@@ -123,7 +172,7 @@ def main(argv: list[str] | None = None) -> int:
         link.close()
         manager.close()
     st = agent.stats
-    eprint(
+    log.info(
         f"manager-agent: {manager_id} done: {st.decisions} decisions, {st.episodes_ended} episodes "
         f"ended ({st.goals} goals), {st.dropped} dropped, link {link.stats}"
     )

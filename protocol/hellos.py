@@ -216,9 +216,10 @@ class HelloBook:
 
 class SimRecord:
     """What a manager knows about one simulator it serves: the hello it believes (and what
-    events must fit), the last (episode, seq) it handed on, and its delegation publisher."""
+    events must fit), the last (episode, seq) it handed on (and whether that event left an
+    episode open), and its delegation publisher."""
 
-    __slots__ = ("event_key", "fit", "hello", "last", "publisher", "reply_key")
+    __slots__ = ("event_key", "fit", "hello", "in_episode", "last", "publisher", "reply_key")
 
     def __init__(
         self,
@@ -227,9 +228,11 @@ class SimRecord:
         event_key: str,
         reply_key: str,
         last: tuple[int, int] = (-1, -1),
+        in_episode: bool = False,
     ) -> None:
         self.hello = hello
         self.last = last  # the (episode, seq) last handed on: a simulator's only grow
+        self.in_episode = in_episode  # that event was not terminal: its episode is open
         self.reply_key = reply_key
         self.fit = HelloFit(hello)
         self.publisher = publisher

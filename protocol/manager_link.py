@@ -258,6 +258,7 @@ class ManagerLink(BaseLink):
             self._stats.replayed += 1
             return
         sim.last = here
+        sim.in_episode = not event.terminal
         if self._handler is None:
             self._inbox.put(Received(sim.hello, event))
             return
@@ -298,6 +299,7 @@ class ManagerLink(BaseLink):
                     key,
                     self.keys.delegation(sim_id),
                     sim.last if sim else (-1, -1),
+                    sim.in_episode if sim else False,
                 )
         return sim
 
@@ -363,7 +365,11 @@ class ManagerLink(BaseLink):
         sim_id = self.keys.sim_id_of(str(sample.key_expr))
         if sim_id is None:
             return
-        if not self._peer_seen(self._sims, self._sims_changed, sim_id, sample, "sims_lost"):
+        known = self._known.get(sim_id)
+        # Gone with an episode open (killed, crashed, hung, stopped mid-episode) is a loss;
+        # gone after the end of its last episode is a simulator that finished its run.
+        counter = "sims_lost" if known is not None and known.in_episode else "sims_left"
+        if not self._peer_seen(self._sims, self._sims_changed, sim_id, sample, counter):
             return
         with self._dispatch:
             # A restarted simulator may come back with another hello: forget this one.

@@ -100,8 +100,13 @@ class ManagerStats:
     errors_suppressed: int = 0
     # readable error messages from simulators whose target is this manager's id or nil
     errors_received: int = 0
-    # disappearances of simulator liveliness tokens
+    # disappearances of simulator liveliness tokens while an episode of theirs was open (the
+    # last event handed on was not terminal): killed, crashed, hung past the lease, or stopped
+    # mid-episode
     sims_lost: int = 0
+    # disappearances of simulator liveliness tokens with no episode open (the last event
+    # handed on was terminal, or there was none): a simulator that finished its run
+    sims_left: int = 0
     # pull mode: recv/recv_all calls that returned at least one event
     pulls: int = 0
     # pull mode: the most events one recv_all call returned

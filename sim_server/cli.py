@@ -1,12 +1,13 @@
 """`sim-server`: run episodes of a team, managed over Zenoh or solo, into a results file.
 
-    sim-server --team night1_none --tasks left,right,straight --seeds 0:50 --results out.jsonl \
-               --connect tcp/127.0.0.1:7447                      # managed by a remote manager
+    sim-server --team night1_none --seeds 0:50 --results out.jsonl --connect tcp/127.0.0.1:7447
     sim-server --team night1_none --solo human --seeds 0:50 --results solo.jsonl   # no Zenoh
     sim-server --scenario t_junction --team night1_none --solo ai --seeds 0:50     # another map
-    sim-server render out.jsonl --index 3 --out ep3.gif          # replay a recorded episode
-    sim-server describe --team night1_colorblind1                # the hello: drivers, observation layout
+    sim-server render out.jsonl --index 3 --out ep3.gif      # replay a recorded episode
+    sim-server describe --team night1_colorblind1            # the hello: drivers, observation
+    sim-server --list-teams                                  # the built-in teams and their drivers
 
+``run`` is the default command: ``sim-server --team ...`` is ``sim-server run --team ...``.
 Managed, it prints one line at start with the endpoint(s) its Zenoh session listens on
 (default ``tcp/127.0.0.1:<free port>``; choose one with ``--listen tcp/HOST:PORT``), which is
 where a manager connects.
@@ -20,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import math
 import sys
 import uuid
@@ -30,15 +32,22 @@ import zenoh
 
 from protocol import ASKING_RULES, Hello, KeySpace, SimIdInUseError, SimulatorLink, TransportConfig
 from protocol.process import StopSignals
+from protocol.program import (
+    ProgramParser,
+    add_common_options,
+    add_list_option,
+    quiet_broken_pipe,
+    setup_logging,
+    version,
+)
 from protocol.transport import listen_endpoints, with_known_ports, zenoh_error_text
 from sim_server.episodes import TASKS, Scenario, load_scenario
+from sim_server.scenarios import builtin_scenario_files
 from sim_server.server import EpisodeRunner, ManagerUnavailable
-from sim_server.teams import load_team
+from sim_server.teams import load_team, team_names
 from sim_server.wire import hello_for
 
-
-def eprint(msg: str) -> None:
-    print(msg, file=sys.stderr, flush=True)
+log = logging.getLogger("sim_server.cli")
 
 
 def parse_seeds(text: str) -> range | list[int]:
@@ -117,28 +126,72 @@ def open_link(
     raise AssertionError("unreachable")
 
 
-def run_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(
-        prog="sim-server", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
+def team_listing() -> list[str]:
+    """One line per built-in team: its name and its drivers with their contexts (the one
+    definition of ``--list-teams``)."""
+    lines = []
+    for name in team_names():
+        team = load_team(name)
+        drivers = ", ".join(f"{d.name} ({d.context.kind})" for d in team.drivers)
+        lines.append(f"{name}\t{drivers}")
+    return lines
+
+
+def scenario_listing() -> list[str]:
+    """One line per built-in scenario: its name, its map and the tasks it offers (the one
+    definition of ``--list-scenarios``)."""
+    lines = []
+    for name in builtin_scenario_files():
+        scenario = Scenario(load_scenario(name))
+        lines.append(f"{name}\tmap {scenario.config.map}, tasks {', '.join(scenario.tasks)}")
+    return lines
+
+
+def add_scenario_options(ap: argparse.ArgumentParser) -> None:
+    """``--team`` and ``--scenario`` with their listings, as every program that runs a team
+    takes them."""
     ap.add_argument(
-        "--team", default="night1_colorblind1", help="built-in team name or a .toml file"
+        "--team",
+        default="night1_colorblind1",
+        help="built-in team name (--list-teams) or a .toml file",
     )
     ap.add_argument(
         "--scenario",
         default=None,
         metavar="SCENARIO",
-        help="built-in scenario name or TOML file (default: the paper's)",
+        help="built-in scenario name (--list-scenarios) or TOML file (default: the paper's four-way)",
     )
+    add_list_option(ap, "--list-teams", team_listing, "print the built-in teams and exit")
+    add_list_option(
+        ap, "--list-scenarios", scenario_listing, "print the built-in scenarios and exit"
+    )
+
+
+def run_parser(prog: str = "sim-server run") -> argparse.ArgumentParser:
+    ap = ProgramParser(prog=prog, description=__doc__)
+    add_common_options(ap)
+    add_scenario_options(ap)
     ap.add_argument(
         "--tasks", type=parse_tasks, default=None, help="comma list (default: the map's tasks)"
     )
-    ap.add_argument("--seeds", type=parse_seeds, default=range(10))
-    ap.add_argument("--results", default=None, help="JSON Lines results file (appended)")
     ap.add_argument(
-        "--solo", default=None, metavar="DRIVER", help="no manager: this driver throughout"
+        "--seeds", type=parse_seeds, default="0:10", help="A:B (A..B-1) or a comma list"
     )
-    ap.add_argument("--asking-rule", choices=ASKING_RULES, default="every_step")
+    ap.add_argument(
+        "--results",
+        default=None,
+        metavar="FILE",
+        help="JSON Lines results file, appended to (default: none, nothing is recorded)",
+    )
+    ap.add_argument(
+        "--solo",
+        default=None,
+        metavar="DRIVER",
+        help="no manager: this driver throughout (default: managed over Zenoh)",
+    )
+    ap.add_argument(
+        "--asking-rule", choices=ASKING_RULES, default="every_step", help="when β asks the manager"
+    )
     ap.add_argument(
         "--no-context-estimate",
         action="store_true",
@@ -150,7 +203,7 @@ def run_parser() -> argparse.ArgumentParser:
         help="add what each driver detects now to the observation (beyond the paper)",
     )
     ap.add_argument("--sim-id", default=None, help="key-safe id (default: random)")
-    ap.add_argument("--prefix", default="hdt")
+    ap.add_argument("--prefix", default="hdt", help="key prefix shared with the managers")
     ap.add_argument(
         "--reply-timeout", type=positive(float), default=2.0, help="s to wait for a delegation"
     )
@@ -160,7 +213,12 @@ def run_parser() -> argparse.ArgumentParser:
         default=15.0,
         help="s to wait for a manager to (re)appear before giving up",
     )
-    ap.add_argument("--accept-from", default=None, help="only this manager id may answer")
+    ap.add_argument(
+        "--accept-from",
+        default=None,
+        metavar="MANAGER_ID",
+        help="only this manager id may answer (default: any)",
+    )
     ap.add_argument(
         "--max-attempts",
         type=positive(int),
@@ -171,21 +229,56 @@ def run_parser() -> argparse.ArgumentParser:
     return ap
 
 
+def top_parser() -> argparse.ArgumentParser:
+    """The program's own parser: its commands, for ``--help`` and ``--version``."""
+    ap = ProgramParser(
+        prog="sim-server",
+        description=__doc__,
+        epilog="Each command has its own --help (sim-server run --help: every option of a run).",
+    )
+    ap.add_argument("--version", action="version", version=f"%(prog)s {version()}")
+    commands = ap.add_subparsers(title="commands", metavar="{run,render,describe}")
+    commands.add_parser("run", help="run episodes into a results file (the default command)")
+    commands.add_parser(
+        "render", help="replay a recorded episode as GIF, MP4 or PNG (the render extra)"
+    )
+    commands.add_parser("describe", help="print the hello: drivers, tasks, observation layout")
+    return ap
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     if argv and argv[0] == "render":
-        from sim_server.render.cli import main as render_main
-
-        return render_main(argv[1:])
+        return render_command(argv[1:])
     if argv and argv[0] == "describe":
         return describe_main(argv[1:])
-    args = run_parser().parse_args(argv)
+    if argv and argv[0] == "run":
+        return run_main(argv[1:])
+    if argv and argv[0] in ("-h", "--help", "--version"):
+        top_parser().parse_args(argv[:1])  # prints and exits
+    return run_main(argv, prog="sim-server")  # the default command
+
+
+def render_command(argv: list[str]) -> int:
+    """``sim-server render``: its own program (sim_server/render/cli.py), imported only when
+    asked for, since it needs the render extra."""
+    from sim_server.render.cli import main as render_main
+
+    return render_main(argv)
+
+
+@quiet_broken_pipe
+def run_main(argv: list[str], prog: str = "sim-server run") -> int:
+    args = run_parser(prog).parse_args(argv)
+    setup_logging(args)
     try:
         team = load_team(args.team)
         scenario = Scenario(load_scenario(args.scenario))
         args.tasks = check_tasks(args.tasks, scenario)
+        if args.solo:
+            team.index(args.solo)  # a driver of the team, or one line naming them
     except ValueError as exc:
-        eprint(f"sim-server: {exc}")
+        log.error("sim-server: %s", exc)
         return 2
     episodes = ((task, seed) for seed in args.seeds for task in args.tasks)
     sim_id = args.sim_id or f"sim-{uuid.uuid4().hex[:8]}"
@@ -207,7 +300,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         writer = ResultsWriter(args.results, header) if args.results else None
     except ResultsError as exc:
-        eprint(f"sim-server: {exc}")
+        log.error("sim-server: %s", exc)
         return 2
     runner = EpisodeRunner(
         scenario,
@@ -216,7 +309,7 @@ def main(argv: list[str] | None = None) -> int:
         asking_rule=args.asking_rule,
         observe_contexts=not args.no_context_estimate,
         observe_detections=args.observe_detections,
-        log=eprint,
+        log=log.info,
     )
 
     signals = StopSignals().arm()
@@ -242,27 +335,27 @@ def main(argv: list[str] | None = None) -> int:
             where = ", ".join(endpoints) or "no endpoint (client mode)"
             if transport.connect:
                 where += f"; connecting to {', '.join(transport.connect)}"
-            eprint(f"sim-server: {sim_id} listening on {where} (prefix {args.prefix!r})")
+            log.info("sim-server: %s listening on %s (prefix %r)", sim_id, where, args.prefix)
             n = len(args.seeds) * len(args.tasks)
-            eprint(f"sim-server: {sim_id} running {n} episodes of team {team.name!r}")
+            log.info("sim-server: %s running %d episodes of team %r", sim_id, n, team.name)
             runner.run_managed(episodes, link, args.manager_wait, args.max_attempts)
     except ManagerUnavailable as exc:
-        eprint(f"sim-server: {exc}; stopping ({runner.stats.finished} episodes finished)")
+        log.error("sim-server: %s; stopping (%d episodes finished)", exc, runner.stats.finished)
         code = 3
     except ValueError as exc:
-        eprint(f"sim-server: {exc}")
+        log.error("sim-server: %s", exc)
         code = 2
     except SimIdInUseError as exc:  # two processes, one --sim-id: neither may go on
-        eprint(f"sim-server: {exc}; stopping ({runner.stats.finished} episodes finished)")
+        log.error("sim-server: %s; stopping (%d episodes finished)", exc, runner.stats.finished)
         code = 2
     except ResultsError as exc:  # e.g. the disk is full: every line written so far stays
-        eprint(f"sim-server: {exc}; stopping ({runner.stats.finished} episodes finished)")
+        log.error("sim-server: %s; stopping (%d episodes finished)", exc, runner.stats.finished)
         code = 2
     except zenoh.ZError as exc:  # a bad endpoint, a port in use, a client with no router
-        eprint(f"sim-server: Zenoh refused the session: {zenoh_error_text(exc)}")
+        log.error("sim-server: Zenoh refused the session: %s", zenoh_error_text(exc))
         code = 2
     except KeyboardInterrupt:
-        eprint("sim-server: interrupted; the results file holds every finished episode")
+        log.warning("sim-server: interrupted; the results file holds every finished episode")
         code = 130
     finally:
         signals.disarm()  # the link and the results file must close
@@ -271,30 +364,37 @@ def main(argv: list[str] | None = None) -> int:
         if writer is not None:
             writer.close()
     st = runner.stats
-    eprint(
-        f"sim-server: {st.finished} episodes finished, {st.goals} reached the goal, "
-        f"{st.aborted} attempts aborted" + (f"; link {link.stats}" if link is not None else "")
+    log.info(
+        "sim-server: %d episodes finished, %d reached the goal, %d attempts aborted%s",
+        st.finished,
+        st.goals,
+        st.aborted,
+        f"; link {link.stats}" if link is not None else "",
     )
     return code
 
 
+@quiet_broken_pipe
 def describe_main(argv: list[str]) -> int:
     """Print the hello a simulator of this team would send: drivers, tasks, cues and every
     observation entry with its unit (what a manager in another language needs to know)."""
 
-    ap = argparse.ArgumentParser(prog="sim-server describe", description=describe_main.__doc__)
-    ap.add_argument("--team", default="night1_colorblind1")
-    ap.add_argument("--scenario", default=None, metavar="SCENARIO")
-    ap.add_argument("--asking-rule", choices=ASKING_RULES, default="every_step")
+    ap = ProgramParser(prog="sim-server describe", description=describe_main.__doc__)
+    add_common_options(ap)
+    add_scenario_options(ap)
+    ap.add_argument(
+        "--asking-rule", choices=ASKING_RULES, default="every_step", help="when β asks the manager"
+    )
     ap.add_argument(
         "--observe-detections", action="store_true", help="as sim-server's: detects.* entries"
     )
     args = ap.parse_args(argv)
+    setup_logging(args)
     try:
         team = load_team(args.team)
         scenario = Scenario(load_scenario(args.scenario))
     except ValueError as exc:
-        eprint(f"sim-server describe: {exc}")
+        log.error("sim-server describe: %s", exc)
         return 2
     hello = hello_for(
         "describe", team, scenario, args.asking_rule, observe_detections=args.observe_detections
