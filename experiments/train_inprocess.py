@@ -149,17 +149,20 @@ def train(
     progress: bool = False,
     until: Callable[[SACManager], bool] | None = None,
     rules: Rules = PAPER,
+    start: int = 0,
 ) -> int:
-    """Run ``episodes`` training episodes on seeds 0.., tasks in rotation; every ``eval_every``
-    episodes a greedy evaluation on ``eval_seeds`` goes into the manager's log. Returns the
-    number of episodes played (fewer if ``until`` says stop after an evaluation)."""
+    """Run training episodes ``start`` .. ``episodes - 1`` (episode k on seed k, tasks in
+    rotation: a run resumed from a checkpoint after ``start`` episodes continues with the
+    episodes an uninterrupted run would play); every ``eval_every`` episodes a greedy
+    evaluation on ``eval_seeds`` goes into the manager's log. Returns the number of episodes
+    reached (fewer if ``until`` says stop after an evaluation)."""
     hello = hello_for(team, scenario, rules)
     bar = None
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=episodes, desc=f"sac {team.name}", file=sys.stderr)
-    for k in range(episodes):
+        bar = tqdm(total=episodes, initial=start, desc=f"sac {team.name}", file=sys.stderr)
+    for k in range(start, episodes):
         task = scenario.tasks[k % len(scenario.tasks)]
         _, reward, _ = play(manager, hello, team, scenario, task, k, k, rules)
         if bar is not None:

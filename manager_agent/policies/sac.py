@@ -70,6 +70,11 @@ class SACConfig:
         """Every setting's type and range: a bad config is one clear error when it is read,
         not a torch error (or a silently wrong run) later."""
 
+        for f in fields(self):  # TOML writes 1 for 1.0: an integer is that float, a bool never
+            v = getattr(self, f.name)
+            if f.type == "float" and isinstance(v, int) and not isinstance(v, bool):
+                setattr(self, f.name, float(v))
+
         def need(ok: bool, name: str, want: str) -> None:
             if not ok:
                 raise ValueError(f"SAC setting {name} must be {want}, got {getattr(self, name)!r}")
@@ -99,25 +104,16 @@ class SACConfig:
         """A config from a mapping; an unknown key is an error that lists the known ones. An
         integer given for a float setting (``actor_lr = 1``) is taken as that float."""
         settings_table(values, "the SAC config")
-        known = {f.name: f for f in fields(cls)}
-        unknown = sorted(set(values) - set(known))
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(values) - known)
         if unknown:
             raise ValueError(f"unknown SAC setting(s) {unknown}; known: {sorted(known)}")
-        defaults = cls()
-        out: dict[str, Any] = {}
-        for k, v in values.items():
-            is_int = isinstance(v, int) and not isinstance(v, bool)
-            out[k] = float(v) if is_int and isinstance(getattr(defaults, k), float) else v
-        return cls(**out)
+        return cls(**values)
 
     @classmethod
     def from_toml(cls, path: str | Path) -> SACConfig:
         """Reads a TOML file; its ``[sac]`` table if it has one, else the top level."""
-        try:
-            data = tomllib.loads(Path(path).read_text())
-        except (OSError, tomllib.TOMLDecodeError) as exc:
-            raise ValueError(f"SAC config {path}: {exc}") from None
-        return cls.from_dict(settings_table(data.get("sac", data), "[sac]"))
+        return cls.from_dict(read_settings(path))
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -126,11 +122,54 @@ class SACConfig:
         return SACConfig.from_dict({**self.to_dict(), **values})
 
 
+def read_settings(path: str | Path) -> Mapping[str, Any]:
+    """The settings a TOML file gives (its ``[sac]`` table if it has one, else the top level),
+    as written: what it leaves out is not a setting it gives."""
+    try:
+        data = tomllib.loads(Path(path).read_text())
+    except (OSError, tomllib.TOMLDecodeError) as exc:
+        raise ValueError(f"SAC config {path}: {exc}") from None
+    return settings_table(data.get("sac", data), "[sac]")
+
+
 def settings_table(value: object, what: str) -> Mapping[str, Any]:
     """``value`` if it is a table (a mapping); else a one-line error naming ``what``."""
     if not isinstance(value, Mapping):
         raise ValueError(f"{what} must be a table of SAC settings, got {value!r}")
     return value
+
+
+def given_settings(
+    config: str | Path | Mapping[str, Any] | SACConfig | None,
+    sac: Mapping[str, Any] | None,
+    overrides: Mapping[str, Any],
+) -> SACConfig | dict[str, Any]:
+    """The SAC settings this manager was given (a whole SACConfig, or the keys given)."""
+    extra = {**settings_table(sac or {}, "[sac]"), **overrides}
+    if isinstance(config, SACConfig):
+        return config.with_overrides(**extra) if extra else config
+    if config is None:
+        base: Mapping[str, Any] = {}
+    elif isinstance(config, Mapping):
+        base = settings_table(config, "the SAC config")
+    else:
+        base = read_settings(config)
+    return {**base, **extra}
+
+
+def resume_config(path: Path, saved: SACConfig, given: SACConfig | dict[str, Any]) -> SACConfig:
+    """The checkpoint's config, if every given setting agrees with it; else one error naming
+    the first that differs (a saved net cannot change, and a silently other run is worse)."""
+    wanted = given if isinstance(given, SACConfig) else saved.with_overrides(**given)
+    ours, theirs = wanted.to_dict(), saved.to_dict()
+    differ = [k for k in ours if ours[k] != theirs[k]]
+    if differ:
+        shown = ", ".join(f"{k} = {theirs[k]!r} (given {ours[k]!r})" for k in differ)
+        raise ValueError(
+            f"checkpoint {path} was trained with {shown}: SAC settings cannot change on "
+            "resume; drop them, or train a new manager"
+        )
+    return saved
 
 
 def mlp(inputs: int, hidden: int, outputs: int) -> nn.Sequential:

@@ -27,11 +27,18 @@ terminal event's.
 Episodes are keyed by (sim_id, episode), so several simulators can feed one manager; that makes
 training order-dependent (not bit-reproducible); a single simulator is reproducible from
 ``seed``. The manager never imports the simulator: it reads only hellos and events.
+
+Checkpoints (``manager_agent.learning.checkpoints``): ``checkpoint_every`` N finished episodes
+into ``checkpoint_dir`` (``latest.pt``, everything a resumed run needs to continue exactly:
+nets, optimizers, schedule position, the replay's contents and every random stream; and an
+``episode-NNNNNN.pt`` snapshot of the policy for learning curves). Given with ``checkpoint``,
+the SAC settings must be the checkpoint's (a different one is an error: a saved net cannot
+change shape, and a silently different run is worse); greedy, first_choice, the logs, the
+checkpoint settings and save_path apply.
 """
 
 from __future__ import annotations
 
-import json
 import random
 import time
 from collections.abc import Mapping
@@ -41,12 +48,23 @@ from typing import Any
 
 import torch
 
+from manager_agent.learning import checkpoints as ckpt
+from manager_agent.learning.logs import TrainingLog, episode_row
 from manager_agent.managers.base import Decision, Manager
-from manager_agent.policies.sac import SACConfig, SACNets, settings_table, soft_update, update
+from manager_agent.policies.sac import (
+    SACConfig,
+    SACNets,
+    given_settings,
+    resume_config,
+    soft_update,
+    update,
+)
 from manager_agent.replay.prioritized import PrioritizedReplay
 from protocol import Hello, Intervention
 
-CHECKPOINT_FORMAT = 1
+CHECKPOINT_FORMAT = 2  # 2: the replay's contents, the random streams, seed and wall time
+NETS = ("actor", "q1", "q2", "q1_targ", "q2_targ")
+OPTIMIZERS = ("actor_opt", "critic_opt", "alpha_opt")
 
 
 @dataclass
@@ -64,52 +82,78 @@ class SACManager(Manager):
 
     def __init__(
         self,
-        seed: int = 0,
+        seed: int | None = None,
         config: str | Path | Mapping[str, Any] | SACConfig | None = None,
         greedy: bool = False,
         first_choice: bool = False,
         checkpoint: str | Path | None = None,
         save_path: str | Path | None = None,
         log_path: str | Path | None = None,
+        csv_path: str | Path | None = None,
+        tensorboard_dir: str | Path | None = None,
+        checkpoint_every: int = 0,
+        checkpoint_dir: str | Path | None = None,
         sac: Mapping[str, Any] | None = None,
         **overrides: Any,
     ) -> None:
         """``config``: a SACConfig, a mapping or a TOML path; ``overrides``: SACConfig fields
         (so ``--manager-config`` keys work directly, at its top level or in its ``[sac]`` table,
-        which arrives here as ``sac``). ``checkpoint``: load it (and continue its
-        schedule); ``save_path``: where close() saves; ``log_path``: the JSONL training log."""
+        which arrives here as ``sac``). ``checkpoint``: a file or a checkpoint folder (its
+        latest.pt) to load, continuing its schedule; ``save_path``: where close() saves;
+        ``log_path`` / ``csv_path`` / ``tensorboard_dir``: the training logs (JSONL, CSV, a
+        TensorBoard folder); ``checkpoint_every`` / ``checkpoint_dir``: periodic checkpoints.
+        ``seed`` (default 0) seeds a new run; a resumed training run continues the checkpoint's
+        random streams, so a seed other than the checkpoint's is an error there."""
         torch.set_num_threads(1)  # decide() latency: one thread beats a pool for tiny nets
-        if isinstance(config, SACConfig):
-            cfg = config
-        elif isinstance(config, Mapping):
-            cfg = SACConfig.from_dict(config)
-        elif config is not None:
-            cfg = SACConfig.from_toml(config)
-        else:
-            cfg = SACConfig()
-        if not isinstance(greedy, bool):
-            raise ValueError(f"greedy must be true or false, got {greedy!r}")
-        if not isinstance(first_choice, bool) or (first_choice and not greedy):
+        for name, flag in (("greedy", greedy), ("first_choice", first_choice)):
+            if not isinstance(flag, bool):
+                raise ValueError(f"{name} must be true or false, got {flag!r}")
+        if first_choice and not greedy:
             raise ValueError(
                 f"first_choice must be true or false and needs greedy, got {first_choice!r}"
             )
-        self.first_choice = first_choice
-        overrides = {**settings_table(sac or {}, "[sac]"), **overrides}
-        self.cfg = cfg.with_overrides(**overrides) if overrides else cfg
-        self.seed, self.greedy = int(seed), greedy
+        if (
+            not isinstance(checkpoint_every, int)
+            or isinstance(checkpoint_every, bool)
+            or checkpoint_every < 0
+        ):
+            raise ValueError(f"checkpoint_every must be an integer >= 0, got {checkpoint_every!r}")
+        if bool(checkpoint_every) != bool(checkpoint_dir):
+            raise ValueError(
+                "checkpoint_every and checkpoint_dir go together (one needs the other)"
+            )
+        self.first_choice, self.greedy = first_choice, greedy
+        self.checkpoint_every = checkpoint_every
+        self.checkpoint_dir = Path(checkpoint_dir) if checkpoint_dir else None
         self.save_path = Path(save_path) if save_path else None
-        self._rng = random.Random(self.seed)
-        torch.manual_seed(self.seed)
+        given = given_settings(config, sac, overrides)
         self.nets: SACNets | None = None
         self.replay: PrioritizedReplay | None = None
         self.drivers: tuple[str, ...] = ()
         self.episodes_done = 0
         self.updates = 0
         self._open: dict[tuple[str, int], _Trace] = {}
-        self._log = open(log_path, "a", buffering=1) if log_path else None  # noqa: SIM115
         self._t0 = time.perf_counter()
-        if checkpoint is not None:
-            self.load(checkpoint)
+        resume_after = None
+        if checkpoint is None:
+            self.cfg = given if isinstance(given, SACConfig) else SACConfig.from_dict(given)
+            self.seed = 0 if seed is None else int(seed)
+            self._rng = random.Random(self.seed)
+            torch.manual_seed(self.seed)
+        else:
+            path = ckpt.resolve(checkpoint)
+            st = ckpt.read_checkpoint(path, CHECKPOINT_FORMAT)
+            self.cfg = resume_config(path, SACConfig.from_dict(st["config"]), given)
+            if not greedy and seed is not None and int(seed) != st["seed"]:
+                raise ValueError(
+                    f"checkpoint {path} continues the random streams of seed {st['seed']}; "
+                    f"seed {seed} would not be used: give seed {st['seed']} or none"
+                )
+            self.seed = int(st["seed"])
+            self._rng = random.Random(self.seed)
+            self._restore(path, st)
+            resume_after = None if greedy else self.episodes_done
+        self._log = TrainingLog(log_path, csv_path, tensorboard_dir, resume_after)
 
     # ------------------------------------------------------------------ set-up
     def _build(self, obs_dim: int, drivers: tuple[str, ...]) -> None:
@@ -233,19 +277,21 @@ class SACManager(Manager):
         stats: dict[str, float] = {}
         if trace.phase == "learn":
             stats = self.train(self.cfg.updates_per_episode)
-        self._write(
-            {
-                "episode": self.episodes_done,
-                "phase": trace.phase,
-                "task": event.task,
-                "seed": event.seed,
-                "outcome": event.outcome,
-                "return": reward,
-                "decisions": len(trace.actions),
-                "shares": self._shares(trace.actions),
-                **stats,
-            }
-        )
+        values = {
+            "episode": self.episodes_done,
+            "phase": trace.phase,
+            "task": event.task,
+            "seed": event.seed,
+            "outcome": event.outcome,
+            "return": reward,
+            "decisions": len(trace.actions),
+            "updates": self.updates,
+            "wall_s": self._wall(),
+            **stats,
+        }
+        self._log.episode(episode_row(values, self._shares(trace.actions)))
+        if self.checkpoint_every and self.episodes_done % self.checkpoint_every == 0:
+            self.checkpoint()
 
     def episode_dropped(self, sim_id: str, episode: int, reason: str) -> None:
         self._open.pop((sim_id, episode), None)
@@ -253,9 +299,7 @@ class SACManager(Manager):
     def close(self) -> None:
         if self.save_path is not None and self.nets is not None:
             self.save(self.save_path)
-        if self._log is not None:
-            self._log.close()
-            self._log = None
+        self._log.close()
 
     # ------------------------------------------------------------------ learning
     def _store(self, trace: _Trace, terminal_obs: tuple[float, ...], reward: float) -> None:
@@ -284,7 +328,6 @@ class SACManager(Manager):
         self.updates += steps
         soft_update(self.nets, self.cfg.tau)
         acc["beta"] = self.replay.beta
-        acc["updates"] = self.updates
         return acc
 
     def _shares(self, actions: list[int]) -> dict[str, float]:
@@ -292,67 +335,62 @@ class SACManager(Manager):
         return {d: sum(a == i for a in actions) / n for i, d in enumerate(self.drivers)}
 
     def log(self, record: Mapping[str, Any]) -> None:
-        """Append a record (e.g. a periodic greedy evaluation) to the training log."""
-        self._write(dict(record))
+        """Append a record (e.g. a periodic greedy evaluation) to the training logs."""
+        self._log.record({**record, "wall_s": self._wall()})
 
-    def _write(self, record: dict[str, Any]) -> None:
-        if self._log is not None:
-            record.setdefault("wall_s", round(time.perf_counter() - self._t0, 3))
-            self._log.write(json.dumps(record) + "\n")
+    def _wall(self) -> float:
+        return round(time.perf_counter() - self._t0, 3)
 
     # ------------------------------------------------------------------ checkpoints
-    def state(self) -> dict[str, Any]:
-        """Everything to resume: state dicts, config, schedule position, replay settings (not its
-        contents: a resumed run refills it)."""
+    def state(self, replay: bool = True) -> dict[str, Any]:
+        """Everything to resume exactly: state dicts, config, seed, schedule position, random
+        streams and (``replay``) the replay's contents; without them, a policy snapshot."""
         assert self.nets is not None and self.replay is not None
         n = self.nets
         return {
             "format": CHECKPOINT_FORMAT,
             "config": self.cfg.to_dict(),
+            "seed": self.seed,
             "obs_dim": n.obs_dim,
             "drivers": list(self.drivers),
             "episodes_done": self.episodes_done,
             "updates": self.updates,
-            "actor": n.actor.state_dict(),
-            "q1": n.q1.state_dict(),
-            "q2": n.q2.state_dict(),
-            "q1_targ": n.q1_targ.state_dict(),
-            "q2_targ": n.q2_targ.state_dict(),
+            "wall_s": self._wall(),
+            **{name: getattr(n, name).state_dict() for name in (*NETS, *OPTIMIZERS)},
             "log_alpha": n.log_alpha.detach().clone(),
-            "actor_opt": n.actor_opt.state_dict(),
-            "critic_opt": n.critic_opt.state_dict(),
-            "alpha_opt": n.alpha_opt.state_dict(),
-            "replay": self.replay.config(),
+            "replay": ckpt.replay_state(self.replay) if replay else self.replay.config(),
+            "rng": ckpt.rng_state(self._rng),
         }
 
     def save(self, path: str | Path) -> None:
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(path.suffix + ".tmp")
-        torch.save(self.state(), tmp)
-        tmp.replace(path)  # never a half-written checkpoint
+        """A full checkpoint, atomically (never a half-written file)."""
+        ckpt.save_atomically(self.state(), path)
 
-    def load(self, path: str | Path) -> None:
-        """Load a checkpoint (weights_only: a checkpoint cannot run code); its config wins."""
-        try:
-            st = torch.load(path, weights_only=True)
-        except OSError as exc:
-            raise ValueError(f"checkpoint {path}: {exc.strerror}") from None
-        except Exception as exc:  # not a torch file, or one that is not plain data
-            raise ValueError(f"checkpoint {path}: not a SAC checkpoint ({exc})") from None
-        if not isinstance(st, dict) or st.get("format") != CHECKPOINT_FORMAT:
-            found = st.get("format") if isinstance(st, dict) else type(st).__name__
-            raise ValueError(f"checkpoint {path}: format {found!r} is not supported")
-        self.cfg = SACConfig.from_dict(st["config"])
+    def checkpoint(self) -> None:
+        """The periodic checkpoint: a policy snapshot, then latest.pt (the logs flushed first,
+        so that they never lag behind what a resumed run continues from)."""
+        assert self.checkpoint_dir is not None
+        self._log.flush()
+        ckpt.save_atomically(
+            self.state(replay=False), self.checkpoint_dir / ckpt.snapshot_name(self.episodes_done)
+        )
+        self.save(self.checkpoint_dir / ckpt.LATEST)
+
+    def _restore(self, path: Path, st: dict[str, Any]) -> None:
         self._build(int(st["obs_dim"]), tuple(st["drivers"]))
         n = self.nets
         assert n is not None and self.replay is not None
-        for name in ("actor", "q1", "q2", "q1_targ", "q2_targ"):
+        for name in (*NETS, *OPTIMIZERS):
             getattr(n, name).load_state_dict(st[name])
         with torch.no_grad():
             n.log_alpha.copy_(st["log_alpha"])
-        for name in ("actor_opt", "critic_opt", "alpha_opt"):
-            getattr(n, name).load_state_dict(st[name])
         self.episodes_done, self.updates = int(st["episodes_done"]), int(st["updates"])
-        rp = st["replay"]
-        self.replay.samples, self.replay.max_priority = int(rp["samples"]), rp["max_priority"]
+        self._t0 -= float(st["wall_s"])
+        ckpt.restore_rng(self._rng, st["rng"])
+        if "obs" in st["replay"]:
+            ckpt.restore_replay(self.replay, st["replay"])
+        elif not self.greedy:
+            raise ValueError(
+                f"checkpoint {path} is a policy snapshot without its replay: evaluate it "
+                f"(greedy = true) or resume training from {ckpt.LATEST}"
+            )

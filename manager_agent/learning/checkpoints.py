@@ -1,0 +1,129 @@
+"""Checkpoint files of a trainer: written atomically, read as plain data, resumable exactly.
+
+Why apart from the algorithm: what makes a resumed run continue *exactly* as an uninterrupted
+one (the replay's contents and sum tree, every random stream) is bookkeeping that does not
+belong in the SAC code, and a file that a kill can cut short must never replace a good one.
+
+* :func:`save_atomically` writes a temporary file beside the target, then ``os.replace`` (atomic
+  on POSIX): a reader sees the old checkpoint or the new one, never half of one.
+* :func:`read_checkpoint` loads with ``weights_only=True`` (a checkpoint cannot run code) and
+  checks the format number: an old or foreign file is one clear error.
+* :func:`replay_state` / :func:`restore_replay`: a prioritized replay's filled rows, its tree,
+  cursor, schedule position and generator state; :func:`rng_state` / :func:`restore_rng`: the
+  trainer's own ``random.Random`` and torch's generator.
+* A checkpoint folder holds ``latest.pt`` (everything; replaced every time) and
+  ``episode-NNNNNN.pt`` snapshots (the policy without the replay: small, for learning curves).
+"""
+
+from __future__ import annotations
+
+import os
+import random
+import re
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+LATEST = "latest.pt"
+_SNAPSHOT = re.compile(r"episode-(\d+)\.pt")
+
+
+def snapshot_name(episodes: int) -> str:
+    return f"episode-{episodes:06d}.pt"
+
+
+def snapshots(folder: str | Path) -> list[tuple[int, Path]]:
+    """The snapshots in ``folder`` as (episodes, path), by episode count."""
+    found = []
+    for p in Path(folder).glob("episode-*.pt"):
+        m = _SNAPSHOT.fullmatch(p.name)
+        if m:
+            found.append((int(m.group(1)), p))
+    return sorted(found)
+
+
+def resolve(path: str | Path) -> Path:
+    """A checkpoint file, or a checkpoint folder's ``latest.pt``."""
+    path = Path(path)
+    return path / LATEST if path.is_dir() else path
+
+
+def save_atomically(state: dict[str, Any], path: str | Path) -> None:
+    """``torch.save`` to a temporary file in the same folder, then rename it over ``path``."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        with open(tmp, "wb") as f:
+            torch.save(state, f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def read_checkpoint(path: str | Path, fmt: int) -> dict[str, Any]:
+    """The checkpoint's dict; one-line ValueErrors for a missing, foreign or old file."""
+    try:
+        st = torch.load(path, weights_only=True)
+    except OSError as exc:
+        raise ValueError(f"checkpoint {path}: {exc.strerror}") from None
+    except Exception as exc:  # not a torch file, or one that is not plain data
+        text = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise ValueError(f"checkpoint {path}: not a SAC checkpoint ({text})") from None
+    if not isinstance(st, dict) or st.get("format") != fmt:
+        found = st.get("format") if isinstance(st, dict) else type(st).__name__
+        raise ValueError(
+            f"checkpoint {path}: format {found!r} is not supported (this version reads format "
+            f"{fmt}): train again, or load it with the version that wrote it"
+        )
+    return st
+
+
+def replay_state(replay: Any) -> dict[str, Any]:
+    """Everything a ``PrioritizedReplay`` needs to continue exactly (filled rows only)."""
+    n = replay.size
+    return {
+        **replay.config(),
+        "size": n,
+        "cursor": replay.cursor,
+        "obs": torch.from_numpy(replay.obs[:n].copy()),
+        "next_obs": torch.from_numpy(replay.next_obs[:n].copy()),
+        "actions": torch.from_numpy(replay.actions[:n].copy()),
+        "rewards": torch.from_numpy(replay.rewards[:n].copy()),
+        "dones": torch.from_numpy(replay.dones[:n].copy()),
+        "tree": torch.from_numpy(replay.tree.nodes.copy()),
+        "rng": replay.rng.bit_generator.state,
+    }
+
+
+def restore_replay(replay: Any, st: dict[str, Any]) -> None:
+    """The inverse of :func:`replay_state`, into a replay built with the same settings."""
+    n = int(st["size"])
+    if n > replay.capacity or st["tree"].shape != replay.tree.nodes.shape:
+        raise ValueError("checkpoint: its replay does not fit this replay's capacity")
+    for name in ("obs", "next_obs", "actions", "rewards", "dones"):
+        getattr(replay, name)[:n] = st[name].numpy()
+    replay.tree.nodes[:] = st["tree"].numpy()
+    replay.size, replay.cursor = n, int(st["cursor"])
+    replay.samples, replay.max_priority = int(st["samples"]), float(st["max_priority"])
+    replay.rng = np.random.default_rng()
+    replay.rng.bit_generator.state = st["rng"]
+
+
+def rng_state(rng: random.Random) -> dict[str, Any]:
+    """The trainer's random streams: its own generator and torch's default one."""
+    version, internal, gauss = rng.getstate()
+    return {
+        "python": [version, list(internal), gauss],
+        "torch": torch.get_rng_state(),
+    }
+
+
+def restore_rng(rng: random.Random, st: dict[str, Any]) -> None:
+    version, internal, gauss = st["python"]
+    rng.setstate((version, tuple(internal), gauss))
+    torch.set_rng_state(st["torch"])
