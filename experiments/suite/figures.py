@@ -1,14 +1,355 @@
-"""The suite's figures, in ``figures/``: n_g per task and control with their intervals and
-decisions per episode; where switches happen and the decomposition of SAC - task-best."""
+"""The suite's figures, in ``figures/``, each as PNG (300 dpi), PDF and SVG with the same stem:
+
+- ``<team>``: n_g per task (and over all tasks) for every control with its interval, the
+  oracle's bounds beside them, and the manager's decisions per episode;
+- ``<team>-within``: where the switches of driver happen, and SAC - task-best split into its
+  first choice and its switching;
+- ``summary``: every team in one figure, n_g over all tasks per control with the oracle's band.
+
+A manager trained on several seeds is drawn as ONE bar (the aggregate the analysis computes,
+with its interval) with each seed's n_g as a dot on it; without an aggregate, a bar per seed.
+Legends sit outside the axes, so they never hide data; colours come from
+``experiments.suite.figure_style`` (one colour per control in every figure).
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
 from typing import Any
 
+from experiments.suite.figure_data import ALL, Entry, Interval, entries, task_keys
+from experiments.suite.figure_style import (
+    ORACLE_EDGE,
+    ORACLE_HATCH,
+    ORACLE_KNOWN,
+    PRINT_WIDTH_IN,
+    RC,
+    colour,
+    family,
+    order_key,
+    save,
+    seed_shade,
+)
+
+ORACLE_KNOWN_LABEL = "oracle: goal proven reachable (lower bound)"
+ORACLE_UNKNOWN_LABEL = "oracle: undecided in its search budget (up to the upper bound)"
+WILSON_LABEL = "error bars: 95 % Wilson interval (n_g)"
+DECISIONS_CI_LABEL = "error bars: 95 % interval of the mean (decisions)"
+SEED_DOT_LABEL = "dot: one training seed (bar: their aggregate, 95 % bootstrap)"
+SUMMARY_SEED_DOT_LABEL = "dot: one training seed (marker: their aggregate, 95 % bootstrap)"
+
+
+def _yerr(values: list[Interval]) -> list[list[float]] | None:
+    if not any(lo is not None for _, lo, _ in values):
+        return None
+    return [
+        [0.0 if lo is None else max(0.0, y - lo) for y, lo, _ in values],
+        [0.0 if hi is None else max(0.0, hi - y) for y, _, hi in values],
+    ]
+
+
+def bar_panel(ax, ents: list[Entry], keys: list[str], which: str, oracle: dict | None) -> None:
+    """Grouped bars, a group per task: each entry's value with its interval and its seeds'
+    dots; the oracle's lower bound and undecided band as the last bar of each group."""
+    n_bars = len(ents) + (1 if oracle else 0)
+    width = 0.8 / max(n_bars, 1)
+    for i, e in enumerate(ents):
+        values = getattr(e, which)
+        dots = e.n_g_dots if which == "n_g" else e.decision_dots
+        ks = [k for k in keys if k in values]
+        xs = [keys.index(k) - 0.4 + (i + 0.5) * width for k in ks]
+        vs = [values[k] for k in ks]
+        ax.bar(
+            xs, [v[0] for v in vs], width, color=e.colour, edgecolor="white", lw=0.4, label=e.key
+        )
+        if (err := _yerr(vs)) is not None:
+            ax.errorbar(
+                xs,
+                [v[0] for v in vs],
+                yerr=err,
+                fmt="none",
+                ecolor="black",
+                elinewidth=0.8,
+                capsize=1.5,
+            )
+        for x, k in zip(xs, ks, strict=True):
+            pts = dots.get(k, [])
+            offs = [(j - (len(pts) - 1) / 2) * width / max(len(pts), 2) for j in range(len(pts))]
+            ax.scatter(
+                [x + o for o in offs],
+                pts,
+                s=9,
+                c="white",
+                edgecolors="black",
+                linewidths=0.6,
+                zorder=3,
+            )
+    if oracle:
+        ks = [k for k in keys if k in oracle]
+        xs = [keys.index(k) - 0.4 + (n_bars - 0.5) * width for k in ks]
+        lo = [oracle[k]["lower"] for k in ks]
+        hi = [oracle[k]["upper"] for k in ks]
+        ax.bar(xs, lo, width, color=ORACLE_KNOWN, edgecolor=ORACLE_EDGE, lw=0.5, label="oracle")
+        ax.bar(
+            xs,
+            [h - low for h, low in zip(hi, lo, strict=True)],
+            width,
+            bottom=lo,
+            color="white",
+            edgecolor=ORACLE_EDGE,
+            lw=0.5,
+            hatch=ORACLE_HATCH,
+            label="oracle-unknown",
+        )
+    ax.set_xticks(range(len(keys)), ["all tasks" if k == ALL else k for k in keys])
+    ax.set_xlim(-0.5, len(keys) - 0.5)
+    if ALL in keys and len(keys) > 1:
+        ax.axvline(len(keys) - 1.5, color="0.6", lw=0.6, ls=":")
+
+
+def _proxy(label: str, **style: Any) -> Any:
+    """A legend handle for a mark drawn without a label of its own."""
+    from matplotlib.lines import Line2D
+
+    return Line2D([], [], ls="none", label=label, **style)
+
+
+def legend_handles(
+    ents: list[Entry], oracle: str | None, decisions_ci: bool, dot_label: str = SEED_DOT_LABEL
+) -> list[Any]:
+    """One legend entry per kind of mark: every control, the oracle's lower bound and undecided
+    band (``oracle`` is how they are drawn: "bars", "band" or None), what the error bars are
+    and what the dots are."""
+    from matplotlib.patches import Patch
+
+    hs: list[Any] = [Patch(facecolor=e.colour, label=e.label) for e in ents]
+    if oracle == "bars":
+        hs.append(
+            Patch(facecolor=ORACLE_KNOWN, edgecolor=ORACLE_EDGE, lw=0.5, label=ORACLE_KNOWN_LABEL)
+        )
+    elif oracle == "band":
+        hs.append(_proxy(ORACLE_KNOWN_LABEL, marker="|", ms=10, mew=2.0, color=ORACLE_EDGE))
+    if oracle:
+        hs.append(
+            Patch(
+                facecolor="white",
+                edgecolor=ORACLE_EDGE,
+                lw=0.5,
+                hatch=ORACLE_HATCH,
+                label=ORACLE_UNKNOWN_LABEL,
+            )
+        )
+    if any(v[1] is not None for e in ents for v in e.n_g.values()):
+        hs.append(_proxy(WILSON_LABEL, marker="|", ms=9, mew=0.8, color="black"))
+    if decisions_ci:
+        hs.append(_proxy(DECISIONS_CI_LABEL, marker="|", ms=9, mew=0.8, color="black"))
+    if any(e.aggregate for e in ents):
+        hs.append(_proxy(dot_label, marker="o", ms=3.5, mfc="white", mec="black", mew=0.6))
+    return hs
+
+
+def _n_per_task(t: dict[str, Any], tasks: list[str]) -> str:
+    ns = {
+        p[k]["n"] for p in (t.get("controls") or {}).values() for k in tasks if "n" in p.get(k, {})
+    }
+    return f"{min(ns)} test episodes per task" if len(ns) == 1 else "test episodes"
+
+
+def team_figure(plt, t: dict[str, Any], tasks: list[str]):
+    """n_g per task for every control with its interval and the oracle's bounds (left), and
+    the decisions per episode (right)."""
+    keys = task_keys(tasks)
+    ents = entries(t, keys)
+    oracle = t.get("oracle") or {}
+    fig, (ax1, ax2) = plt.subplots(
+        1, 2, figsize=(PRINT_WIDTH_IN, 3.9), layout="constrained", width_ratios=(3, 2)
+    )
+    bar_panel(ax1, ents, keys, "n_g", oracle)
+    dec_ents = [e for e in ents if e.decisions]
+    bar_panel(ax2, dec_ents, keys, "decisions", None)
+    ax1.set_ylim(0, 1.04)
+    ax1.set_yticks([0, 0.2, 0.4, 0.6, 0.8, 1.0])
+    ax1.set_ylabel("n_g: share of episodes reaching the goal")
+    ax1.set_title("Goal rate per task")
+    ax2.set_ylabel("manager decisions per episode (mean)")
+    ax2.set_title("Decisions per episode\n(solo drivers: the would-be interventions)")
+    ax2.set_ylim(bottom=0)
+    for ax in (ax1, ax2):
+        ax.set_xlabel("task")
+        ax.grid(axis="y", color="0.9", lw=0.5)
+        ax.set_axisbelow(True)
+    if not ents and not oracle:
+        for ax in (ax1, ax2):
+            ax.text(0.5, 0.5, "no control cases in the report", ha="center", transform=ax.transAxes)
+    fig.suptitle(
+        f"{t.get('team', '?')} ({t.get('kind', '?')} team), {_n_per_task(t, tasks)}", fontsize=9.5
+    )
+    decisions_ci = any(v[1] is not None for e in dec_ents for v in e.decisions.values())
+    _legend_below(fig, legend_handles(ents, "bars" if oracle else None, decisions_ci))
+    return fig
+
+
+def _legend_below(fig, handles: list[Any]) -> None:
+    """The figure's legend under the axes (constrained layout makes room for it), in as many
+    columns as fit the figure's width: measured, since a legend wider than the figure would be
+    cut off at both sides."""
+    if not handles:
+        return
+    renderer = fig.canvas.get_renderer()
+    for ncols in range(min(len(handles), 4), 0, -1):
+        leg = fig.legend(handles=handles, loc="outside lower center", ncols=ncols, frameon=False)
+        if ncols == 1 or leg.get_window_extent(renderer).width <= 0.97 * fig.bbox.width:
+            return
+        leg.remove()
+
+
+def _decomposition_rows(t: dict[str, Any]) -> list[tuple[str, dict[str, Any]]]:
+    return [
+        (f"{sac}: {part}", d[key])
+        for sac, d in (t.get("decomposition") or {}).items()
+        for part, key in (
+            ("total", "total"),
+            ("first choice", "first_choice"),
+            ("switching", "switching"),
+        )
+        if key in d
+    ]
+
+
+def within_figure(plt, t: dict[str, Any]):
+    """Where switches happen (task progress) and, where the suite ran SAC frozen after its first
+    choice, SAC - task-best split into that first choice and the switching."""
+    rows = _decomposition_rows(t)
+    fig, axes = plt.subplots(
+        1, 2 if rows else 1, figsize=(PRINT_WIDTH_IN, 3.4), layout="constrained", squeeze=False
+    )
+    ax1 = axes[0][0]
+    within = t.get("within") or {}
+    names = sorted(within, key=order_key)
+    width = 0.8 / max(len(names), 1)
+    shades: dict[str, int] = {}
+    for i, name in enumerate(names):
+        bins = within[name].get("progress") or {}
+        total = sum(bins.values()) or 1
+        shade = shades.get(family(name), 0)
+        shades[family(name)] = shade + 1
+        ys = [bins.get(str(b), 0) / total for b in range(10)]
+        xs = [b - 0.4 + (i + 0.5) * width for b in range(10)]
+        ax1.bar(xs, ys, width, color=seed_shade(colour(name), shade), label=name)
+    ax1.set_xticks(range(10), [f"{b / 10:.1f}" for b in range(10)])
+    ax1.set_xlim(-0.5, 9.5)
+    ax1.set_xlabel("task progress at the switch (fraction of the way to the goal)")
+    ax1.set_ylabel("share of the control's switches")
+    ax1.set_title("Where switches of driver happen")
+    if rows:
+        ax2 = axes[0][1]
+        ys = [r["diff"] for _, r in rows]
+        err = [
+            [max(0.0, y - r["diff_ci95"][0]) for y, (_, r) in zip(ys, rows, strict=True)],
+            [max(0.0, r["diff_ci95"][1] - y) for y, (_, r) in zip(ys, rows, strict=True)],
+        ]
+        cs = [colour(n.split(":")[0]) for n, _ in rows]
+        ax2.barh(range(len(rows)), ys, xerr=err, capsize=2, color=cs, error_kw={"elinewidth": 0.8})
+        ax2.set_yticks(range(len(rows)), [n for n, _ in rows])
+        ax2.axvline(0.0, color="black", linewidth=0.8)
+        ax2.invert_yaxis()
+        ax2.set_xlabel("paired difference in n_g, all tasks\n(error bars: 95 % CI, same seeds)")
+        ax2.set_title("SAC − task-best = first choice + switching")
+    for ax in axes[0]:
+        ax.grid(axis="x" if ax is not ax1 else "y", color="0.9", lw=0.5)
+        ax.set_axisbelow(True)
+    fig.suptitle(
+        f"{t.get('team', '?')}: switches of driver within the episode (test seeds, all tasks)",
+        fontsize=9.5,
+    )
+    _legend_below(fig, ax1.get_legend_handles_labels()[0])
+    return fig
+
+
+def summary_figure(plt, teams: list[dict[str, Any]]):
+    """Every team in one figure (teams down the side, so that ten or more stay readable): n_g
+    over all tasks for every control (the aggregate for a trained family) with its interval,
+    over the oracle's band (a line at its proven lower bound, hatched up to its upper bound)."""
+    rows = [(t, [e for e in entries(t, [ALL]) if ALL in e.n_g]) for t in teams]
+    units = sum(max(len(es), 1) + 1 for _, es in rows)
+    fig, ax = plt.subplots(figsize=(PRINT_WIDTH_IN, 1.7 + 0.14 * units), layout="constrained")
+    y, ticks, seen = 0.0, [], {}
+    for n_team, (t, es) in enumerate(rows):
+        h = max(len(es), 1)
+        top, mid = y, y + (h - 1) / 2
+        if n_team % 2 == 0:
+            ax.axhspan(top - 0.75, top + h - 0.25, color="0.94", lw=0, zorder=0)
+        if o := (t.get("oracle") or {}).get(ALL):
+            span = (top - 0.6, top + h - 0.4)
+            ax.fill_betweenx(
+                span,
+                o["lower"],
+                o["upper"],
+                facecolor="white",
+                edgecolor=ORACLE_EDGE,
+                hatch=ORACLE_HATCH,
+                lw=0.4,
+                zorder=1,
+            )
+            ax.vlines(o["lower"], *span, color=ORACLE_EDGE, lw=2.0, zorder=2)
+        for j, e in enumerate(es):
+            v, lo, hi = e.n_g[ALL]
+            xerr = None if lo is None else [[max(0.0, v - lo)], [max(0.0, hi - v)]]
+            ax.errorbar(
+                [v],
+                [top + j],
+                xerr=xerr,
+                fmt="o",
+                ms=4,
+                color=e.colour,
+                mec="black",
+                mew=0.4,
+                ecolor=e.colour,
+                elinewidth=1.4,
+                capsize=2,
+                zorder=3,
+            )
+            dots = e.n_g_dots.get(ALL, [])
+            ax.scatter(
+                dots,
+                [top + j] * len(dots),
+                s=7,
+                c="white",
+                edgecolors="black",
+                linewidths=0.5,
+                zorder=4,
+            )
+            seen.setdefault(e.key, e)
+        ticks.append((mid, f"{t.get('team', '?')}\n({t.get('kind', '?')})"))
+        y += h + 1
+    ax.set_yticks([m for m, _ in ticks], [lab for _, lab in ticks])
+    ax.set_ylim(max(y, 1.0) - 1.25, -0.75)
+    ax.set_xlim(0, 1.0)
+    ax.set_xlabel("n_g over all tasks: share of test episodes reaching the goal")
+    ax.set_title("Goal rate of each control over all tasks, per team")
+    ax.grid(axis="x", color="0.85", lw=0.5)
+    ax.set_axisbelow(True)
+    ax.tick_params(axis="y", length=0)
+    if not rows:
+        ax.text(0.5, 0.5, "no teams in the report", ha="center", transform=ax.transAxes)
+    ents = sorted(seen.values(), key=lambda e: order_key(e.key))
+    handles = legend_handles(
+        [Entry(e.key, _summary_label(e), e.colour, e.n_g, {}, e.n_g_dots) for e in ents],
+        "band" if any((t.get("oracle") or {}).get(ALL) for t in teams) else None,
+        False,
+        SUMMARY_SEED_DOT_LABEL,
+    )
+    _legend_below(fig, handles)
+    return fig
+
+
+def _summary_label(e: Entry) -> str:
+    """In the summary a family's seed count may differ between teams: name the family only."""
+    return f"{e.key} (aggregate over training seeds)" if e.aggregate else e.label
+
 
 def figures(report: dict[str, Any], out: Path) -> None:
-    """Grouped bars of n_g per task with Wilson error bars, and decisions per episode."""
+    """Every figure of the report into ``out/figures`` (see the module's docstring)."""
     try:
         import matplotlib
 
@@ -19,92 +360,19 @@ def figures(report: dict[str, Any], out: Path) -> None:
         return
     figdir = out / "figures"
     figdir.mkdir(exist_ok=True)
-    tasks = report["suite"]["tasks"]
-    for t in report["teams"]:
-        names = list(t["controls"])
-        fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 3.8))
-        width = 0.8 / (len(names) + (1 if t["oracle"] else 0))
-        for i, name in enumerate(names):
-            per = t["controls"][name]
-            xs = [k + i * width for k in range(len(tasks))]
-            ys = [per[x]["n_g"] for x in tasks]
-            err = [
-                [max(0.0, y - per[x]["ci95"][0]) for x, y in zip(tasks, ys, strict=True)],
-                [max(0.0, per[x]["ci95"][1] - y) for x, y in zip(tasks, ys, strict=True)],
-            ]
-            ax1.bar(xs, ys, width, yerr=err, capsize=2, label=name)
-            ax2.bar(xs, [per[x]["decisions"] for x in tasks], width, label=name)
-        if t["oracle"]:
-            i = len(names)
-            xs = [k + i * width for k in range(len(tasks))]
-            lo = [t["oracle"][x]["lower"] for x in tasks]
-            hi = [t["oracle"][x]["upper"] for x in tasks]
-            ax1.bar(xs, lo, width, color="lightgrey", edgecolor="black", label="oracle (lower)")
-            ax1.bar(
-                xs,
-                [h - lo_ for h, lo_ in zip(hi, lo, strict=True)],
-                width,
-                bottom=lo,
-                color="white",
-                edgecolor="black",
-                hatch="//",
-                label="oracle (unknown)",
-            )
-        for ax, title, ylabel in (
-            (ax1, "n_g (95 % Wilson)", "share of episodes reaching the goal"),
-            (ax2, "decisions per episode", "manager decisions per episode"),
-        ):
-            ax.set_xticks([k + 0.4 - width / 2 for k in range(len(tasks))], tasks)
-            ax.set_title(f"{t['team']}: {title}")
-            ax.set_xlabel("task")
-            ax.set_ylabel(ylabel)
-        ax1.set_ylim(0, 1.05)
-        fig.legend(*ax1.get_legend_handles_labels(), loc="center right", fontsize=8)
-        fig.tight_layout(rect=(0, 0, 0.84, 1))
-        fig.savefig(figdir / f"{t['team']}.png", dpi=150)
+    tasks = list(report.get("suite", {}).get("tasks", []))
+    teams = report.get("teams") or []
+    with plt.rc_context(RC):
+        for t in teams:
+            draw(plt, team_figure(plt, t, tasks), figdir / t["team"])
+            if t.get("within"):
+                draw(plt, within_figure(plt, t), figdir / f"{t['team']}-within")
+        draw(plt, summary_figure(plt, teams), figdir / "summary")
+
+
+def draw(plt, fig, stem: Path) -> None:
+    """Save the figure in every format and free it."""
+    try:
+        save(fig, stem)
+    finally:
         plt.close(fig)
-        if t.get("within"):
-            within_figure(plt, t, figdir / f"{t['team']}-within.png")
-
-
-def within_figure(plt, t: dict[str, Any], path: Path) -> None:
-    """Where switches happen (task progress), and the decomposition of SAC - task-best."""
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 3.8))
-    names = list(t["within"])
-    width = 0.8 / len(names)
-    for i, name in enumerate(names):
-        bins = t["within"][name]["progress"]
-        total = sum(bins.values())
-        ys = [bins.get(str(b), 0) / total for b in range(10)]
-        ax1.bar([b + i * width for b in range(10)], ys, width, label=name)
-    ax1.set_xticks([b + 0.4 - width / 2 for b in range(10)], [f"{b / 10:.1f}" for b in range(10)])
-    ax1.set_xlabel("task progress at the switch (fraction of the way to the goal)")
-    ax1.set_ylabel("share of switches")
-    ax1.set_title(f"{t['team']}: where switches happen")
-    ax1.legend(fontsize=8)
-    rows = [
-        (f"{sac}: {part}", d[key])
-        for sac, d in t.get("decomposition", {}).items()
-        for part, key in (
-            ("total", "total"),
-            ("first choice", "first_choice"),
-            ("switching", "switching"),
-        )
-    ]
-    if rows:
-        ys = [r["diff"] for _, r in rows]
-        err = [
-            [y - r["diff_ci95"][0] for y, (_, r) in zip(ys, rows, strict=True)],
-            [r["diff_ci95"][1] - y for y, (_, r) in zip(ys, rows, strict=True)],
-        ]
-        ax2.barh(range(len(rows)), ys, xerr=err, capsize=3, color="tab:blue")
-        ax2.set_yticks(range(len(rows)), [n for n, _ in rows])
-        ax2.axvline(0.0, color="black", linewidth=0.8)
-        ax2.invert_yaxis()
-        ax2.set_xlabel("paired difference in n_g (95 % CI), all tasks")
-        ax2.set_title("SAC − task-best = first choice + switching")
-    else:
-        ax2.axis("off")
-    fig.tight_layout()
-    fig.savefig(path, dpi=150)
-    plt.close(fig)
