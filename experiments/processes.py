@@ -1,18 +1,92 @@
 """Running one cell of an experiment as real processes: a `sim-server` (and, when managed, a
-`manager-agent`) on a private loopback port and key prefix, stopped cleanly afterwards."""
+`manager-agent`) on a private loopback port and key prefix, stopped cleanly afterwards.
+
+The children's output either goes where this process's goes, nowhere (``quiet``), or, line by
+line, to a callback (``on_output``), so that a runner with a progress bar prints it beside the
+bar (:class:`TqdmLogHandler`) instead of through it.
+"""
 
 from __future__ import annotations
 
+import collections
+import logging
 import os
 import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import IO
+
+from tqdm import tqdm
 
 from protocol.process import PARENT_ENV
+
+#: How many of a child's last output lines are kept for the message when it fails.
+TAIL_LINES = 20
+
+
+class ManagerExited(RuntimeError):
+    """The manager process ended before the simulator did: the run cannot go on. ``line`` is
+    the manager's last line of output (why, in its own words), when its output was read."""
+
+    def __init__(self, code: int, line: str | None) -> None:
+        self.code = code
+        self.line = line
+        why = f": {line}" if line else ""
+        super().__init__(f"the manager process exited with code {code}{why}")
+
+
+class TqdmLogHandler(logging.Handler):
+    """A logging handler that writes above the progress bars (``tqdm.write``), so that a
+    message never breaks a bar in the middle of a line."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        try:
+            tqdm.write(self.format(record), file=sys.stderr)
+        except Exception:
+            self.handleError(record)
+
+
+class _Relay:
+    """Reads a child's output (stdout and stderr merged) line by line on a daemon thread and
+    hands each line to ``on_line``, keeping the last :data:`TAIL_LINES`. Reading at once means
+    a chatty child never blocks on a full pipe. The last line is held back until ``join``
+    decides: a child that failed says why in it, and that is said once, by whoever reports
+    the failure."""
+
+    def __init__(self, stream: IO[bytes], on_line: Callable[[str], None]) -> None:
+        self.tail: collections.deque[str] = collections.deque(maxlen=TAIL_LINES)
+        self.muted = False  # read on, relay nothing more (a child being stopped for cause)
+        self._held: str | None = None
+        self._stream = stream
+        self._on_line = on_line
+        self._thread = threading.Thread(target=self._run, name="child-output", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        with self._stream:
+            for raw in self._stream:
+                line = raw.decode("utf-8", "replace").rstrip("\n")
+                self.tail.append(line)
+                if self._held is not None and not self.muted:
+                    self._on_line(self._held)
+                self._held = line
+
+    def join(self, relay_last: bool = True, timeout_s: float = 5.0) -> None:
+        """Wait until the child's output is read to its end (the child has exited), then relay
+        its last line unless told not to."""
+        self._thread.join(timeout_s)
+        if relay_last and not self.muted and self._held is not None:
+            self._on_line(self._held)
+        self._held = None
+
+    @property
+    def last_line(self) -> str | None:
+        return next((line for line in reversed(self.tail) if line.strip()), None)
 
 
 def free_port() -> int:
@@ -62,14 +136,26 @@ def run_cell(
     on_progress: Callable[[int], None] | None = None,
     extra_sim_args: Sequence[str] = (),
     quiet: bool = False,
+    on_output: Callable[[str], None] | None = None,
+    fail_fast: bool = False,
 ) -> int:
     """Run ``sim-server`` over ``seeds`` x ``tasks`` into ``results`` (appended): solo when
     ``solo`` names a driver, else managed by a ``manager-agent`` started for the purpose.
-    Returns the simulator's exit code; the manager is always stopped (SIGINT, then kill)."""
+    Returns the simulator's exit code; the manager is always stopped (SIGINT, then kill).
+
+    ``on_output`` receives every line the children print (instead of this process's stderr).
+    ``fail_fast``: a manager that exits before the simulator is done stops the simulator at
+    once and raises :class:`ManagerExited`, instead of letting it wait ``--manager-wait`` for
+    a manager that will not come back."""
     port = free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
     prefix = f"cell{os.getpid()}p{port}"
-    out = subprocess.DEVNULL if quiet else None
+    out: int | None = subprocess.DEVNULL if quiet else None
+    piped = on_output is not None and not quiet
+    if piped:
+        out = subprocess.PIPE
+    err = subprocess.STDOUT if piped else out
+    relays: list[_Relay] = []
     sim_cmd = [
         program("sim-server"),
         "--team",
@@ -102,17 +188,28 @@ def run_cell(
         if manager_config:
             mgr_cmd += ["--manager-config", str(manager_config)]
         env = {**os.environ, PARENT_ENV: str(os.getpid())}  # it stops if this process dies
-        mgr = subprocess.Popen(mgr_cmd, stdout=out, stderr=out, env=env)
+        mgr = subprocess.Popen(mgr_cmd, stdout=out, stderr=err, env=env)
+        if piped:
+            relays.append(_Relay(mgr.stdout, on_output))
         sim_cmd += ["--prefix", prefix, "--connect", endpoint, "--sim-id", "cell-sim"]
-    sim = subprocess.Popen(sim_cmd, stdout=out, stderr=out)
+    sim = subprocess.Popen(sim_cmd, stdout=out, stderr=err)
+    if piped:
+        relays.append(_Relay(sim.stdout, on_output))
+    manager_gone: int | None = None
     try:
         done = count_episodes(results)
         while sim.poll() is None:
-            time.sleep(0.2)
+            time.sleep(0.1 if fail_fast else 0.2)
             if on_progress is not None:
                 n = count_episodes(results)
                 on_progress(n - done)
                 done = n
+            if fail_fast and mgr is not None and sim.poll() is None and mgr.poll() is not None:
+                manager_gone = mgr.returncode
+                if piped:  # its way out (maybe a traceback, if still importing) is not news
+                    relays[-1].muted = True
+                sim.send_signal(signal.SIGINT)  # no manager will answer it: stop now
+                break
         if on_progress is not None:
             on_progress(count_episodes(results) - done)
     except KeyboardInterrupt:
@@ -123,4 +220,8 @@ def run_cell(
         code = stop(sim, None)  # it ends by itself, or on the SIGINT above
         if mgr is not None:
             stop(mgr, signal.SIGINT)
+        for relay in relays:  # every line is relayed before this returns, but a failed
+            relay.join(relay_last=manager_gone is None)  # manager's reason: the error says it
+    if manager_gone is not None:
+        raise ManagerExited(manager_gone, relays[0].last_line if piped else None)
     return code
