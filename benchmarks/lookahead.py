@@ -10,11 +10,11 @@ projection assumes the episodes spread evenly over the cores (they do: each is i
 
 from __future__ import annotations
 
-import argparse
 import time
 
 from experiments.references import default_workers
 from protocol import ASKING_RULES
+from protocol.program import ProgramParser, positive
 from sim_server.episodes import Episode, Scenario
 from sim_server.references import LookaheadBudget, lookahead
 from sim_server.teams import load_team
@@ -23,13 +23,15 @@ SEED0 = 720_000  # outside every test, training, validation and calibration rang
 
 
 def main(argv: list[str]) -> int:
-    ap = argparse.ArgumentParser(prog="hybrid-bench lookahead", description=__doc__)
-    ap.add_argument("--team", default="night1_colorblind1")
-    ap.add_argument("--seeds", type=int, default=20, help="per task")
-    ap.add_argument("--rollouts", type=int, default=16)
-    ap.add_argument("--screen", type=int, default=4)
+    ap = ProgramParser(prog="hybrid-bench lookahead", description=__doc__)
+    ap.add_argument("--team", default="night1_colorblind1", help="built-in team or .toml")
+    ap.add_argument("--seeds", type=positive(int), default=20, help="seeds per task")
+    ap.add_argument(
+        "--rollouts", type=positive(int), default=16, help="K paired rollouts per driver"
+    )
+    ap.add_argument("--screen", type=positive(int), default=4, help="rollouts first at every point")
     ap.add_argument("--holds", default="0", help="comma-separated continuations, in steps")
-    ap.add_argument("--asking-rule", choices=ASKING_RULES, default="every_step")
+    ap.add_argument("--asking-rule", choices=ASKING_RULES, default="every_step", help="when β asks")
     args = ap.parse_args(argv)
     scenario, team = Scenario(), load_team(args.team)
     holds = tuple(int(h) for h in args.holds.split(","))

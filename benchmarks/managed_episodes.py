@@ -64,6 +64,7 @@ from protocol import (
     SimulatorLink,
     make_hello,
 )
+from protocol.program import ProgramParser, positive
 from protocol.transport import TransportConfig, open_session
 from sim_server.cli import parse_seeds, parse_tasks
 from sim_server.episodes import TASKS, Episode, Scenario, ScenarioConfig
@@ -340,11 +341,13 @@ def _print(res: dict[str, Any]) -> None:
 
 
 def main(argv: list[str]) -> int:
-    parser = argparse.ArgumentParser(prog="hybrid-bench managed_episodes", description=__doc__)
-    parser.add_argument("--team", default="night1_colorblind1")
-    parser.add_argument("--seeds", default="0:10", help="A:B or a comma list (default 0:10)")
-    parser.add_argument("--tasks", default="left,right,straight")
-    parser.add_argument("--rounds", type=int, default=3, help="rounds of the three passes")
+    parser = ProgramParser(prog="hybrid-bench managed_episodes", description=__doc__)
+    parser.add_argument("--team", default="night1_colorblind1", help="built-in team or .toml")
+    parser.add_argument("--seeds", default="0:10", help="A:B or a comma list")
+    parser.add_argument("--tasks", default="left,right,straight", help="comma list")
+    parser.add_argument(
+        "--rounds", type=positive(int), default=3, help="rounds of the three passes"
+    )
     parser.add_argument("--manager", default="random", help="the manager on both sides")
     parser.add_argument("--seed", type=int, default=0, help="the manager's seed")
     parser.add_argument("--check", action="store_true", help="exit 1 when the target is missed")

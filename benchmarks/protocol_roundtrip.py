@@ -44,6 +44,7 @@ from experiments.processes import free_port
 from protocol.keys import KeySpace
 from protocol.manager_link import ManagerLink
 from protocol.messages import Delegation, Hello, Intervention, make_hello
+from protocol.program import ProgramParser, positive
 from protocol.simulator_link import SimulatorLink
 from protocol.transport import TransportConfig, open_session
 
@@ -122,10 +123,12 @@ def _pct(values: list[float], q: float) -> float:
 
 
 def main(argv: list[str]) -> int:
-    parser = argparse.ArgumentParser(prog="hybrid-bench protocol_roundtrip", description=__doc__)
-    parser.add_argument("--n", type=int, default=2000, help="round trips of each kind")
-    parser.add_argument("--block", type=int, default=100, help="round trips per block")
-    parser.add_argument("--warmup", type=int, default=300, help="warm-up round trips each")
+    parser = ProgramParser(prog="hybrid-bench protocol_roundtrip", description=__doc__)
+    parser.add_argument("--n", type=positive(int), default=2000, help="round trips of each kind")
+    parser.add_argument("--block", type=positive(int), default=100, help="round trips per block")
+    parser.add_argument(
+        "--warmup", type=positive(int), default=300, help="warm-up round trips each"
+    )
     parser.add_argument("--check", action="store_true", help="exit 1 when the target is missed")
     parser.add_argument("--json", action="store_true", help="also print a JSON line")
     parser.add_argument(

@@ -1,4 +1,4 @@
-"""Micro-benchmark of the per-step path queries: ``hybrid-bench road_queries``.
+"""Micro-benchmark of the per-step path queries (pose, section, relate) against a bare call.
 
 Prints the cost per call; the simulator's budget is about 1 us per ``pose`` (several calls per
 car per step at ~10k steps/s). Not a test: timings depend on the machine.
@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import timeit
 
+from protocol.program import ProgramParser
 from sim_server.roads.conflicts import clear_cache, relate
 from sim_server.roads.maps import single_intersection
 
@@ -18,6 +19,7 @@ def _per_call_us(stmt: str, namespace: dict[str, object], number: int = 200_000)
 
 
 def main(argv: list[str] | None = None) -> int:
+    ProgramParser(prog="hybrid-bench road_queries", description=__doc__).parse_args(argv)
     world = single_intersection(40, 1)
     left = world.intersection_path("S", "left")
     straight = world.intersection_path("N", "straight")

@@ -10,7 +10,6 @@ The target level: greedy n_g on the held-out seeds not below the AI solo driver'
 
 from __future__ import annotations
 
-import argparse
 import time
 
 import numpy as np
@@ -27,6 +26,7 @@ from experiments.train_inprocess import (
 )
 from manager_agent.managers.base import Decision
 from manager_agent.policies.sac_manager import SACManager
+from protocol.program import ProgramParser, positive
 from sim_server.episodes import TASKS, Episode, Scenario
 from sim_server.teams import load_team
 
@@ -81,12 +81,18 @@ def bare_forward(manager: SACManager, events) -> tuple[float, float]:
 
 
 def main(argv: list[str]) -> int:
-    ap = argparse.ArgumentParser(prog="hybrid-bench sac_latency", description=__doc__)
-    ap.add_argument("--decisions", type=int, default=20_000)
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--eval-every", type=int, default=10)
-    ap.add_argument("--max-learn", type=int, default=400)
-    ap.add_argument("--test-per-task", type=int, default=50)
+    ap = ProgramParser(prog="hybrid-bench sac_latency", description=__doc__)
+    ap.add_argument("--decisions", type=positive(int), default=20_000, help="decide() calls timed")
+    ap.add_argument("--seed", type=int, default=0, help="the manager's and the training's seed")
+    ap.add_argument(
+        "--eval-every", type=positive(int), default=10, help="learning episodes between checks"
+    )
+    ap.add_argument(
+        "--max-learn", type=int, default=400, help="learning episodes at most (0: none)"
+    )
+    ap.add_argument(
+        "--test-per-task", type=positive(int), default=50, help="held-out seeds per task"
+    )
     args = ap.parse_args(argv)
     team, scenario = load_team("distracted_none"), Scenario()
     seeds = heldout_seeds(args.test_per_task)

@@ -17,7 +17,6 @@ processes, so beyond the core count they share CPU; the manager serves events on
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 import tempfile
@@ -27,6 +26,7 @@ from pathlib import Path
 from experiments.processes import count_episodes
 from experiments.soak import reconcile
 from experiments.topology import Stack, manager_summary, parse_stats
+from protocol.program import ProgramParser, positive
 
 TASKS = "left,right,straight"
 
@@ -82,10 +82,12 @@ def run_once(
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="hybrid-bench scale", description=__doc__.split("\n\n")[0])
+    ap = ProgramParser(prog="hybrid-bench scale", description=__doc__)
     ap.add_argument("--sims", default="1,2,4", help="comma list of simulator counts")
-    ap.add_argument("--episodes-per-sim", type=int, default=90, help="a multiple of 3 (tasks)")
-    ap.add_argument("--manager", default="random")
+    ap.add_argument(
+        "--episodes-per-sim", type=positive(int), default=90, help="a multiple of 3 (tasks)"
+    )
+    ap.add_argument("--manager", default="random", help="the manager-agent's --manager")
     ap.add_argument("--no-acl", action="store_true", help="an open router, no credentials")
     ap.add_argument("--json", action="store_true", help="print the rows as JSON")
     ap.add_argument("--batch", action="store_true", help="the manager decides in batches")

@@ -8,11 +8,11 @@ Target: >= 10,000 simulated steps/s on one core.
 
 from __future__ import annotations
 
-import argparse
 import time
 
 from Box2D import b2World
 
+from protocol.program import ProgramParser, positive
 from sim_server.episodes import TASKS, Episode, Scenario
 from sim_server.teams import load_team
 
@@ -49,9 +49,9 @@ def episodes(team_name: str, n: int, driver_index: int = 0) -> tuple[float, floa
 
 
 def main(argv: list[str]) -> int:
-    ap = argparse.ArgumentParser(prog="hybrid-bench sim_steps", description=__doc__)
-    ap.add_argument("--episodes", type=int, default=300)
-    ap.add_argument("--team", default="night1_none")
+    ap = ProgramParser(prog="hybrid-bench sim_steps", description=__doc__)
+    ap.add_argument("--episodes", type=positive(int), default=300, help="episodes timed")
+    ap.add_argument("--team", default="night1_none", help="built-in team or .toml")
     args = ap.parse_args(argv)
     episodes(args.team, 10)  # warm-up
     sps, eps, steps = episodes(args.team, args.episodes)

@@ -28,6 +28,7 @@ from protocol.program import (
     ProgramParser,
     add_common_options,
     add_list_option,
+    count,
     quiet_broken_pipe,
     setup_logging,
 )
@@ -60,13 +61,6 @@ def check_manager_name(spec: str, drivers: Sequence[str]) -> None:
 def manager_listing() -> list[str]:
     """``--list-managers``: one name per line (the one definition: :func:`manager_names`)."""
     return manager_names()
-
-
-def _count(text: str) -> int:
-    """An argparse type: an integer >= 0."""
-    if not text.isdigit():
-        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {text!r}")
-    return int(text)
 
 
 def add_manager_options(ap: argparse.ArgumentParser) -> None:
@@ -104,7 +98,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     )
     ap.add_argument(
         "--episodes",
-        type=_count,
+        type=count,
         default=0,
         help="exit after this many terminal events (0: run until stopped)",
     )

@@ -22,10 +22,8 @@ from __future__ import annotations
 import argparse
 import json
 import logging
-import math
 import sys
 import uuid
-from collections.abc import Callable
 from typing import Any
 
 import zenoh
@@ -36,6 +34,7 @@ from protocol.program import (
     ProgramParser,
     add_common_options,
     add_list_option,
+    positive,
     quiet_broken_pipe,
     setup_logging,
     version,
@@ -79,22 +78,6 @@ def parse_tasks(text: str) -> list[str]:
     if bad or not tasks:
         raise argparse.ArgumentTypeError(f"tasks must be among {list(TASKS)}, got {text!r}")
     return tasks
-
-
-def positive(kind: type[int] | type[float]) -> Callable[[str], int | float]:
-    """An argparse type: a finite number > 0 of ``kind``."""
-
-    def parse(text: str) -> int | float:
-        try:
-            value = kind(text)
-        except ValueError:
-            value = None
-        if value is None or not math.isfinite(value) or value <= 0:
-            what = "an integer" if kind is int else "a number"
-            raise argparse.ArgumentTypeError(f"must be {what} > 0, got {text!r}")
-        return value
-
-    return parse
 
 
 def check_tasks(tasks: list[str] | None, scenario: Scenario) -> list[str]:
