@@ -6,6 +6,14 @@
 #
 #   docker compose up --build        # results in ./results, checkpoints in ./checkpoints
 #
+# Over TLS (its own CA; passwords encrypted on the wire; plain TCP refused):
+#
+#   python deploy/generate.py --sims 2 --tls --out deploy-tls
+#   HYBRID_DEPLOY=./deploy-tls HYBRID_ROUTER=tls/router:7447 docker compose up --build
+#
+# HYBRID_DEPLOY is the deployment folder mounted at /deploy (default ./deploy, plain TCP with
+# demo passwords); HYBRID_ROUTER the endpoint every program connects to.
+#
 # No Docker engine runs on the development machines: tests/deploy parse this file, check every
 # command against the real CLI parsers, and run the same topology as local processes (with
 # deploy/router.py standing in for zenohd). See deploy/README.md for many machines.
@@ -17,7 +25,7 @@ x-program: &program
     PYTHONUNBUFFERED: "1"
     RUST_LOG: "warn"
   volumes:
-    - ./deploy:/deploy:ro
+    - ${HYBRID_DEPLOY:-./deploy}:/deploy:ro
     - ./results:/results
   restart: "no"
 
@@ -29,7 +37,7 @@ services:
     command: ["-c", "/deploy/router.json5"]
     working_dir: /deploy
     volumes:
-      - ./deploy:/deploy:ro
+      - ${HYBRID_DEPLOY:-./deploy}:/deploy:ro
     ports: ["7447:7447"]
     healthcheck:
       # The image is Alpine (busybox): healthy once zenohd listens on 7447.
@@ -45,10 +53,10 @@ services:
       router: { condition: service_healthy }
     command: ["manager-agent", "--manager", "sac", "--manager-config", "/deploy/sac.toml",
               "--seed", "0", "--manager-id", "manager-0", "--prefix", "hdt",
-              "--mode", "client", "--connect", "tcp/router:7447",
+              "--mode", "client", "--connect", "${HYBRID_ROUTER:-tcp/router:7447}",
               "--zenoh-config", "/deploy/clients/manager.json5"]
     volumes:
-      - ./deploy:/deploy:ro
+      - ${HYBRID_DEPLOY:-./deploy}:/deploy:ro
       - ./results:/results
       - ./checkpoints:/checkpoints
     # Stop with SIGINT: the manager saves its checkpoint on a clean exit.
@@ -70,7 +78,7 @@ services:
     command: ["sim-server", "--team", "night1_colorblind1", "--seeds", "0:50",
               "--results", "/results/sim-0.jsonl", "--sim-id", "sim-0", "--prefix", "hdt",
               "--accept-from", "manager-0", "--reply-timeout", "10",
-              "--mode", "client", "--connect", "tcp/router:7447",
+              "--mode", "client", "--connect", "${HYBRID_ROUTER:-tcp/router:7447}",
               "--zenoh-config", "/deploy/clients/sim-0.json5"]
     # --reply-timeout 10: the SAC manager builds its networks at its first decision, which
     # can take seconds on a loaded host; a 2 s timeout would abort (and rerun) that attempt.
@@ -90,7 +98,7 @@ services:
     command: ["sim-server", "--team", "night1_colorblind1", "--seeds", "50:100",
               "--results", "/results/sim-1.jsonl", "--sim-id", "sim-1", "--prefix", "hdt",
               "--accept-from", "manager-0", "--reply-timeout", "10",
-              "--mode", "client", "--connect", "tcp/router:7447",
+              "--mode", "client", "--connect", "${HYBRID_ROUTER:-tcp/router:7447}",
               "--zenoh-config", "/deploy/clients/sim-1.json5"]
     stop_signal: SIGINT
     healthcheck:

@@ -2,6 +2,7 @@
 
     python deploy/generate.py --sims 16 --out my-deploy            # random passwords
     python deploy/generate.py --sims 4 --demo --out deploy         # the files checked in here
+    python deploy/generate.py --sims 16 --tls --out my-deploy      # TLS endpoints, its own CA
 
 It writes ``router.json5`` (user/password authentication and the access-control list),
 ``credentials.txt`` (the router's ``user:password`` dictionary) and ``clients/<identity>.json5``
@@ -10,6 +11,13 @@ for the identities ``manager``, ``sim-0`` .. ``sim-<N-1>`` and ``observer``. The
 the manager may publish delegations, the observer only listens. The checked-in files of this
 folder are this script's output for ``--sims 4 --demo`` (a test keeps them so), so a rule is
 written once, here.
+
+``--tls``: the router listens on ``tls/0.0.0.0:7447`` only, and every client connects to
+``tls/router:7447`` trusting only this deployment's CA. The script makes that CA and the
+router's certificate with the ``openssl`` command (``tls/ca.pem``, ``tls/router.pem`` and their
+keys; ``--tls-names`` are the names and addresses the certificate is valid for). Passwords
+then travel encrypted, and a client that does not trust the CA, or speaks plain TCP, is refused.
+Relative paths in these files resolve from the file's folder (``protocol.transport.load_config_file``).
 
 Passwords: ``--demo`` writes the guessable ``<identity>-demo-secret`` (for the examples and
 tests); otherwise each is 24 random URL-safe characters from :mod:`secrets` (unpredictable on
@@ -21,11 +29,15 @@ no half-written config.
 from __future__ import annotations
 
 import argparse
+import ipaddress
 import json
 import os
 import re
 import secrets
+import shutil
+import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 #: What every authenticated client may receive, and the declarations it may make to hear
@@ -71,14 +83,21 @@ CLIENT = """\
 // Change the password here and in ../credentials.txt together{demo}.
 {{
   mode: "client",
-  connect: {{ endpoints: ["tcp/router:7447"] }},
+  connect: {{ endpoints: ["{proto}/router:7447"] }},
   scouting: {{ multicast: {{ enabled: false }} }},
   transport: {{
     shared_memory: {{ enabled: false }},
-    auth: {{ usrpwd: {{ user: {user_json}, password: {password_json} }} }},
+    auth: {{ usrpwd: {{ user: {user_json}, password: {password_json} }} }},{tls}
   }},
 }}
 """
+CLIENT_TLS = """
+    link: {{ tls: {{ root_ca_certificate: "../tls/ca.pem" }} }},"""
+ROUTER_TLS = """
+    link: {{
+      tx: {{ lease: 2000 }},
+      tls: {{ listen_private_key: "tls/router.key", listen_certificate: "tls/router.pem" }},
+    }},"""
 
 
 def sim_ids(n: int) -> list[str]:
@@ -119,7 +138,7 @@ def _rule(rid: str, flows: str, messages: list[str], keys: list[str], note: str 
     )
 
 
-def router_json5(n: int, demo: bool) -> str:
+def router_json5(n: int, demo: bool, tls: bool = False) -> str:
     """The router config for ``n`` simulator identities."""
     sims = sim_ids(n)
     rules = _rule(
@@ -157,14 +176,17 @@ def router_json5(n: int, demo: bool) -> str:
     )
     span = f"{sims[0]} .. {sims[-1]}" if n > 1 else sims[0]
     return (
-        ROUTER_HEAD.format(sims=span, n=n, demo=" --demo" if demo else "")
+        ROUTER_HEAD.format(
+            sims=span, n=n, demo=(" --demo" if demo else "") + (" --tls" if tls else "")
+        )
         + "{\n"
         + '  mode: "router",\n'
-        + '  listen: { endpoints: ["tcp/0.0.0.0:7447"] },\n'
+        + f'  listen: {{ endpoints: ["{"tls" if tls else "tcp"}/0.0.0.0:7447"] }},\n'
         + "  scouting: { multicast: { enabled: false }, gossip: { enabled: true } },\n"
         + "  transport: {\n"
-        + "    shared_memory: { enabled: false },\n"
-        + "    link: { tx: { lease: 2000 } },\n"
+        + "    shared_memory: { enabled: false },"
+        + (ROUTER_TLS.format() if tls else "\n    link: { tx: { lease: 2000 } },")
+        + "\n"
         + '    auth: { usrpwd: { dictionary_file: "credentials.txt" } },\n'
         + "  },\n"
         + "  access_control: {\n"
@@ -190,12 +212,12 @@ def passwords(n: int, demo: bool) -> dict[str, str]:
     return {i: secrets.token_urlsafe(18) for i in identities(n)}
 
 
-def files(n: int, demo: bool) -> dict[str, str]:
-    """Every file of the deployment, by relative path."""
+def files(n: int, demo: bool, tls: bool = False) -> dict[str, str]:
+    """Every text file of the deployment, by relative path (the TLS keys: :func:`tls_files`)."""
     if not 1 <= n <= MAX_SIMS:
         raise ValueError(f"--sims must be 1..{MAX_SIMS}, got {n}")
     pw = passwords(n, demo)
-    out = {"router.json5": router_json5(n, demo)}
+    out = {"router.json5": router_json5(n, demo, tls)}
     out["credentials.txt"] = "".join(f"{user}:{p}\n" for user, p in pw.items())
     for user, p in pw.items():
         out[f"clients/{user}.json5"] = CLIENT.format(
@@ -203,22 +225,70 @@ def files(n: int, demo: bool) -> dict[str, str]:
             user_json=json.dumps(user),
             password_json=json.dumps(p),
             demo=" (demo credentials)" if demo else "",
+            proto="tls" if tls else "tcp",
+            tls=CLIENT_TLS.format() if tls else "",
         )
     return out
 
 
-def write(out: Path, content: dict[str, str], force: bool) -> None:
-    """Write every file (temporary name, then rename); refuse to replace without ``force``."""
+def tls_files(names: list[str]) -> dict[str, bytes]:
+    """A new CA and the router's certificate for ``names`` (DNS names or IP addresses), made by
+    the ``openssl`` command: ``tls/ca.pem``, ``tls/ca.key``, ``tls/router.pem``, ``tls/router.key``.
+    Keep ``ca.key`` offline: it signs for the deployment."""
+    if shutil.which("openssl") is None:
+        raise ValueError("--tls needs the openssl command, which is not on PATH")
+    bad = [x for x in names if not _HOST.fullmatch(x)]
+    if not names or bad:
+        raise ValueError(f"--tls-names: not a host name or address: {bad or names}")
+    san = ",".join(f"IP:{x}" if _is_ip(x) else f"DNS:{x}" for x in names)
+    with tempfile.TemporaryDirectory() as tmp:
+        d = Path(tmp)
+        (d / "ext.cnf").write_text(
+            f"subjectAltName={san}\nbasicConstraints=CA:FALSE\n"
+            "keyUsage=digitalSignature,keyEncipherment\nextendedKeyUsage=serverAuth\n"
+        )
+        ec = ["-newkey", "ec", "-pkeyopt", "ec_paramgen_curve:prime256v1", "-nodes"]
+        for argv in (
+            ["req", "-x509", *ec, "-keyout", "ca.key", "-out", "ca.pem", "-days", "3650",
+             "-subj", "/CN=hybrid-delegation deployment CA"],
+            ["req", *ec, "-keyout", "router.key", "-out", "router.csr", "-subj", "/CN=router"],
+            ["x509", "-req", "-in", "router.csr", "-CA", "ca.pem", "-CAkey", "ca.key",
+             "-CAcreateserial", "-out", "router.pem", "-days", "825", "-extfile", "ext.cnf"],
+        ):  # fmt: skip
+            r = subprocess.run(["openssl", *argv], cwd=d, capture_output=True, text=True)
+            if r.returncode != 0:
+                last = (r.stderr.strip().splitlines() or ["failed"])[-1]
+                raise ValueError(f"openssl {argv[0]}: {last}")
+        return {
+            f"tls/{n}": (d / n).read_bytes()
+            for n in ("ca.pem", "ca.key", "router.pem", "router.key")
+        }
+
+
+_HOST = re.compile(r"[A-Za-z0-9.:-]{1,253}")
+
+
+def _is_ip(text: str) -> bool:
+    try:
+        ipaddress.ip_address(text)
+    except ValueError:
+        return False
+    return True
+
+
+def write(out: Path, content: dict[str, str | bytes], force: bool) -> None:
+    """Write every file (temporary name, then rename); refuse to replace without ``force``.
+    Secrets (passwords, keys) are readable by their owner only."""
     clash = [rel for rel in content if (out / rel).exists()]
     if clash and not force:
         raise ValueError(f"{out / clash[0]} exists (and {len(clash) - 1} more); --force replaces")
-    (out / "clients").mkdir(parents=True, exist_ok=True)
-    for rel, text in content.items():
+    for rel, data in content.items():
         path = out / rel
+        path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(path.name + ".tmp")
-        tmp.write_text(text)
-        if rel == "credentials.txt" or rel.startswith("clients/"):
-            os.chmod(tmp, 0o600)  # passwords: owner only
+        tmp.write_bytes(data if isinstance(data, bytes) else data.encode())
+        if rel == "credentials.txt" or rel.startswith("clients/") or rel.endswith(".key"):
+            os.chmod(tmp, 0o600)
         os.replace(tmp, path)
 
 
@@ -232,16 +302,28 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", required=True, help="folder to write into (created if missing)")
     ap.add_argument("--demo", action="store_true", help="guessable demo passwords")
     ap.add_argument("--force", action="store_true", help="replace existing files")
+    ap.add_argument("--tls", action="store_true", help="TLS endpoints with a new CA (openssl)")
+    ap.add_argument(
+        "--tls-names",
+        default="router,localhost,127.0.0.1",
+        help="comma list: the names and addresses the router's certificate is valid for",
+    )
     args = ap.parse_args(argv)
     try:
-        write(Path(args.out), files(args.sims, args.demo), args.force)
+        content: dict[str, str | bytes] = dict(files(args.sims, args.demo, args.tls))
+        if args.tls:
+            content.update(tls_files([x.strip() for x in args.tls_names.split(",") if x.strip()]))
+        write(Path(args.out), content, args.force)
     except ValueError as exc:
         print(f"generate: {exc}", file=sys.stderr)
         return 2
     except OSError as exc:
         print(f"generate: {args.out}: {exc.strerror or exc}", file=sys.stderr)
         return 2
-    print(f"generate: wrote router.json5, credentials.txt, {args.sims + 2} clients to {args.out}")
+    extra = ", tls/ (CA and router certificate)" if args.tls else ""
+    print(
+        f"generate: wrote router.json5, credentials.txt, {args.sims + 2} clients{extra} to {args.out}"
+    )
     return 0
 
 

@@ -18,6 +18,8 @@ import sys
 
 import zenoh
 
+from protocol.transport import load_config_file
+
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="healthcheck", description=__doc__.split("\n\n")[0])
@@ -27,7 +29,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--alive", required=True, metavar="KIND/ID", help="e.g. manager/manager-0")
     ap.add_argument("--timeout", type=float, default=2.0)
     args = ap.parse_args(argv)
-    cfg = zenoh.Config.from_file(args.zenoh_config) if args.zenoh_config else zenoh.Config()
+    cfg = load_config_file(args.zenoh_config) if args.zenoh_config else zenoh.Config()
     cfg.insert_json5("mode", '"client"')
     cfg.insert_json5("scouting/multicast/enabled", "false")
     if args.connect:

@@ -9,9 +9,10 @@ applies access control like ``zenohd`` (same library, same JSON5 file).
 It prints ``router: ready on <endpoints>`` once listening and runs until SIGINT/SIGTERM, then
 closes its session (an unclosed session hangs the interpreter at exit).
 
-A relative ``transport/auth/usrpwd/dictionary_file`` is resolved from the config file's folder
-(``zenohd`` resolves it from its working directory: docker-compose sets that to ``/deploy``),
-so the router starts the same from any working directory.
+Relative file paths in the config (the credentials dictionary, TLS keys and certificates) are
+resolved from the config file's folder (``protocol.transport.load_config_file``; ``zenohd``
+resolves them from its working directory: docker-compose sets that to ``/deploy``), so the
+router starts the same from any working directory.
 """
 
 from __future__ import annotations
@@ -21,9 +22,10 @@ import json
 import signal
 import sys
 import threading
-from pathlib import Path
 
 import zenoh
+
+from protocol.transport import load_config_file
 
 
 def load_config(path: str | None, listen: list[str]) -> zenoh.Config:
@@ -33,12 +35,7 @@ def load_config(path: str | None, listen: list[str]) -> zenoh.Config:
         cfg.insert_json5("scouting/multicast/enabled", "false")
         cfg.insert_json5("transport/shared_memory/enabled", "false")
     else:
-        cfg = zenoh.Config.from_file(path)
-        raw = cfg.get_json("transport/auth/usrpwd/dictionary_file")
-        dictionary = json.loads(raw) if raw else None
-        if isinstance(dictionary, str) and not Path(dictionary).is_absolute():
-            resolved = (Path(path).resolve().parent / dictionary).as_posix()
-            cfg.insert_json5("transport/auth/usrpwd/dictionary_file", json.dumps(resolved))
+        cfg = load_config_file(path)
     cfg.insert_json5("mode", '"router"')
     if listen:
         cfg.insert_json5("listen/endpoints", json.dumps(listen))

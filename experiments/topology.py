@@ -121,7 +121,8 @@ class Stack:
 
     ``acl``: the router runs ``<deploy>/router.json5`` (user/password + access control) and each
     program authenticates with its identity's client config; otherwise an open router.
-    ``deploy``: the deployment folder (default: the checked-in ``deploy/``).
+    ``deploy``: the deployment folder (default: the checked-in ``deploy/``); ``proto``: its
+    endpoints' protocol (``tls`` for one that ``deploy/generate.py --tls`` wrote).
     ``wrap``: a command prefix per role (``ip netns exec NS``), for the network-namespace test.
     """
 
@@ -136,9 +137,11 @@ class Stack:
         wrap: dict[str, Sequence[str]] | None = None,
         env: dict[str, str] | None = None,
         deploy: Path = DEPLOY,
+        proto: str = "tcp",
     ) -> None:
         self.log_dir = Path(log_dir)
         self.deploy = Path(deploy)
+        self.proto = proto
         self.log_dir.mkdir(parents=True, exist_ok=True)
         self.acl = acl
         self.port = port or free_port()
@@ -150,7 +153,7 @@ class Stack:
         self.procs: list[Proc] = []
 
     def endpoint(self, host: str | None = None) -> str:
-        return f"tcp/{host or self.host}:{self.port}"
+        return f"{self.proto}/{host or self.host}:{self.port}"
 
     def start(self, name: str, argv: list[str], role: str | None = None) -> Proc:
         proc = Proc(name, [*self.wrap.get(role or name, ()), *argv], self.log_dir, self.env)

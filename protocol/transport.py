@@ -88,7 +88,7 @@ class TransportConfig:
         """The ``zenoh.Config`` this describes (every key checked to exist in Zenoh 1.10)."""
         if self.config_file and not Path(self.config_file).is_file():  # Zenoh's own is unclear
             raise ValueError(f"--zenoh-config {self.config_file}: no such file")
-        cfg = zenoh.Config.from_file(self.config_file) if self.config_file else zenoh.Config()
+        cfg = load_config_file(self.config_file) if self.config_file else zenoh.Config()
         if self.mode is not None or not self.config_file:
             cfg.insert_json5("mode", json.dumps(self.effective_mode))
         listen = self.listen
@@ -175,6 +175,35 @@ class TransportConfig:
         cls.add_arguments(parser)
         ns, _ = parser.parse_known_args(list(argv))
         return cls.from_namespace(ns)
+
+
+#: The file paths a Zenoh config may hold (credentials, TLS keys and certificates).
+CONFIG_FILE_KEYS: Final = (
+    "transport/auth/usrpwd/dictionary_file",
+    "transport/link/tls/root_ca_certificate",
+    "transport/link/tls/listen_private_key",
+    "transport/link/tls/listen_certificate",
+    "transport/link/tls/connect_private_key",
+    "transport/link/tls/connect_certificate",
+)
+
+
+def load_config_file(path: str | Path) -> zenoh.Config:
+    """A Zenoh JSON5 config file with its relative file paths resolved from the file's folder
+    (Zenoh resolves them from the working directory), so that a deployment folder works from
+    anywhere; a named file that is missing is a ValueError naming it (Zenoh's own error is a
+    TLS handshake failure much later)."""
+    cfg = zenoh.Config.from_file(str(path))
+    for key in CONFIG_FILE_KEYS:
+        raw = cfg.get_json(key)
+        value = json.loads(raw) if raw else None
+        if not isinstance(value, str):
+            continue
+        resolved = Path(value) if Path(value).is_absolute() else Path(path).resolve().parent / value
+        if not resolved.is_file():
+            raise ValueError(f"{path}: {key.rsplit('/', 1)[1]} {value}: no such file")
+        cfg.insert_json5(key, json.dumps(resolved.as_posix()))
+    return cfg
 
 
 def zenoh_error_text(exc: BaseException) -> str:

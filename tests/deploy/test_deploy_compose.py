@@ -9,7 +9,10 @@ ones and the router replaced by deploy/router.py on the same config.
 
 from __future__ import annotations
 
+import importlib.util
 import json
+import re
+import shutil
 import sys
 import tomllib
 from importlib import metadata
@@ -26,14 +29,26 @@ from sim_server import cli as sim_cli
 
 COMPOSE = ROOT / "docker-compose.yml"
 ROUTER = "tcp/router:7447"
+_VARIABLE = re.compile(r"\$\{(\w+):-([^}]*)\}")
 
 
-def services() -> dict[str, dict[str, Any]]:
-    return yaml.safe_load(COMPOSE.read_text())["services"]
+def interpolate(node: Any, env: dict[str, str]) -> Any:
+    """Compose's ``${NAME:-default}`` substitution, over the whole parsed file."""
+    if isinstance(node, str):
+        return _VARIABLE.sub(lambda m: env.get(m[1], m[2]), node)
+    if isinstance(node, list):
+        return [interpolate(x, env) for x in node]
+    if isinstance(node, dict):
+        return {k: interpolate(v, env) for k, v in node.items()}
+    return node
 
 
-def program_services() -> dict[str, dict[str, Any]]:
-    return {name: s for name, s in services().items() if name != "router"}
+def services(env: dict[str, str] | None = None) -> dict[str, dict[str, Any]]:
+    return interpolate(yaml.safe_load(COMPOSE.read_text())["services"], env or {})
+
+
+def program_services(env: dict[str, str] | None = None) -> dict[str, dict[str, Any]]:
+    return {name: s for name, s in services(env).items() if name != "router"}
 
 
 def mounts(service: dict[str, Any]) -> dict[str, Path]:
@@ -132,12 +147,12 @@ def test_sim_ids_and_seeds_do_not_overlap() -> None:
     assert sum(map(len, seeds)) == len(set().union(*seeds))
 
 
-def local_command(service: dict[str, Any], stack, tmp: Path) -> list[str]:
+def local_command(service: dict[str, Any], stack, tmp: Path, router: str = ROUTER) -> list[str]:
     """A service's command for this machine: container paths mapped, the router replaced."""
     program, *argv = service["command"]
     out = [str(Path(sys.executable).with_name(program))]
     for arg in argv:
-        if arg == ROUTER:
+        if arg == router:
             arg = stack.endpoint()
         elif arg == "hdt":
             arg = stack.prefix
@@ -158,12 +173,44 @@ def local_command(service: dict[str, Any], stack, tmp: Path) -> list[str]:
     return out
 
 
-def test_the_compose_topology_runs_as_local_processes(stacks) -> None:
-    stack = stacks(acl=True)
+@pytest.fixture(scope="module")
+def tls_deploy(tmp_path_factory) -> Path:
+    """The TLS deployment the compose file's header tells how to make."""
+    if shutil.which("openssl") is None:
+        pytest.skip("needs openssl")
+    spec = importlib.util.spec_from_file_location("deploy_generate", DEPLOY / "generate.py")
+    generate = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(generate)
+    out = tmp_path_factory.mktemp("deploy-tls")
+    assert generate.main(["--sims", "2", "--tls", "--out", str(out)]) == 0
+    shutil.copy(DEPLOY / "sac.toml", out)
+    shutil.copy(DEPLOY / "healthcheck.py", out)
+    return out
+
+
+def test_the_tls_variables_switch_every_program_and_mount(tls_deploy) -> None:
+    env = {"HYBRID_DEPLOY": str(tls_deploy), "HYBRID_ROUTER": "tls/router:7447"}
+    for name, service in services(env).items():
+        assert mounts(service)["/deploy"] == tls_deploy, name
+        if name != "router":
+            assert parse(service)[1].connect == ["tls/router:7447"], name
+    cfg = zenoh.Config.from_file(str(tls_deploy / "router.json5"))
+    assert json.loads(cfg.get_json("listen/endpoints")) == ["tls/0.0.0.0:7447"]
+
+
+@pytest.mark.parametrize("transport", ["tcp", "tls"])
+def test_the_compose_topology_runs_as_local_processes(stacks, transport, request) -> None:
+    if transport == "tls":
+        deploy = request.getfixturevalue("tls_deploy")
+        router = "tls/router:7447"
+        env = {"HYBRID_DEPLOY": str(deploy), "HYBRID_ROUTER": router}
+    else:
+        deploy, router, env = DEPLOY, ROUTER, {}
+    stack = stacks(acl=True, deploy=deploy, proto=transport)
     stack.router()
     tmp = stack.log_dir
-    svc = program_services()
-    mgr = stack.start("manager", local_command(svc["manager"], stack, tmp))
+    svc = program_services(env)
+    mgr = stack.start("manager", local_command(svc["manager"], stack, tmp, router))
     mgr.wait_text(" serving ", 60.0)
     health = svc["manager"]["healthcheck"]["test"][1:]
     health = [sys.executable] + [
@@ -172,7 +219,11 @@ def test_the_compose_topology_runs_as_local_processes(stacks) -> None:
     health[health.index("hdt")] = stack.prefix
     check = stack.start("health", [*health, "--connect", stack.endpoint()])
     assert check.popen.wait(30) == 0, check.err()
-    sims = [stack.start(n, local_command(s, stack, tmp)) for n, s in svc.items() if n != "manager"]
+    sims = [
+        stack.start(n, local_command(s, stack, tmp, router))
+        for n, s in svc.items()
+        if n != "manager"
+    ]
     for sim in sims:
         assert sim.popen.wait(90) == 0, sim.err()[-2000:]
     assert mgr.stop(60) == 0
