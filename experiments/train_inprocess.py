@@ -21,10 +21,12 @@ import tomllib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
+from experiments.stats import wilson
 from manager_agent.learning.reward import EpisodeTally, episodic_reward
 from manager_agent.managers.base import Decision, Manager
 from manager_agent.policies.sac_manager import SACManager
 from protocol import ASKING_RULES, Hello, Intervention
+from protocol.program import ProgramParser
 from sim_server import wire
 from sim_server.episodes import TASKS, DecisionPoint, Episode, Scenario, load_scenario
 from sim_server.teams import Team, load_team
@@ -211,17 +213,87 @@ def settings(pairs: list[str], ap: argparse.ArgumentParser) -> dict[str, object]
     return out
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="train_inprocess", description=__doc__)
-    ap.add_argument("--team", default="distracted_none")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--solo", type=int, default=20)
-    ap.add_argument("--random", type=int, default=20)
-    ap.add_argument("--learn", type=int, default=150)
-    ap.add_argument("--test-per-task", type=int, default=50)
-    ap.add_argument("--eval-every", type=int, default=0)
+def interval_text(goals: Sequence[int]) -> str:
+    """n_g with its labelled 95 % Wilson interval, e.g. ``0.900 (95 % Wilson 0.84-0.94)``."""
+    lo, hi = wilson(sum(goals), len(goals))
+    return f"{sum(goals) / len(goals):.3f} (95 % Wilson {lo:.3f}-{hi:.3f})"
+
+
+def comparison_line(mine: Sequence[int], theirs: Sequence[int], driver: str) -> str:
+    """The manager against one solo driver on the same seeds: both n_g with their intervals,
+    the paired difference and the seeds where only one of them reached the goal."""
+    only_mine = sum(a > b for a, b in zip(mine, theirs, strict=True))
+    only_theirs = sum(b > a for a, b in zip(mine, theirs, strict=True))
+    diff = (sum(mine) - sum(theirs)) / len(mine)
+    return (
+        f"manager n_g {interval_text(mine)} vs {driver} solo {interval_text(theirs)}: "
+        f"paired difference {diff:+.3f} on {len(mine)} seeds "
+        f"(goal for the manager only on {only_mine}, for {driver} only on {only_theirs})"
+    )
+
+
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    ap = ProgramParser(prog="train_inprocess", description=__doc__)
+    ap.add_argument("--team", default="distracted_none", help="team name or file")
+    ap.add_argument(
+        "--seed",
+        type=int,
+        default=None,
+        help="manager seed (default 0; on --resume, the checkpoint's)",
+    )
+    ap.add_argument(
+        "--solo",
+        type=int,
+        default=None,
+        help="solo episodes per driver (default 20; on --resume, the checkpoint's)",
+    )
+    ap.add_argument(
+        "--random",
+        type=int,
+        default=None,
+        help="random-choice episodes (default 20; on --resume, the checkpoint's)",
+    )
+    ap.add_argument("--learn", type=int, default=150, help="learning episodes")
+    ap.add_argument(
+        "--test-per-task",
+        type=int,
+        default=50,
+        help="held-out episodes per task",
+    )
+    ap.add_argument(
+        "--eval-every",
+        type=int,
+        default=0,
+        help="greedy evaluation every N episodes into the log (0: none)",
+    )
     ap.add_argument("--log", default=None, help="JSONL training log")
-    ap.add_argument("--save", default=None, help="checkpoint path")
+    ap.add_argument("--csv", default=None, help="CSV training log: one row per finished episode")
+    ap.add_argument(
+        "--tensorboard",
+        default=None,
+        metavar="DIR",
+        help="TensorBoard event folder (needs the tensorboard extra)",
+    )
+    ap.add_argument(
+        "--checkpoint-every",
+        type=int,
+        default=0,
+        metavar="N",
+        help="periodic checkpoints every N finished episodes (with --checkpoint-dir)",
+    )
+    ap.add_argument(
+        "--checkpoint-dir",
+        default=None,
+        metavar="DIR",
+        help="where they go: latest.pt and episode-NNNNNN.pt",
+    )
+    ap.add_argument(
+        "--resume",
+        default=None,
+        metavar="CHECKPOINT",
+        help="a checkpoint file or folder: continue its run where it stopped",
+    )
+    ap.add_argument("--save", default=None, help="checkpoint path written at the end")
     ap.add_argument(
         "--scenario", default=None, metavar="SCENARIO", help="built-in scenario name or TOML file"
     )
@@ -239,20 +311,39 @@ def main(argv: list[str] | None = None) -> int:
         help="a SACConfig setting (TOML value), e.g. --set hidden=256 --set credit='\"last\"'",
     )
     args = ap.parse_args(argv)
+    args.settings = settings(args.set, ap)
+    return args
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
     rules = Rules(args.asking_rule, args.observe_detections)
-    team, scenario = load_team(args.team), Scenario(load_scenario(args.scenario))
+    # the paper's schedule for a new run; on --resume only what was given (checked against it)
+    default = None if args.resume else 20
+    schedule = {
+        k: v if v is not None else default
+        for k, v in (("solo_episodes", args.solo), ("random_episodes", args.random))
+        if v is not None or default is not None
+    }
     try:
+        team, scenario = load_team(args.team), Scenario(load_scenario(args.scenario))
         manager = SACManager(
             seed=args.seed,
-            solo_episodes=args.solo,
-            random_episodes=args.random,
+            checkpoint=args.resume,
             log_path=args.log,
+            csv_path=args.csv,
+            tensorboard_dir=args.tensorboard,
+            checkpoint_every=args.checkpoint_every,
+            checkpoint_dir=args.checkpoint_dir,
             save_path=args.save,
-            **settings(args.set, ap),
+            **schedule,
+            **args.settings,
         )
-    except ValueError as exc:
-        ap.error(str(exc))
-    total = args.solo * len(team.driver_names) + args.random + args.learn
+    except (OSError, ValueError) as exc:
+        print(f"train_inprocess: {exc}", file=sys.stderr)
+        return 2
+    cfg = manager.cfg
+    total = cfg.solo_episodes * len(team.driver_names) + cfg.random_episodes + args.learn
     seeds = heldout_seeds(args.test_per_task, scenario.tasks)
     t0 = time.perf_counter()
     train(
@@ -264,17 +355,14 @@ def main(argv: list[str] | None = None) -> int:
         eval_seeds=seeds,
         progress=True,
         rules=rules,
+        start=manager.episodes_done,
     )
     wall = time.perf_counter() - t0
     hello = hello_for(team, scenario, rules)
     manager.greedy = True
     mine = manager_goals(manager, hello, team, scenario, seeds, rules)
     for driver in team.driver_names:
-        p = paired(mine, solo_goals(team, scenario, driver, seeds))
-        print(
-            f"manager n_g {p.a:.3f} vs {driver} solo {p.b:.3f}: diff {p.diff:+.3f} "
-            f"[{p.diff_lo:+.3f}, {p.diff_hi:+.3f}] on {p.n} paired seeds"
-        )
+        print(comparison_line(mine, solo_goals(team, scenario, driver, seeds), driver))
     print(f"training: {total} episodes in {wall:.1f} s")
     manager.close()
     return 0

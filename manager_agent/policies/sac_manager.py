@@ -41,7 +41,7 @@ from __future__ import annotations
 
 import random
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -69,9 +69,11 @@ OPTIMIZERS = ("actor_opt", "critic_opt", "alpha_opt")
 
 @dataclass
 class _Trace:
-    """One open episode: its observations and chosen action indices, in order."""
+    """One open episode: its observations and chosen action indices, in order, and the random
+    stream of its draws (random driver, sampling from pi)."""
 
     phase: str
+    rng: random.Random
     obs: list[tuple[float, ...]] = field(default_factory=list)
     actions: list[int] = field(default_factory=list)
     first: int | None = None  # the episode's first action (kept throughout with first_choice)
@@ -195,7 +197,14 @@ class SACManager(Manager):
     # ------------------------------------------------------------------ Manager interface
     def episode_start(self, hello: Hello, event: Intervention) -> None:
         self._ensure(hello)
-        self._open[(event.sim_id, event.episode)] = _Trace(self.phase())
+        self._open[(event.sim_id, event.episode)] = _Trace(self.phase(), self._episode_rng(event))
+
+    def _episode_rng(self, event: Intervention) -> random.Random:
+        """The episode's own random stream, a function of the manager's seed, the schedule
+        position and the episode's task and seed: an attempt the simulator aborts and runs
+        again (a late reply under load) replays the same draws, so a dropped attempt never
+        shifts the draws of every later episode (which made runs irreproducible)."""
+        return random.Random(f"{self.seed}/{self.episodes_done}/{event.task}/{event.seed}")
 
     def decide(self, decision: Decision) -> str:
         return self.decide_batch([decision])[0]
@@ -203,18 +212,17 @@ class SACManager(Manager):
     def decide_batch(self, decisions: list[Decision]) -> list[str]:
         """One actor forward pass for every decision that needs the policy."""
         actions: list[int | None] = []
-        need: list[tuple[int, tuple[float, ...], bool]] = []
+        need: list[tuple[int, tuple[float, ...], bool, random.Random]] = []
         traces = []
         for i, decision in enumerate(decisions):
             trace, action = self._schedule(decision)
             traces.append(trace)
             actions.append(action)
             if action is None:
-                need.append((i, decision.event.obs, trace.phase == "greedy"))
+                need.append((i, decision.event.obs, trace.phase == "greedy", trace.rng))
         if need:
-            for (i, _, _), a in zip(
-                need, self.act_batch([o for _, o, _ in need], [g for _, _, g in need]), strict=True
-            ):
+            _, obs, greedy, rngs = zip(*need, strict=True)
+            for (i, *_), a in zip(need, self.act_batch(obs, greedy, rngs), strict=True):
                 actions[i] = a
         out = []
         for decision, trace, action in zip(decisions, traces, actions, strict=True):
@@ -233,33 +241,38 @@ class SACManager(Manager):
         trace = self._open.get(key)
         if trace is None:  # joined mid-episode: act, but this episode is never learned from
             self._ensure(decision.hello)
-            trace = self._open[key] = _Trace("partial" if not self.greedy else "greedy")
+            phase = "partial" if not self.greedy else "greedy"
+            trace = self._open[key] = _Trace(phase, self._episode_rng(event))
         phase = trace.phase
         if self.first_choice and trace.first is not None:
             return trace, trace.first
         if phase.startswith("solo:"):
             return trace, self.drivers.index(phase[5:])
         if phase == "random":
-            return trace, self._rng.randrange(len(self.drivers))
+            return trace, trace.rng.randrange(len(self.drivers))
         return trace, None
 
     def act(self, obs: tuple[float, ...] | list[float], greedy: bool = False) -> int:
         """The action index: argmax of pi when greedy, else a draw from pi (own RNG)."""
         return self.act_batch([obs], [greedy])[0]
 
-    def act_batch(self, obs: list, greedy: list[bool]) -> list[int]:
-        """Action indices for a batch of observations, one forward pass."""
+    def act_batch(
+        self, obs: Sequence, greedy: Sequence[bool], rngs: Sequence[random.Random] | None = None
+    ) -> list[int]:
+        """Action indices for a batch of observations, one forward pass; each draw from its
+        ``rngs`` entry (default: the manager's own stream)."""
         assert self.nets is not None
         with torch.inference_mode():
-            logits = self.nets.actor(torch.tensor(obs, dtype=torch.float32))
+            logits = self.nets.actor(torch.tensor(list(obs), dtype=torch.float32))
             best = logits.argmax(dim=-1).tolist()
             probs = torch.softmax(logits, dim=-1).tolist()
         out = []
-        for row_best, row, g in zip(best, probs, greedy, strict=True):
+        rngs = rngs or [self._rng] * len(best)
+        for row_best, row, g, rng in zip(best, probs, greedy, rngs, strict=True):
             if g:
                 out.append(int(row_best))
                 continue
-            u, acc, pick = self._rng.random(), 0.0, len(row) - 1
+            u, acc, pick = rng.random(), 0.0, len(row) - 1
             for i, p in enumerate(row):
                 acc += p
                 if u < acc:
