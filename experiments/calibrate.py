@@ -2,6 +2,9 @@
 
     python -m experiments.calibrate [--episodes 200] [--scenario FILE] [--out docs/calibration.md]
     python -m experiments.calibrate --teams night1_colorblind1 --lookahead-episodes 100
+    python -m experiments.calibrate --teams my_team.toml,night1_none   # team files by path too
+
+Rows are labelled by the team's name (the ``name`` in its file, else the file's stem).
 
 Calibration seeds start at 900,000 and are never test seeds (the suite's test seeds are below
 100,000). For mixed teams it also reports how often each driver reaches the goal where every
@@ -19,16 +22,27 @@ a clear gain there before any manager is trained.
 from __future__ import annotations
 
 import argparse
+import logging
 import time
+from pathlib import Path
 
 from experiments.references import run_reference
 from experiments.stats import wilson
 from protocol import ASKING_RULES
+from protocol.program import (
+    ProgramParser,
+    add_common_options,
+    count,
+    positive,
+    quiet_broken_pipe,
+    setup_logging,
+)
 from sim_server.episodes import Episode, Scenario, load_scenario
 from sim_server.references import LookaheadBudget
-from sim_server.teams import load_team, team_names
+from sim_server.teams import Team, load_team, team_names
 
 CALIBRATION_SEED0 = 900_000
+log = logging.getLogger("experiments.calibrate")
 
 
 def solo_outcomes(scenario, team, driver: str, task: str, seeds) -> list[bool]:
@@ -91,23 +105,49 @@ def lookahead_check(
     )
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--episodes", type=int, default=200, help="per team, driver and task")
-    ap.add_argument("--teams", default=",".join(team_names()))
+def holds_arg(text: str) -> list[int]:
+    """An argparse type: a comma list of integers >= 0 (steps)."""
+    try:
+        holds = [int(x) for x in text.split(",")]
+    except ValueError:
+        holds = []
+    if not holds or min(holds) < 0:
+        raise argparse.ArgumentTypeError(f"must be a comma list of integers >= 0, got {text!r}")
+    return holds
+
+
+def parser() -> argparse.ArgumentParser:
+    ap = ProgramParser(prog="python -m experiments.calibrate", description=__doc__)
+    add_common_options(ap)
     ap.add_argument(
-        "--scenario", default=None, metavar="SCENARIO", help="built-in scenario name or TOML file"
+        "--episodes", type=positive(int), default=200, help="seeds per team, driver and task"
     )
-    ap.add_argument("--out", default=None)
+    ap.add_argument(
+        "--teams",
+        default=",".join(team_names()),
+        metavar="TEAM[,TEAM...]",
+        help="comma list of built-in team names or team .toml files (default: every built-in team)",
+    )
+    ap.add_argument(
+        "--scenario",
+        default=None,
+        metavar="SCENARIO",
+        help="built-in scenario name or TOML file (default: the paper's four-way)",
+    )
+    ap.add_argument(
+        "--out", default=None, metavar="FILE", help="also write the tables to this Markdown file"
+    )
     ap.add_argument(
         "--lookahead-episodes",
-        type=int,
+        type=count,
         default=0,
         help="per task: run the lookahead on the first N calibration seeds (mixed teams)",
     )
-    ap.add_argument("--rollouts", type=int, default=16, help="the lookahead's K")
-    ap.add_argument("--screen", type=int, default=4, help="the lookahead's first rollouts")
-    ap.add_argument("--asking-rule", choices=ASKING_RULES, default="every_step")
+    ap.add_argument("--rollouts", type=positive(int), default=16, help="the lookahead's K")
+    ap.add_argument(
+        "--screen", type=positive(int), default=4, help="the lookahead's first rollouts"
+    )
+    ap.add_argument("--asking-rule", choices=ASKING_RULES, default="every_step", help="when β asks")
     ap.add_argument(
         "--observe-detections",
         action="store_true",
@@ -115,20 +155,38 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument(
         "--holds",
-        type=lambda s: [int(x) for x in s.split(",")],
-        default=[0],
+        type=holds_arg,
+        default="0",
         help="the lookahead's continuations, steps to keep the judged driver (e.g. 0,30)",
     )
+    return ap
+
+
+def load_teams(text: str) -> list[Team]:
+    """The teams of ``--teams`` (names or files), every one loaded before anything runs."""
+    return [load_team(t.strip()) for t in text.split(",") if t.strip()]
+
+
+@quiet_broken_pipe
+def main(argv: list[str] | None = None) -> int:
+    ap = parser()
     args = ap.parse_args(argv)
+    setup_logging(args)
     if not 0 <= args.lookahead_episodes <= args.episodes:
         ap.error("--lookahead-episodes must be in [0, --episodes]")
     try:
         budget = LookaheadBudget(
             args.rollouts, args.screen, keep_glance=args.observe_detections, holds=args.holds
         )
+        teams = load_teams(args.teams)
+        if not teams:
+            raise ValueError("--teams: no team given")
+        scenario = Scenario(load_scenario(args.scenario))
+        if args.out and not Path(args.out).parent.is_dir():
+            raise ValueError(f"--out {args.out}: no folder {Path(args.out).parent}")
     except ValueError as exc:
-        ap.error(str(exc))
-    scenario = Scenario(load_scenario(args.scenario))
+        log.error("%s: %s", ap.prog, exc)
+        return 2
     tasks = scenario.tasks
     seeds = range(CALIBRATION_SEED0, CALIBRATION_SEED0 + args.episodes)
     t0 = time.perf_counter()
@@ -143,8 +201,8 @@ def main(argv: list[str] | None = None) -> int:
         "|---|---|---|" + "---|" * len(tasks) + "---|",
     ]
     per_task_rows, lookahead_rows = [], []
-    for name in args.teams.split(","):
-        team = load_team(name)
+    for team in teams:
+        name = team.name  # a row names the team, not the file it came from
         res = {
             d: {t: solo_outcomes(scenario, team, d, t, seeds) for t in tasks}
             for d in team.driver_names

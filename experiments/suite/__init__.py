@@ -17,21 +17,22 @@ The package: ``spec`` (the suite file), ``cells`` (running them), ``analysis``, 
 
 from __future__ import annotations
 
-import argparse
 import hashlib
 import json
-import sys
+import logging
 import time
 from pathlib import Path
 
 from tqdm import tqdm
 
+from experiments.processes import TqdmLogHandler
 from experiments.suite.analysis import analyse_team
 from experiments.suite.cells import add_wall_time, claim_scenario, run_team, scenario_arguments
 from experiments.suite.figures import figures
 from experiments.suite.report import markdown
 from experiments.suite.spec import Suite
 from protocol.process import StopSignals
+from protocol.program import ProgramParser, add_common_options, quiet_broken_pipe, setup_logging
 from sim_server.results import provenance
 from sim_server.teams import load_team
 
@@ -39,29 +40,41 @@ HERE = Path(__file__).parents[1]
 QUICK = HERE / "suites" / "quick.toml"
 
 __all__ = ["Suite", "main"]
+log = logging.getLogger("experiments.suite")
 
 
+@quiet_broken_pipe
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(
-        prog="hybrid-suite",
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+    ap = ProgramParser(prog="hybrid-suite", description=__doc__)
+    add_common_options(ap)
+    ap.add_argument(
+        "suite",
+        nargs="?",
+        default=None,
+        help="suite TOML; paths in it are relative to it (default: experiments/suites/paper.toml)",
     )
-    ap.add_argument("suite", nargs="?", default=None, help="suite TOML (default: the paper's)")
     ap.add_argument("--quick", action="store_true", help="the smoke suite (suites/quick.toml)")
     ap.add_argument("--out", default=None, help="output folder (default: results/<suite name>)")
     args = ap.parse_args(argv)
+    setup_logging(args, TqdmLogHandler())
     path = QUICK if args.quick else Path(args.suite or HERE / "suites" / "paper.toml")
     try:
         suite = Suite.load(path)
-    except (OSError, ValueError) as exc:
-        print(f"hybrid-suite: {exc}", file=sys.stderr)
+    except OSError as exc:
+        log.error("hybrid-suite: %s: %s", path, exc.strerror or exc)
+        return 2
+    except ValueError as exc:
+        log.error("hybrid-suite: %s", exc)
         return 2
     out = Path(args.out or f"results/{suite.name}")
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        log.error("hybrid-suite: --out %s: %s", out, exc.strerror or exc)
+        return 2
     problem = claim_scenario(out, suite)
     if problem:
-        print(f"hybrid-suite: {problem}", file=sys.stderr)
+        log.error("hybrid-suite: %s", problem)
         return 2
 
     def episodes_of(team: str) -> int:  # for the progress bar
@@ -79,7 +92,10 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     StopSignals().arm()  # SIGTERM too unwinds, so a running cell stops its processes
     with tqdm(
-        total=sum(map(episodes_of, suite.teams)), desc=f"suite {suite.name}", unit="ep"
+        total=sum(map(episodes_of, suite.teams)),
+        desc=f"suite {suite.name}",
+        unit="ep",
+        disable=True if args.quiet else None,  # a bar only on a terminal, and not with -q
     ) as bar:
         scenario_args = scenario_arguments(suite, out)
         for team in suite.teams:

@@ -6,6 +6,10 @@ task, picked on calibration seeds), ``random``, ``sac`` (trained per training se
 greedily), ``sac-first`` (the same trained SAC policy frozen after its first decision of each
 episode), ``sb3``, and the in-process references ``lookahead`` (causal bound) and ``oracle``
 (clairvoyant bound).
+
+Paths in a suite file (team files, a scenario file, the ``*_path`` and ``*_dir`` settings of
+the ``[sac]`` table) are relative to the suite file, not to the working directory, so that a
+suite runs the same from anywhere.
 """
 
 from __future__ import annotations
@@ -23,6 +27,35 @@ from sim_server.teams import load_team
 CONTROLS = ("solo", "task-best", "random", "sac", "sac-first", "sb3", "lookahead", "oracle")
 NON_INFERIORITY = 0.05  # points: "not worse than the error-free solo driver by more than 5"
 CALIBRATION_SEEDS = (900_000, 900_200)  # the per-task choice's seeds: never test seeds
+PATH_SUFFIXES = ("_path", "_dir")  # the [sac] settings that name files or folders
+
+
+def _against(base: Path, value: object) -> object:
+    """A relative path string resolved against ``base``; anything else as it is."""
+    if isinstance(value, str) and value and not Path(value).is_absolute():
+        return str(base / value)
+    return value
+
+
+def resolve_paths(raw: dict[str, Any], base: Path) -> dict[str, Any]:
+    """The suite's keys with every path made relative to ``base`` (the suite file's folder):
+    a team or scenario given as a ``.toml`` file (a name stays a name), and the ``[sac]``
+    settings named ``*_path`` or ``*_dir``."""
+    out = dict(raw)
+    teams = out.get("teams")
+    if isinstance(teams, list):
+        out["teams"] = [
+            _against(base, t) if isinstance(t, str) and t.endswith(".toml") else t for t in teams
+        ]
+    scenario = out.get("scenario")
+    if isinstance(scenario, str) and scenario.endswith(".toml"):
+        out["scenario"] = _against(base, scenario)
+    sac = out.get("sac")
+    if isinstance(sac, dict):
+        out["sac"] = {
+            k: _against(base, v) if k.endswith(PATH_SUFFIXES) else v for k, v in sac.items()
+        }
+    return out
 
 
 @dataclass
@@ -48,7 +81,7 @@ class Suite:
     workers: int = 0  # processes for the in-process references; 0: every core
     sb3_algo: str = "dqn"  # the optional "sb3" control: a Stable-Baselines3 manager
     sb3_timesteps: int = 20_000  # decisions it trains on, in-process through ManagerEnv
-    # ScenarioConfig keys, or a built-in scenario's name ("grid"); {}: the paper's
+    # ScenarioConfig keys, a built-in scenario's name ("grid") or a scenario file; {}: the paper's
     scenario: dict[str, Any] | str = field(default_factory=dict)
     source: str = ""
 
@@ -105,7 +138,7 @@ class Suite:
             "sb3_timesteps": (is_int(self.sb3_timesteps, 1), "an integer >= 1"),
             "scenario": (
                 isinstance(self.scenario, dict | str),
-                "a table of ScenarioConfig keys or a built-in scenario's name",
+                "a table of ScenarioConfig keys, a built-in scenario's name or a .toml file",
             ),
         }
         for key, (ok, want) in checks.items():
@@ -139,12 +172,16 @@ class Suite:
             for k in ("test_seeds", "calibration_seeds")
             if k in raw
         }
+        raw = resolve_paths(raw, path.parent)
         try:
             suite = cls(**{**raw, **pairs, "source": text})
         except ValueError as exc:
             raise ValueError(f"suite {path}: {exc}") from None
         for team in suite.teams:
-            load_team(team)  # fail now, not an hour in
+            try:
+                load_team(team)  # fail now, not an hour in
+            except ValueError as exc:
+                raise ValueError(f"suite {path}: {exc}") from None
         offered = suite.build_scenario().tasks
         missing = [t for t in suite.tasks if t not in offered]
         if missing:
