@@ -83,7 +83,7 @@ def add_manager_options(ap: argparse.ArgumentParser) -> None:
     )
 
 
-def parse_args(argv: list[str] | None) -> argparse.Namespace:
+def parser() -> argparse.ArgumentParser:
     ap = ProgramParser(prog="manager-agent", description=__doc__)
     add_common_options(ap)
     add_manager_options(ap)
@@ -103,7 +103,11 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         help="exit after this many terminal events (0: run until stopped)",
     )
     TransportConfig.add_arguments(ap)
-    return ap.parse_args(argv)
+    return ap
+
+
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    return parser().parse_args(argv)
 
 
 def serve_batch(link: ManagerLink, agent: Agent, timeout_s: float) -> None:

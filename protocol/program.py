@@ -111,10 +111,23 @@ def log_level(verbose: int, quiet: int) -> int:
     return min(max(logging.INFO - 10 * verbose + 10 * quiet, logging.DEBUG), logging.CRITICAL)
 
 
+class StderrHandler(logging.StreamHandler):
+    """A handler on whatever ``sys.stderr`` is when a message is written (not when the handler
+    was made), so that a program's ``main`` called in-process (tests) writes where it is told."""
+
+    @property  # type: ignore[override]
+    def stream(self) -> Any:
+        return sys.stderr
+
+    @stream.setter
+    def stream(self, _value: Any) -> None:
+        pass
+
+
 def setup_logging(args: argparse.Namespace, handler: logging.Handler | None = None) -> None:
     """Diagnostics go to stderr (or ``handler``) as bare messages, at the level ``-q``/``-v``
     choose; stdout stays for machine-readable output. Messages name their program themselves."""
-    handler = handler or logging.StreamHandler(sys.stderr)
+    handler = handler or StderrHandler()
     handler.setFormatter(logging.Formatter("%(message)s"))
     logging.basicConfig(
         level=log_level(getattr(args, "verbose", 0), getattr(args, "quiet", 0)),

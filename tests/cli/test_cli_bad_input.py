@@ -1,0 +1,56 @@
+"""Bad input to any program is one line on stderr naming the cause, exit code 2, no traceback,
+and nothing written."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from cli_testlib import run, stderr_lines
+
+CASES = [
+    ("hybrid-bench", [], "the following arguments are required: NAME"),
+    ("hybrid-bench", ["nosuch"], "invalid choice: 'nosuch'"),
+    ("hybrid-bench", ["bare", "--help"], "invalid choice: 'bare'"),
+    ("hybrid-bench", ["sim_steps", "--episodes", "0"], "must be an integer > 0, got '0'"),
+    ("hybrid-bench", ["road_queries", "--bogus"], "unrecognized arguments: --bogus"),
+    ("sim-server", ["--seeds", "5:2"], "no seeds in '5:2'"),
+    ("sim-server", ["--solo", "bob", "--seeds", "0:1"], "has no driver 'bob'"),
+    ("sim-server", ["describe", "--team", "nosuch"], "unknown team 'nosuch'"),
+    ("sim-server", ["--bogus"], "unrecognized arguments: --bogus"),
+    ("manager-agent", ["--manager", "nosuch"], "unknown manager 'nosuch'"),
+    ("manager-agent", ["--episodes", "-1"], "must be an integer >= 0"),
+    ("hybrid-run", ["--manager", "always-bob"], "'always-human', 'always-ai'"),
+    ("hybrid-run", ["--manager", "nosuch"], "unknown manager 'nosuch'"),
+    ("hybrid-run", ["--team", "nosuch"], "unknown team 'nosuch'"),
+    ("hybrid-run", ["--scenario", "t_junction", "--tasks", "straight"], "not offered"),
+    ("hybrid-run", ["--manager-config", "no.toml"], "--manager-config no.toml"),
+    ("hybrid-run", ["--results", "."], "is a folder"),
+    ("hybrid-suite", ["no/such.toml"], "no/such.toml: No such file or directory"),
+    ("calibrate", ["--teams", "nosuch"], "unknown team 'nosuch'"),
+    ("calibrate", ["--holds", "x"], "--holds: must be a comma list"),
+    ("calibrate", ["--out", "no/such/t.md"], "no folder no/such"),
+]
+
+
+@pytest.mark.parametrize(
+    ("program", "args", "message"), CASES, ids=[f"{p} {' '.join(a)}" for p, a, _ in CASES]
+)
+def test_bad_input_is_one_line_exit_2_and_writes_nothing(
+    tmp_path: Path, program: str, args: list[str], message: str
+) -> None:
+    done = run(program, *args, cwd=tmp_path, timeout=60)
+    lines = stderr_lines(done)
+    assert done.returncode == 2, done.stderr
+    assert len(lines) == 1 and message in lines[0], lines
+    assert lines[0].startswith(program if program != "calibrate" else "python -m"), lines
+    assert list(tmp_path.iterdir()) == []  # nothing half-written
+
+
+def test_hybrid_run_refuses_to_append_to_a_file_that_is_not_a_results_file(tmp_path: Path):
+    notes = tmp_path / "notes.jsonl"
+    notes.write_text('{"my": "notes"}\n')
+    done = run("hybrid-run", "--results", str(notes), cwd=tmp_path, timeout=60)
+    assert done.returncode == 2 and len(stderr_lines(done)) == 1, done.stderr
+    assert "not a results file" in done.stderr
+    assert notes.read_text() == '{"my": "notes"}\n'
