@@ -30,6 +30,20 @@ LATEST = "latest.pt"
 _SNAPSHOT = re.compile(r"episode-(\d+)\.pt")
 
 
+def check_periodic(every: object, folder: object) -> None:
+    """Periodic checkpoints need both a period (an integer >= 0; 0: none) and a folder."""
+    if not isinstance(every, int) or isinstance(every, bool) or every < 0:
+        raise ValueError(f"checkpoint_every must be an integer >= 0, got {every!r}")
+    if bool(every) != bool(folder):
+        raise ValueError("checkpoint_every and checkpoint_dir go together (one needs the other)")
+
+
+def clear_stale(folder: str | Path) -> None:
+    """Remove the temporary files a killed writer left (the checkpoints themselves are whole)."""
+    for tmp in Path(folder).glob(".*.pt.*.tmp"):
+        tmp.unlink(missing_ok=True)
+
+
 def snapshot_name(episodes: int) -> str:
     return f"episode-{episodes:06d}.pt"
 

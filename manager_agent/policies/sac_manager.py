@@ -28,13 +28,10 @@ Episodes are keyed by (sim_id, episode), so several simulators can feed one mana
 training order-dependent (not bit-reproducible); a single simulator is reproducible from
 ``seed``. The manager never imports the simulator: it reads only hellos and events.
 
-Checkpoints (``manager_agent.learning.checkpoints``): ``checkpoint_every`` N finished episodes
-into ``checkpoint_dir`` (``latest.pt``, everything a resumed run needs to continue exactly:
-nets, optimizers, schedule position, the replay's contents and every random stream; and an
-``episode-NNNNNN.pt`` snapshot of the policy for learning curves). Given with ``checkpoint``,
-the SAC settings must be the checkpoint's (a different one is an error: a saved net cannot
-change shape, and a silently different run is worse); greedy, first_choice, the logs, the
-checkpoint settings and save_path apply.
+Checkpoints (``manager_agent.learning.checkpoints``), every ``checkpoint_every`` episodes in
+``checkpoint_dir``: ``latest.pt`` (all a resumed run needs to continue exactly) and a policy
+snapshot ``episode-NNNNNN.pt``. With ``checkpoint``, SAC settings must be the checkpoint's (a
+saved net cannot change; a silently other run is worse); the others apply.
 """
 
 from __future__ import annotations
@@ -98,14 +95,11 @@ class SACManager(Manager):
         sac: Mapping[str, Any] | None = None,
         **overrides: Any,
     ) -> None:
-        """``config``: a SACConfig, a mapping or a TOML path; ``overrides``: SACConfig fields
-        (so ``--manager-config`` keys work directly, at its top level or in its ``[sac]`` table,
-        which arrives here as ``sac``). ``checkpoint``: a file or a checkpoint folder (its
-        latest.pt) to load, continuing its schedule; ``save_path``: where close() saves;
-        ``log_path`` / ``csv_path`` / ``tensorboard_dir``: the training logs (JSONL, CSV, a
-        TensorBoard folder); ``checkpoint_every`` / ``checkpoint_dir``: periodic checkpoints.
-        ``seed`` (default 0) seeds a new run; a resumed training run continues the checkpoint's
-        random streams, so a seed other than the checkpoint's is an error there."""
+        """``config``: a SACConfig, a mapping or a TOML path; ``overrides`` (and the ``[sac]``
+        table of ``--manager-config``, as ``sac``): SACConfig fields. ``checkpoint``: a file or
+        a checkpoint folder (its latest.pt) to continue; ``save_path``: where close() saves;
+        the logs: JSONL, CSV, a TensorBoard folder. ``seed`` (default 0); a resumed training
+        run continues the checkpoint's random streams: another seed is an error there."""
         torch.set_num_threads(1)  # decide() latency: one thread beats a pool for tiny nets
         for name, flag in (("greedy", greedy), ("first_choice", first_choice)):
             if not isinstance(flag, bool):
@@ -114,16 +108,7 @@ class SACManager(Manager):
             raise ValueError(
                 f"first_choice must be true or false and needs greedy, got {first_choice!r}"
             )
-        if (
-            not isinstance(checkpoint_every, int)
-            or isinstance(checkpoint_every, bool)
-            or checkpoint_every < 0
-        ):
-            raise ValueError(f"checkpoint_every must be an integer >= 0, got {checkpoint_every!r}")
-        if bool(checkpoint_every) != bool(checkpoint_dir):
-            raise ValueError(
-                "checkpoint_every and checkpoint_dir go together (one needs the other)"
-            )
+        ckpt.check_periodic(checkpoint_every, checkpoint_dir)
         self.first_choice, self.greedy = first_choice, greedy
         self.checkpoint_every = checkpoint_every
         self.checkpoint_dir = Path(checkpoint_dir) if checkpoint_dir else None
@@ -156,6 +141,10 @@ class SACManager(Manager):
             self._restore(path, st)
             resume_after = None if greedy else self.episodes_done
         self._log = TrainingLog(log_path, csv_path, tensorboard_dir, resume_after)
+        if self.checkpoint_dir is not None and resume_after is not None:
+            ckpt.clear_stale(self.checkpoint_dir)
+            if resume_after % self.checkpoint_every == 0:
+                self._snapshot()
 
     # ------------------------------------------------------------------ set-up
     def _build(self, obs_dim: int, drivers: tuple[str, ...]) -> None:
@@ -380,14 +369,19 @@ class SACManager(Manager):
         ckpt.save_atomically(self.state(), path)
 
     def checkpoint(self) -> None:
-        """The periodic checkpoint: a policy snapshot, then latest.pt (the logs flushed first,
-        so that they never lag behind what a resumed run continues from)."""
+        """The periodic checkpoint: latest.pt, then the policy snapshot (the logs flushed
+        first, so they never lag behind what a resumed run continues from)."""
         assert self.checkpoint_dir is not None
         self._log.flush()
-        ckpt.save_atomically(
-            self.state(replay=False), self.checkpoint_dir / ckpt.snapshot_name(self.episodes_done)
-        )
         self.save(self.checkpoint_dir / ckpt.LATEST)
+        self._snapshot()
+
+    def _snapshot(self) -> None:
+        """This episode count's policy snapshot (again on resume, if a kill came before it)."""
+        assert self.checkpoint_dir is not None
+        path = self.checkpoint_dir / ckpt.snapshot_name(self.episodes_done)
+        if not path.exists():
+            ckpt.save_atomically(self.state(replay=False), path)
 
     def _restore(self, path: Path, st: dict[str, Any]) -> None:
         self._build(int(st["obs_dim"]), tuple(st["drivers"]))
