@@ -24,7 +24,6 @@ from pathlib import Path
 from tqdm import tqdm
 
 from experiments.processes import ManagerExited, TqdmLogHandler, run_cell
-from experiments.stats import format_summary, summarize
 from manager_agent.cli import add_manager_options, check_manager_name
 from protocol.process import StopSignals
 from protocol.program import ProgramParser, add_common_options, quiet_broken_pipe, setup_logging
@@ -158,6 +157,7 @@ def main(argv: list[str] | None = None) -> int:
 def summarise(args: argparse.Namespace, results: Path, before: int, code: int) -> int:
     """Print this run's table (stdout) and return ``code``; a run without a single episode
     prints one line instead of an empty table."""
+    from experiments.stats import format_summary, summarize  # scipy: only for the table
     from sim_server.results import read_results
 
     episodes = read_results(results)[1][before:] if results.exists() else []
