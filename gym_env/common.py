@@ -135,13 +135,21 @@ def event_info(
 
 
 def terminal_info(info: dict[str, Any], tracker: RewardTracker, outcome: str) -> dict[str, Any]:
-    """Add the episode's summary to the info of its last step."""
+    """Add the episode's summary to the info of its last step.
+
+    ``is_success`` is Stable-Baselines3's convention (read by its ``Monitor`` ``info_keywords``,
+    its rollout logger and ``EvalCallback``): True iff the goal was reached, so n_g reaches
+    SB3's logs as ``success_rate``. An aborted remote attempt gets no ``is_success``: it is
+    neither a success nor a failure of the policy, and SB3 skips episodes without the key.
+    """
     info["episode_reward"] = (
         0.0 if outcome == "aborted" else tracker.episode_reward(outcome == "goal")
     )
     info["onset_counts"] = dict(tracker.tally.onsets)
     info["decisions"] = tracker.tally.decisions
     info["goal"] = outcome == "goal"
+    if outcome != "aborted":
+        info["is_success"] = outcome == "goal"
     return info
 
 

@@ -11,8 +11,9 @@ nothing, as in the paper. So the agent's "time" is decision points, not simulato
 Episodes. Each ``reset`` starts one simulator episode, identified by (episode seed, task):
 
 * ``order="random"`` (default): both drawn from the env's ``np_random``, the episode seed
-  uniformly from ``episode_seeds`` (default :data:`TRAIN_SEEDS`, disjoint from the test seeds
-  of ``experiments``), the task uniformly from ``tasks``. ``reset(seed=s)`` makes the sequence
+  uniformly from ``episode_seeds`` (default :data:`gym_env.seeds.TRAIN_SEEDS`, disjoint from
+  every test, calibration and validation seed; the env refuses reserved seeds unless
+  ``allow_reserved_seeds=True``), the task uniformly from ``tasks``. ``reset(seed=s)`` makes the sequence
   of episodes reproducible, as Gymnasium expects.
 * ``order="cycle"``: every seed of ``episode_seeds`` with every task, in ``sim-server``'s order
   (``for seed in seeds: for task in tasks``), then again; ``reset(seed=...)`` restarts the
@@ -23,7 +24,11 @@ Episodes. Each ``reset`` starts one simulator episode, identified by (episode se
 Reward (``reward_mode``): see :data:`gym_env.common.REWARD_MODES`. ``terminated`` is a goal or
 a collision, ``truncated`` the simulator's time limit. ``info`` carries the event's cues,
 onsets (since the previous point), the driver that was in control, the outcome, the episode
-seed and task; the last step adds the episode's reward R, onset counts and decision count.
+seed and task; the last step adds the episode's reward R, onset counts, decision count and
+``is_success`` (Stable-Baselines3's key: ``Monitor`` and ``EvalCallback`` log its rate).
+
+Rendering (:mod:`gym_env.render`): ``render_mode="rgb_array"`` returns the current world as an
+HxWx3 uint8 array; ``"human"`` plays each step's simulator steps in a pygame window.
 """
 
 from __future__ import annotations
@@ -34,6 +39,7 @@ from typing import Any, Final, SupportsFloat
 import gymnasium as gym
 import numpy as np
 
+from gym_env import render as rendering
 from gym_env.common import (
     RewardTracker,
     action_space,
@@ -44,6 +50,7 @@ from gym_env.common import (
     terminal_info,
     to_obs,
 )
+from gym_env.seeds import TRAIN_SEEDS, check_training_seeds
 from manager_agent.learning.reward import RewardConfig
 from protocol import ASKING_RULES
 from sim_server.episodes import TASKS, DecisionPoint, Episode, EpisodeResult, Scenario
@@ -51,9 +58,6 @@ from sim_server.episodes.observation import ObservationBuilder
 from sim_server.episodes.scenario_config import ScenarioConfig, load_scenario
 from sim_server.teams import Team, load_team
 
-#: Episode seeds the env trains on by default: below ``experiments.train_inprocess.TEST_SEED0``
-#: (1_000_000), so nothing trained through the env has seen a test seed.
-TRAIN_SEEDS: Final = range(0, 1_000_000)
 ORDERS: Final = ("random", "cycle")
 #: How many draws ``reset`` tries when an episode would end at its very start (a layout that
 #: collides at step 0: never seen in practice, but Gymnasium's reset cannot return a terminal).
@@ -75,7 +79,10 @@ def parse_tasks(tasks: str | Iterable[str], offered: Sequence[str] = TASKS) -> t
 class ManagerEnv(gym.Env[np.ndarray, np.int64]):
     """The manager's decision problem on ``sim_server.episodes``: one step, one delegation."""
 
-    metadata: Mapping[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 10}
+    metadata: Mapping[str, Any] = {
+        "render_modes": list(rendering.RENDER_MODES),
+        "render_fps": rendering.RENDER_FPS,
+    }
 
     def __init__(
         self,
@@ -90,11 +97,15 @@ class ManagerEnv(gym.Env[np.ndarray, np.int64]):
         scenario: ScenarioConfig | Mapping[str, Any] | str | None = None,
         reward: RewardConfig | Mapping[str, Any] | None = None,
         render_mode: str | None = None,
+        allow_reserved_seeds: bool = False,
     ) -> None:
         """``team``: a built-in team name, a team TOML path, or a Team. ``seed``: used by the
         first ``reset()`` that is given none, so ``gymnasium.make(..., seed=3)`` alone is
         reproducible. ``scenario``: ScenarioConfig fields or a scenario file (defaults: the
-        experiments'). ``tasks``: default, every task the scenario's map offers."""
+        experiments'). ``tasks``: default, every task the scenario's map offers.
+        ``episode_seeds`` touching a test, calibration or validation seed raise ValueError
+        unless ``allow_reserved_seeds`` (an evaluation env). ``render_mode``: None,
+        ``"rgb_array"`` or ``"human"`` (raises here when it cannot work)."""
         self.team = team if isinstance(team, Team) else load_team(team)
         if not isinstance(scenario, ScenarioConfig):
             scenario = load_scenario(scenario)
@@ -108,12 +119,13 @@ class ManagerEnv(gym.Env[np.ndarray, np.int64]):
             )
         if order not in ORDERS:
             raise ValueError(f"order must be one of {list(ORDERS)}, got {order!r}")
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        rendering.check_render_mode(render_mode)
         self.asking_rule, self.observe_contexts, self.order = asking_rule, observe_contexts, order
         self.episode_seeds: Sequence[int] = TRAIN_SEEDS if episode_seeds is None else episode_seeds
         if len(self.episode_seeds) == 0:
             raise ValueError("episode_seeds is empty")
+        check_training_seeds(self.episode_seeds, allow_reserved_seeds)
+        self.allow_reserved_seeds = bool(allow_reserved_seeds)
         self._tracker = RewardTracker(reward_mode, reward_config(reward))
         self.reward_mode = reward_mode
         self.render_mode = render_mode
@@ -128,6 +140,9 @@ class ManagerEnv(gym.Env[np.ndarray, np.int64]):
         #: The running episode (researchers may inspect it; stepping it directly breaks the env).
         self.episode: Episode | None = None
         self._point: DecisionPoint | None = None
+        #: Human mode: the window, and the simulator step it shows.
+        self._window = rendering.Window(f"{self.team.name}") if render_mode == "human" else None
+        self._shown_step: int | None = None
 
     # ------------------------------------------------------------------ Gymnasium API
     def reset(
@@ -146,8 +161,15 @@ class ManagerEnv(gym.Env[np.ndarray, np.int64]):
             ep_seed, task = self._next_episode(options)
             if task not in self.scenario.tasks:
                 raise ValueError(f"unknown task {task!r}; tasks: {list(self.scenario.tasks)}")
+            self._shown_step = None
             episode = Episode(
-                self.scenario, self.team, task, ep_seed, self.asking_rule, self.observe_contexts
+                self.scenario,
+                self.team,
+                task,
+                ep_seed,
+                self.asking_rule,
+                self.observe_contexts,
+                on_step=self._show_step if self._window is not None else None,
             )
             point = episode.next_point()
             if not point.terminal:
@@ -161,6 +183,8 @@ class ManagerEnv(gym.Env[np.ndarray, np.int64]):
             raise RuntimeError(f"{_MAX_REDRAWS} episodes in a row ended at their start")
         self.episode, self._point = episode, point
         self._tracker.start(point.onsets)
+        if self._window is not None:
+            self.render()
         return to_obs(point.obs), self._info(point)
 
     def step(
@@ -178,26 +202,34 @@ class ManagerEnv(gym.Env[np.ndarray, np.int64]):
         info = self._info(point)
         if point.terminal:
             terminal_info(info, self._tracker, point.outcome or "")
+        if self._window is not None:
+            self.render()
         return to_obs(point.obs), reward, terminated, truncated, info
 
     def render(self) -> np.ndarray | None:
-        """The current decision point as an RGB array (needs Pillow: the ``render`` extra)."""
+        """``rgb_array``: the world at the current decision point, HxWx3 uint8. ``human``:
+        the window already showed every simulator step as it ran (reset and step call this
+        themselves, as is Gymnasium's convention); shows the current one if not, returns None."""
         if self.render_mode is None:
-            gym.logger.warn("render() called with render_mode=None; pass render_mode='rgb_array'")
+            gym.logger.warn(
+                "render() called with render_mode=None; pass render_mode='rgb_array' or 'human'"
+            )
             return None
-        if self.episode is None:
-            raise RuntimeError("call reset() before render()")
-        from sim_server.render.frames import Frame, draw_frame  # Pillow only when rendering
-
         ep = self.episode
-        frame = Frame(
-            ep.step_count,
-            ep.controller,
-            tuple(c.path.pose(c.s) for c in ep.cars),
-            tuple(ep.is_active(c.id) for c in ep.cars),
-            self._point.cues if self._point is not None else (),
-        )
-        return np.asarray(draw_frame(self.scenario, self.team, ep, frame), dtype=np.uint8)
+        if ep is None:
+            raise RuntimeError("call reset() before render()")
+        cues = self._point.cues if self._point is not None else ()
+        if self._window is None:
+            return rendering.frame_array(self.scenario, self.team, ep, cues)
+        if self._shown_step != ep.step_count:
+            self._show_step(ep, cues)
+        return None
+
+    def close(self) -> None:
+        """Close the human window, if any (idempotent)."""
+        if self._window is not None:
+            self._window.close()
+        super().close()
 
     # ------------------------------------------------------------------ extras
     def result(self) -> EpisodeResult:
@@ -207,6 +239,12 @@ class ManagerEnv(gym.Env[np.ndarray, np.int64]):
         return self.episode.result()
 
     # ------------------------------------------------------------------ internals
+    def _show_step(self, ep: Episode, cues: tuple[str, ...]) -> None:
+        """Human mode: show this simulator step in the window (the episode's step hook)."""
+        assert self._window is not None
+        self._window.show([rendering.frame_array(self.scenario, self.team, ep, cues)])
+        self._shown_step = ep.step_count
+
     def _next_episode(self, options: Mapping[str, Any]) -> tuple[int, str]:
         seeds, tasks = self.episode_seeds, self.tasks
         if self.order == "cycle":

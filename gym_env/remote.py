@@ -108,6 +108,19 @@ def fetch_hello(
         time.sleep(0.1)
 
 
+def no_rendering(render_mode: str | None) -> None:
+    """The remote env cannot draw: the events carry the manager's observation vector (scaled
+    features, a few nearby cars), not the world's geometry, so a frame drawn from them would
+    be a guess. Refused before any Zenoh session opens."""
+    if render_mode is not None:
+        raise ValueError(
+            f"render_mode={render_mode!r}: the remote env has no world to draw (its events "
+            "carry only the manager's observation); render in-process with "
+            "HybridDelegation-v0 on the same team and seeds, or replay the simulator's "
+            "results file with 'sim-server render'"
+        )
+
+
 def _close_quietly(links: list[ManagerLink], session: zenoh.Session) -> None:
     """Withdraw the manager (its link), then close the session."""
     for link in links:
@@ -140,11 +153,15 @@ class RemoteManagerEnv(gym.Env[np.ndarray, np.int64]):
         event_timeout_s: float = 30.0,
         gone_timeout_s: float = 2.0,
         seed: int | None = None,
+        render_mode: str | None = None,
     ) -> None:
         """``sim_id``: the simulator to serve (None: the only one under ``prefix``).
         ``connect``/``listen``: Zenoh endpoints, or a full ``transport``. ``event_timeout_s``:
         how long reset/step wait for an event; ``gone_timeout_s``: how long a simulator may
-        be absent (liveliness) before reset or step gives up on it."""
+        be absent (liveliness) before reset or step gives up on it. ``render_mode`` must be
+        None: see :func:`no_rendering`."""
+        no_rendering(render_mode)
+        self.render_mode = None
         self.keys = KeySpace(prefix)
         self.transport = transport or TransportConfig(listen=tuple(listen), connect=tuple(connect))
         self.manager_id = check_id(manager_id or f"gym-{uuid.uuid4().hex[:8]}", "manager_id")

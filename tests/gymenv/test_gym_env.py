@@ -14,6 +14,7 @@ gym = pytest.importorskip("gymnasium")
 from gymnasium.utils.env_checker import check_env  # noqa: E402
 
 import gym_env  # noqa: E402
+from gym_env import seeds  # noqa: E402
 from gym_env.inprocess import TRAIN_SEEDS, ManagerEnv  # noqa: E402
 from manager_agent.learning.reward import episodic_reward  # noqa: E402
 from sim_server.episodes import Episode, Scenario  # noqa: E402
@@ -41,8 +42,11 @@ def rollout(env, policy, seed=None, options=None):
             return observations, actions, rewards, infos, terminated, truncated
 
 
-def test_check_env_passes_on_the_env_and_through_make():
+def test_check_env_passes_on_the_env_and_through_make(monkeypatch):
     check_env(ManagerEnv(team=TEAM), skip_render_check=True)
+    # The render check makes an env in every declared mode, "human" too: an off-screen SDL
+    # driver gives it a (real, invisible) pygame window.
+    monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")
     env = gym.make(gym_env.INPROCESS_ID, team="distracted_none", seed=0)
     check_env(env.unwrapped)
     env.close()
@@ -137,14 +141,16 @@ def test_dense_reward_sums_to_the_episodic_reward():
 
 
 def test_cycle_order_replays_sim_server_order():
-    env = ManagerEnv(team=TEAM, tasks="left,right", episode_seeds=[5, 6], order="cycle")
+    seeds = [100_005, 100_006]
+    env = ManagerEnv(team=TEAM, tasks="left,right", episode_seeds=seeds, order="cycle")
     seen = []
     for k in range(5):
         _, info = env.reset(seed=0 if k == 0 else None)
         seen.append((info["seed"], info["task"]))
-    assert seen == [(5, "left"), (5, "right"), (6, "left"), (6, "right"), (5, "left")]
+    a, b = seeds
+    assert seen == [(a, "left"), (a, "right"), (b, "left"), (b, "right"), (a, "left")]
     env.reset(seed=1)  # a seed restarts the cycle
-    assert env.reset()[1]["seed"] == 5
+    assert env.reset()[1]["seed"] == a
 
 
 def test_the_env_refuses_what_it_cannot_do():
@@ -196,10 +202,8 @@ def test_ids_are_registered_and_the_remote_env_needs_no_simulator_code():
     assert done.returncode == 0, done.stderr + done.stdout
 
 
-def test_training_seeds_never_reach_the_test_seeds():
-    from experiments.train_inprocess import TEST_SEED0
-
-    assert TRAIN_SEEDS.start == 0 and TRAIN_SEEDS.stop <= TEST_SEED0
+def test_the_default_training_seeds_are_the_projects_training_range():
+    assert ManagerEnv(team=TEAM).episode_seeds is TRAIN_SEEDS is seeds.TRAIN_SEEDS
 
 
 def test_the_env_follows_a_scenario_on_another_map():

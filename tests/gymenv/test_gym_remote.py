@@ -73,7 +73,13 @@ def test_the_same_seeds_and_delegations_give_the_same_episode_in_process_and_ove
         remote.close()
     assert procs.wait("sim-a", 15) == 0, procs.err("sim-a")
 
-    local = ManagerEnv(team=TEAM, episode_seeds=SEEDS, order="cycle", reward_mode="dense")
+    local = ManagerEnv(
+        team=TEAM,
+        episode_seeds=SEEDS,
+        order="cycle",
+        reward_mode="dense",
+        allow_reserved_seeds=True,
+    )  # the simulator's own test seeds, replayed, not trained on
     assert local.observation_space == remote.observation_space
     assert local.action_space == remote.action_space
     assert local.obs_names == remote.unwrapped.obs_names
