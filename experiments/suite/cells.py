@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 from dataclasses import asdict
@@ -22,6 +23,7 @@ from tqdm import tqdm
 from experiments.calibrate import rate, solo_outcomes, task_best
 from experiments.processes import run_cell
 from experiments.references import run_reference
+from experiments.suite.curves import checkpoint_every, evaluate_curve, validation_seeds
 from experiments.suite.spec import Suite
 from sim_server.episodes import ScenarioConfig
 from sim_server.references import LookaheadBudget
@@ -32,7 +34,13 @@ from sim_server.teams import load_team
 def claim_scenario(out: Path, suite: Suite) -> str | None:
     """Resuming reuses every finished cell, checkpoint and model in ``out``: they must all
     be of this suite's scenario. Records it in ``out/scenario.json`` (a folder written before
-    scenarios were recorded holds the default's). Returns what is wrong, or None."""
+    scenarios were recorded holds the default's). Returns what is wrong, or None; also when
+    the SAC learning curves' validation seeds would meet the suite's own seeds."""
+    if "sac" in suite.controls:
+        try:
+            validation_seeds(suite)
+        except ValueError as exc:
+            return str(exc)
     record = out / "scenario.json"
     mine = suite.build_scenario().config.to_mapping()
     if suite.asking_rule != "every_step":  # a folder of the default rule has no such key
@@ -132,16 +140,23 @@ def run_team(suite: Suite, team_name: str, out: Path, bar: tqdm, scenario_args: 
             first = suite.train_seed0 + 10_000 * k
             if not ckpt.exists():
                 cfg = cells / f"sac-s{k}.train.toml"
+                snapshots = cells / f"sac-s{k}.checkpoints"  # for the learning curve
                 cfg.write_text(
                     _toml(
                         {
                             "save_path": str(ckpt),
                             "log_path": str(cells / f"sac-s{k}.train.log.jsonl"),
+                            "csv_path": str(cells / f"sac-s{k}.train.csv"),
+                            "checkpoint_every": checkpoint_every(suite),
+                            "checkpoint_dir": str(snapshots),
                         },
                         suite.sac,
                     )
                 )
-                (cells / f"sac-s{k}.train.jsonl").unlink(missing_ok=True)
+                # a training run starts afresh: nothing of an unfinished one may mix in
+                for stale in ("train.jsonl", "train.log.jsonl", "train.csv", "curve.json"):
+                    (cells / f"sac-s{k}.{stale}").unlink(missing_ok=True)
+                shutil.rmtree(snapshots, ignore_errors=True)
                 cell(
                     f"sac-s{k}.train",
                     n_train_seeds * len(suite.tasks),
@@ -150,8 +165,11 @@ def run_team(suite: Suite, team_name: str, out: Path, bar: tqdm, scenario_args: 
                     manager_config=cfg,
                     manager_seed=k,
                 )
+                (snapshots / "latest.pt").unlink(missing_ok=True)  # sac-s<k>.pt holds it all
             else:
                 bar.update(n_train_seeds * len(suite.tasks))
+            bar.set_postfix_str(f"{team.name}: sac-s{k} learning curve")
+            evaluate_curve(suite, team_name, cells, k)
             # the trained policy greedily, and (sac-first) frozen after its first decision
             variants = {"": {}, "-first": {"first_choice": True}}
             for suffix, extra in variants.items():
