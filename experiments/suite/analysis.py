@@ -1,22 +1,27 @@
-"""Analysis of a suite's cells: n_g per task with Wilson intervals, paired McNemar tests on the
-same seeds, the target verdicts, and what happens within the episodes (switches, where they
-happen, and SAC's gain over the per-task choice split into its first choice and its switching).
+"""Analysis of a suite's cells: n_g per task with Wilson intervals, mean decisions with t
+intervals, paired exact McNemar tests on the same seeds with Benjamini-Hochberg q-values, the
+mean over training seeds with a bootstrap interval, the target verdicts (``targets``), and what
+happens within the episodes (switches, where they happen, and SAC's gain over the per-task
+choice split into its first choice and its switching). docs/statistics.md gives the methods.
 """
 
 from __future__ import annotations
 
+import re
 from collections import Counter
 from pathlib import Path
 from typing import Any
 
-from experiments.stats import mcnemar, wilson
-from experiments.suite.spec import NON_INFERIORITY, Suite
+import numpy as np
+
+from experiments.stats import bh_q_values, mcnemar, mean_ci, seeds_bootstrap_ci, wilson
+from experiments.suite.spec import Suite
+from experiments.suite.targets import targets, team_kind
 from protocol import CUE_COSTS
 from sim_server.results import read_results
 from sim_server.teams import load_team
 
-LOOKAHEAD_SHARE = 0.90  # target: a learned manager reaches this share of the lookahead's n_g
-CLEAR_GAIN = 0.05  # where the lookahead beats task-best by this, a manager must beat it too
+SEEDED = re.compile(r"^(?P<algo>[a-z0-9]+)-s(?P<seed>\d+)(?P<variant>-first)?$")  # sac-s0-first
 
 
 def is_manager(name: str) -> bool:
@@ -39,41 +44,81 @@ def analyse_team(suite: Suite, team_name: str, out: Path) -> dict[str, Any]:
         if name.endswith(".train") or name.endswith(".log") or name == "oracle":
             continue
         controls[name] = _outcomes(path, suite)
-    by_task: dict[str, dict[str, Any]] = {}
-    for name, recs in controls.items():
-        by_task[name] = {}
-        for task in [*suite.tasks, "all"]:
-            ks = [k for k in keys if task in ("all", k[0])]
-            goals = [recs[k]["outcome"] == "goal" for k in ks]
-            n, g = len(goals), sum(goals)
-            lo, hi = wilson(g, n)
-            on = {c: sum(recs[k]["onset_counts"].get(c, 0) for k in ks) / n for c in CUE_COSTS}
-            by_task[name][task] = {
-                "n": n,
-                "n_g": g / n,
-                "ci95": [lo, hi],
-                "decisions": sum(len(recs[k]["decisions"]) for k in ks) / n,
-                "onsets": on,
-            }
-    oracle_path = cells / "oracle.jsonl"
-    oracle: dict[str, Any] = {}
-    if oracle_path.exists():
-        _, eps = read_results(oracle_path)
-        recs = {(e["task"], e["seed"]): e["outcome"] for e in eps}
-        for task in [*suite.tasks, "all"]:
-            ks = [k for k in keys if task in ("all", k[0])]
-            known = sum(recs[k] == "success" for k in ks)
-            unknown = sum(recs[k] == "unknown" for k in ks)
-            oracle[task] = {
-                "n": len(ks),
-                "lower": known / len(ks),
-                "upper": (known + unknown) / len(ks),
-                "unknown": unknown,
-            }
-    # Paired comparisons on the same seeds: every manager (and the lookahead) against each
-    # solo driver, random, the per-task choice and the lookahead; each first-choice variant
-    # against the per-task choice and its own manager (the decomposition).
-    paired: dict[str, Any] = {}
+    by_task = {name: per_task(recs, keys, suite.tasks) for name, recs in controls.items()}
+    paired = paired_tests(team, controls, keys, suite.tasks)
+    managers = [c for c in by_task if is_manager(c)]
+    goals = targets(team, managers, by_task, paired, suite.tasks)
+    return {
+        "team": team.name,
+        "kind": team_kind(team),
+        "car_colours": car_colours(suite, team),
+        "drivers": list(team.driver_names),
+        "controls": by_task,
+        "aggregates": aggregates(controls, keys, suite.tasks),
+        "oracle": oracle_bounds(cells / "oracle.jsonl", keys, suite.tasks),
+        "paired": paired,
+        "targets": goals,
+        "multiplicity": {
+            "comparisons": len(paired),
+            "method": "Benjamini-Hochberg",
+            "targets": sorted({k for v in goals.values() for k in v["comparisons"]}),
+        },
+        "within": within_episode(controls, keys),
+        "decomposition": decomposition(controls, paired),
+    }
+
+
+def _task_keys(keys: list[tuple[str, int]], task: str) -> list[tuple[str, int]]:
+    return [k for k in keys if task in ("all", k[0])]
+
+
+def per_task(recs: dict, keys: list[tuple[str, int]], tasks: list[str]) -> dict[str, Any]:
+    """One control's row: per task and over all tasks, n_g with its Wilson interval, mean
+    decisions per episode with its t interval, mean cue onsets per episode."""
+    out: dict[str, Any] = {}
+    for task in [*tasks, "all"]:
+        ks = _task_keys(keys, task)
+        goals = [recs[k]["outcome"] == "goal" for k in ks]
+        n, g = len(goals), sum(goals)
+        decisions = [len(recs[k]["decisions"]) for k in ks]
+        out[task] = {
+            "n": n,
+            "n_g": g / n,
+            "ci95": list(wilson(g, n)),
+            "decisions": sum(decisions) / n,
+            "decisions_ci95": list(mean_ci(decisions)),
+            "onsets": {
+                c: sum(recs[k]["onset_counts"].get(c, 0) for k in ks) / n for c in CUE_COSTS
+            },
+        }
+    return out
+
+
+def oracle_bounds(path: Path, keys: list[tuple[str, int]], tasks: list[str]) -> dict[str, Any]:
+    """The oracle's bounds per task: known successes, and known plus unknown ones, over N."""
+    if not path.exists():
+        return {}
+    _, eps = read_results(path)
+    recs = {(e["task"], e["seed"]): e["outcome"] for e in eps}
+    out = {}
+    for task in [*tasks, "all"]:
+        ks = _task_keys(keys, task)
+        known = sum(recs[k] == "success" for k in ks)
+        unknown = sum(recs[k] == "unknown" for k in ks)
+        out[task] = {
+            "n": len(ks),
+            "lower": known / len(ks),
+            "upper": (known + unknown) / len(ks),
+            "unknown": unknown,
+        }
+    return out
+
+
+def paired_tests(team, controls: dict[str, dict], keys, tasks: list[str]) -> dict[str, Any]:
+    """Paired comparisons on the same seeds: every manager (and the lookahead) against each
+    solo driver, random, the per-task choice and the lookahead; each first-choice variant
+    against the per-task choice and its own manager (the decomposition). Every comparison gets
+    its Benjamini-Hochberg q-value within the team's family of comparisons."""
     solos = [f"solo-{d}" for d in team.driver_names if f"solo-{d}" in controls]
     pairs = [
         (m, o)
@@ -84,24 +129,48 @@ def analyse_team(suite: Suite, team_name: str, out: Path) -> dict[str, Any]:
     for first in [c for c in controls if c.endswith("-first")]:
         pairs += [(first, "task-best"), (first.removesuffix("-first"), first)]
     pairs = [(a, b) for a, b in pairs if a in controls and b in controls]
+    paired: dict[str, Any] = {}
     for a_name, b_name in pairs:
-        for task in [*suite.tasks, "all"]:
-            ks = [k for k in keys if task in ("all", k[0])]
+        for task in [*tasks, "all"]:
+            ks = _task_keys(keys, task)
             a = [controls[a_name][k]["outcome"] == "goal" for k in ks]
             b = [controls[b_name][k]["outcome"] == "goal" for k in ks]
             paired[f"{a_name} vs {b_name} / {task}"] = mcnemar(a, b)
-    return {
-        "team": team.name,
-        "kind": team_kind(team),
-        "car_colours": car_colours(suite, team),
-        "drivers": list(team.driver_names),
-        "controls": by_task,
-        "oracle": oracle,
-        "paired": paired,
-        "targets": targets(team, by_task, paired, suite),
-        "within": within_episode(controls, keys),
-        "decomposition": decomposition(controls, paired),
-    }
+    qs = bh_q_values([r["p_value"] for r in paired.values()])
+    for r, q in zip(paired.values(), qs, strict=True):
+        r["q_value"] = q
+    return paired
+
+
+def seed_families(names: list[str]) -> dict[str, list[str]]:
+    """Controls trained on several seeds, by family: {"sac": ["sac-s0", "sac-s1"],
+    "sac-first": [...]}, in seed order; only families with at least two seeds."""
+    fams: dict[str, list[tuple[int, str]]] = {}
+    for name in names:
+        m = SEEDED.match(name)
+        if m:
+            fam = m["algo"] + (m["variant"] or "")
+            fams.setdefault(fam, []).append((int(m["seed"]), name))
+    return {f: [n for _, n in sorted(v)] for f, v in fams.items() if len(v) >= 2}
+
+
+def aggregates(controls: dict[str, dict], keys, tasks: list[str]) -> dict[str, Any]:
+    """Per family of seeded controls: the mean n_g over its training seeds, per task and over
+    all tasks, with a bootstrap interval over seeds and test episodes (stratified by task)."""
+    out: dict[str, Any] = {}
+    for fam, seeds in seed_families(list(controls)).items():
+        blocks = {
+            t: np.array(
+                [[controls[s][k]["outcome"] == "goal" for k in _task_keys(keys, t)] for s in seeds]
+            )
+            for t in tasks
+        }
+        per: dict[str, Any] = {}
+        for task in [*tasks, "all"]:
+            n_g, ci = seeds_bootstrap_ci(list(blocks.values()) if task == "all" else [blocks[task]])
+            per[task] = {"n_g": n_g, "ci95": list(ci)}
+        out[fam] = {"seeds": seeds, "tasks": per}
+    return out
 
 
 def decomposition(controls: dict[str, dict], paired: dict[str, Any]) -> dict[str, Any]:
@@ -178,79 +247,3 @@ def car_colours(suite: Suite, team) -> str:
         if n
         else "left as the scenario's palette draws them (the team's choice)"
     )
-
-
-def team_kind(team) -> str:
-    """Biased: one driver is error-free; mixed: every driver has a degraded context."""
-    return "biased" if any(d.context.kind == "none" for d in team.drivers) else "mixed"
-
-
-def targets(team, by_task, paired, suite: Suite) -> dict[str, Any]:
-    """The suite's targets (docs/delegation.md), by paired tests on the same seeds."""
-    sacs = [c for c in by_task if c.startswith("sac") and is_manager(c)]
-    if not sacs:
-        return {}
-    out = {}
-    for sac in sacs:
-        if team_kind(team) == "biased":
-            free = next(f"solo-{d.name}" for d in team.drivers if d.context.kind == "none")
-            worst = min(paired[f"{sac} vs {free} / {t}"]["diff_ci95"][0] for t in suite.tasks)
-            ok = all(
-                paired[f"{sac} vs {free} / {t}"]["diff_ci95"][0] >= -NON_INFERIORITY
-                for t in suite.tasks
-            )
-            out[sac] = {
-                "rule": f"not worse than {free} by more than {NON_INFERIORITY:.0%} on any task "
-                "(lower 95 % bound of the paired difference)",
-                "met": ok,
-                "worst_lower_bound": worst,
-            }
-        else:
-            solos = [c for c in by_task if c.startswith("solo-")]
-            best = max(solos, key=lambda c: by_task[c]["all"]["n_g"])
-            beats = by_task[sac]["all"]["n_g"] > by_task[best]["all"]["n_g"]
-            sig_worse = [
-                t
-                for t in suite.tasks
-                if paired[f"{sac} vs {best} / {t}"]["p_value"] < 0.05
-                and paired[f"{sac} vs {best} / {t}"]["diff"] < 0
-            ]
-            out[sac] = {
-                "rule": f"beats the best solo ({best}) over all tasks and is not "
-                "significantly worse (McNemar p < 0.05) on any task",
-                "met": beats and not sig_worse,
-                "best_solo": best,
-                "significantly_worse_on": sig_worse,
-            }
-            out.update(delegation_targets(sac, by_task, paired))
-    return out
-
-
-def delegation_targets(sac: str, by_task, paired) -> dict[str, Any]:
-    """A mixed team's targets against the references: above the per-task choice (significantly
-    so where the lookahead shows a clear gain over it) and near the lookahead."""
-    out: dict[str, Any] = {}
-    ng = {c: by_task[c]["all"]["n_g"] for c in by_task}
-    if "task-best" in ng:
-        vs = paired[f"{sac} vs task-best / all"]
-        clear = "lookahead" in ng and ng["lookahead"] >= ng["task-best"] + CLEAR_GAIN
-        sig = vs["diff"] > 0 and vs["p_value"] < 0.05
-        out[f"{sac} vs task-best"] = {
-            "rule": (
-                f"significantly above task-best (McNemar p < 0.05, all tasks), since the "
-                f"lookahead beats it by >= {CLEAR_GAIN:.2f}"
-                if clear
-                else "above task-best over all tasks"
-            ),
-            "met": sig if clear else vs["diff"] > 0,
-            "diff": vs["diff"],
-            "p_value": vs["p_value"],
-        }
-    if "lookahead" in ng:
-        share = ng[sac] / ng["lookahead"] if ng["lookahead"] > 0 else 0.0
-        out[f"{sac} vs lookahead"] = {
-            "rule": f">= {LOOKAHEAD_SHARE:.0%} of the lookahead's n_g (all tasks)",
-            "met": share >= LOOKAHEAD_SHARE,
-            "share": share,
-        }
-    return out
