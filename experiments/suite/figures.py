@@ -359,7 +359,7 @@ def figures(report: dict[str, Any], out: Path) -> None:
         print("hybrid-suite: matplotlib is not installed; no figures (pip install '.[plots]')")
         return
     figdir = out / "figures"
-    figdir.mkdir(exist_ok=True)
+    figdir.mkdir(parents=True, exist_ok=True)
     tasks = list(report.get("suite", {}).get("tasks", []))
     teams = report.get("teams") or []
     with plt.rc_context(RC):
