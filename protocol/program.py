@@ -34,14 +34,15 @@ def version() -> str:
 
 class HelpFormatter(argparse.RawDescriptionHelpFormatter):
     """Keeps the description's examples as written and appends ``(default: ...)`` to every
-    option's help, unless the help already says its default or there is none to say (a flag
-    that is off, an option that is unset unless given)."""
+    option's help, unless the help already says its default or there is none to say (a flag,
+    an option that is unset unless given)."""
 
     def _get_help_string(self, action: argparse.Action) -> str:
         text = action.help or ""
         default = action.default
         if (
             not action.option_strings
+            or action.nargs == 0  # a flag (on/off, or counted): nothing to say
             or "default" in text
             or default is None
             or default is False
