@@ -1,7 +1,7 @@
-"""Train a Stable-Baselines3 manager (DQN or PPO) on one team through ``gym_env.ManagerEnv``.
+"""Train a Stable-Baselines3 manager (DQN, PPO or A2C) on one team through ``gym_env.ManagerEnv``.
 
     python -m experiments.train_sb3 --team night1_colorblind1 --algo dqn --timesteps 50000 \
-        --out results/sb3/night1_colorblind1_dqn.zip --eval-per-task 50
+        --out results/sb3/night1_colorblind1_dqn.zip --tensorboard-log results/tb
 
 then run it as a manager beside SAC, in-process or over Zenoh::
 
@@ -9,10 +9,15 @@ then run it as a manager beside SAC, in-process or over Zenoh::
     # sb3.toml:  model = "results/sb3/night1_colorblind1_dqn.zip"
 
 Timesteps are *decisions* (one env step is one delegation), not simulator steps. Training
-episodes come from the env's training seeds (below ``experiments.train_inprocess.TEST_SEED0``),
-all of the team's tasks, drawn reproducibly from ``--seed``; the evaluation plays the held-out
-test seeds through the Manager interface (the same code path as ``manager-agent``), paired
-with each solo driver on the same seeds. Needs the ``gym`` and ``sb3`` extras.
+episodes come from the training seeds (``gym_env.seeds.TRAIN_SEEDS``), all of the team's tasks,
+drawn reproducibly from ``--seed``. The run folder (``--run-dir``, default: the model path
+without ``.zip``) gets ``monitor.csv`` (one row per training episode, with ``is_success``),
+``eval/`` (every ``--eval-every`` decisions a greedy evaluation on validation seeds:
+``evaluations.npz``, ``evaluations.csv`` with n_g and its 95 % Wilson interval,
+``best_model.zip``) and ``checkpoints/`` (every ``--checkpoint-every`` decisions). After
+training, the model plays validation seeds through the Manager interface (the code path of
+``manager-agent``), paired with each solo driver on the same seeds. Needs the ``gym`` and
+``sb3`` extras; ``--tensorboard-log`` the ``tensorboard`` package.
 """
 
 from __future__ import annotations
@@ -21,38 +26,34 @@ import argparse
 import ast
 import sys
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
-from experiments.train_inprocess import TEST_SEED0, heldout_seeds, paired, to_event
+from experiments.sb3_eval import (
+    comparison_lines,
+    evaluate,
+    hello_for,
+    play_manager,
+    validation_episodes,
+)
+from experiments.sb3_train import DEFAULTS, BadSettings, Settings, check_hyperparameters, train
 from gym_env.common import REWARD_MODES
-from gym_env.inprocess import TRAIN_SEEDS, ManagerEnv
-from manager_agent.learning.reward import EpisodeTally, episodic_reward
-from manager_agent.managers.base import Decision, Manager
+from gym_env.inprocess import ManagerEnv
 from manager_agent.managers.builtin import AlwaysManager
-from manager_agent.managers.sb3 import ALGOS, META_ATTR, META_FORMAT, SB3Manager
-from protocol import ASKING_RULES, Hello, make_hello
-from sim_server.episodes import Episode
+from manager_agent.managers.sb3 import ALGOS, SB3Manager
+from protocol import ASKING_RULES
 
-#: Small-problem defaults: an episode is about ten decisions and the reward arrives at its
-#: end, so DQN must start learning early and sample often; PPO needs whole episodes per
-#: rollout. Every key can be overridden with --hp key=value.
-DEFAULTS: dict[str, dict[str, Any]] = {
-    "dqn": {
-        "learning_rate": 5e-4,
-        "buffer_size": 50_000,
-        "learning_starts": 500,
-        "batch_size": 64,
-        "gamma": 0.99,
-        "train_freq": 4,
-        "target_update_interval": 500,
-        "exploration_fraction": 0.3,
-        "exploration_final_eps": 0.02,
-    },
-    "ppo": {"learning_rate": 3e-4, "n_steps": 512, "batch_size": 64, "gamma": 0.99},
-    "a2c": {"learning_rate": 7e-4, "n_steps": 32, "gamma": 0.99},
-}
+__all__ = [
+    "DEFAULTS",
+    "Settings",
+    "comparison_lines",
+    "evaluate",
+    "hello_for",
+    "main",
+    "play_manager",
+    "train",
+]
 
 
 def env_kwargs_from(args: argparse.Namespace) -> dict[str, Any]:
@@ -66,138 +67,13 @@ def env_kwargs_from(args: argparse.Namespace) -> dict[str, Any]:
     }
 
 
-def train(
-    algo: str,
-    env_kwargs: Mapping[str, Any],
-    timesteps: int,
-    out: str | Path,
-    *,
-    seed: int = 0,
-    hyperparameters: Mapping[str, Any] | None = None,
-    progress: bool = False,
-) -> Path:
-    """Train ``algo`` on ``ManagerEnv(**env_kwargs)`` for ``timesteps`` decisions and save it
-    to ``out`` with the layout it was trained on (see ``manager_agent.managers.sb3``)."""
-    import stable_baselines3 as sb3
-    import torch
-    from stable_baselines3.common.monitor import Monitor
-
-    algo = algo.lower()
-    if algo not in ALGOS:
-        raise ValueError(f"algo must be one of {list(ALGOS)}, got {algo!r}")
-    torch.set_num_threads(1)  # tiny networks: a thread pool costs more than it gives
-    env = Monitor(ManagerEnv(**env_kwargs, seed=seed))
-    hp = {**DEFAULTS[algo], **(hyperparameters or {})}
-    model = getattr(sb3, algo.upper())("MlpPolicy", env, seed=seed, verbose=0, device="cpu", **hp)
-    inner: ManagerEnv = env.unwrapped  # type: ignore[assignment]
-    setattr(
-        model,
-        META_ATTR,
-        {
-            "format": META_FORMAT,
-            "algo": algo,
-            "team": inner.team.name,
-            "drivers": list(inner.driver_names),
-            "obs_names": list(inner.obs_names),
-            "env_kwargs": {k: _plain(v) for k, v in env_kwargs.items()},
-            "timesteps": int(timesteps),
-            "seed": int(seed),
-            "hyperparameters": {k: _plain(v) for k, v in hp.items()},
-        },
-    )
-    model.learn(
-        total_timesteps=int(timesteps), progress_bar=False, **_progress(progress, timesteps)
-    )
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    model.save(str(out))
-    env.close()
-    return out if out.suffix == ".zip" else out.with_name(out.name + ".zip")
-
-
-def _plain(value: Any) -> Any:
-    """JSON-friendly metadata (tuples of tasks, ranges)."""
-    if isinstance(value, (tuple, list, range)):
-        return [_plain(v) for v in value]
-    return value if isinstance(value, (str, int, float, bool, type(None))) else repr(value)
-
-
-def _progress(on: bool, total: int) -> dict[str, Any]:
-    """A tqdm bar through an SB3 callback (SB3's own bar needs `rich`, not a dependency)."""
-    if not on:
-        return {}
-    from stable_baselines3.common.callbacks import BaseCallback
-    from tqdm import tqdm
-
-    class Bar(BaseCallback):
-        def _on_training_start(self) -> None:
-            self.bar = tqdm(total=total, desc="sb3", unit="decision", file=sys.stderr)
-
-        def _on_step(self) -> bool:
-            self.bar.update(1)
-            return True
-
-        def _on_training_end(self) -> None:
-            self.bar.close()
-
-    return {"callback": Bar()}
-
-
-def hello_for(env: ManagerEnv, sim_id: str = "inprocess") -> Hello:
-    """The hello a ``sim-server`` of this env's team and settings would send."""
-    return make_hello(
-        sim_id,
-        team=env.team.name,
-        drivers=env.driver_names,
-        tasks=env.scenario.tasks,
-        obs_names=env.obs_names,
-        obs_units=env.obs_units,
-        asking_rule=env.asking_rule,
-    )
-
-
-def play_manager(
-    manager: Manager, env: ManagerEnv, task: str, seed: int, index: int
-) -> tuple[str, float, list[str]]:
-    """One episode of ``env``'s team and settings through the Manager interface, as
-    ``manager-agent`` would drive it: (outcome, R, decisions)."""
-    hello = hello_for(env)
-    ep = Episode(env.scenario, env.team, task, seed, env.asking_rule, env.observe_contexts)
-    tally = EpisodeTally()
-    point = ep.next_point()
-    event = to_event(index, ep, point)
-    manager.episode_start(hello, event)
-    decisions: list[str] = []
-    while True:
-        tally.add(event.onsets)
-        if event.terminal:
-            break
-        driver = manager.decide(Decision(hello, event))
-        decisions.append(driver)
-        ep.delegate(driver)
-        point = ep.next_point()
-        event = to_event(index, ep, point)
-    reward = episodic_reward(event.outcome == "goal", tally.onsets)
-    manager.episode_end(hello, event, reward)
-    return event.outcome or "", reward, decisions
-
-
-def evaluate(
-    manager: Manager, env: ManagerEnv, seeds: Sequence[tuple[str, int]]
-) -> list[tuple[str, float, list[str]]]:
-    return [
-        play_manager(manager, env, task, seed, 10_000_000 + i)
-        for i, (task, seed) in enumerate(seeds)
-    ]
-
-
 def parse_hp(items: Sequence[str]) -> dict[str, Any]:
     """``key=value`` pairs; values are Python literals when they parse as one."""
     out: dict[str, Any] = {}
     for item in items:
         key, sep, raw = item.partition("=")
         if not sep or not key:
-            raise argparse.ArgumentTypeError(f"--hp wants key=value, got {item!r}")
+            raise ValueError(f"--hp wants key=value, got {item!r}")
         try:
             out[key] = ast.literal_eval(raw)
         except (ValueError, SyntaxError):
@@ -205,36 +81,145 @@ def parse_hp(items: Sequence[str]) -> dict[str, Any]:
     return out
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(
+class _Parser(argparse.ArgumentParser):
+    """argparse, but a usage error is one line (the cause), exit code 2."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: {message}\n")
+
+
+def _count(low: int) -> Any:
+    """An argparse type: an integer >= ``low``."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+        if value < low:
+            raise argparse.ArgumentTypeError(f"must be >= {low}, got {value}")
+        return value
+
+    return parse
+
+
+def parser() -> argparse.ArgumentParser:
+    ap = _Parser(
         prog="train_sb3", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    ap.add_argument("--team", default="night1_colorblind1", help="built-in team or a .toml file")
-    ap.add_argument("--algo", choices=ALGOS, default="dqn")
-    ap.add_argument("--timesteps", type=int, default=50_000, help="decisions to train on")
-    ap.add_argument(
-        "--scenario", default=None, metavar="SCENARIO", help="built-in scenario name or TOML file"
+    add = ap.add_argument
+    add(
+        "--team",
+        default="night1_colorblind1",
+        help="built-in team or a team .toml file (%(default)s)",
     )
-    ap.add_argument("--tasks", default=None, help="comma list (default: the map's tasks)")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--reward-mode", choices=REWARD_MODES, default="terminal")
-    ap.add_argument("--asking-rule", choices=ASKING_RULES, default="every_step")
-    ap.add_argument("--no-context-estimate", action="store_true")
-    ap.add_argument("--hp", action="append", default=[], metavar="KEY=VALUE")
-    ap.add_argument("--out", default=None, help="model zip (default results/sb3/<team>_<algo>.zip)")
-    ap.add_argument("--eval-per-task", type=int, default=50, help="test seeds per task (0: none)")
-    ap.add_argument("--no-progress", action="store_true")
-    args = ap.parse_args(argv)
+    add("--algo", choices=ALGOS, default="dqn", help="SB3 algorithm (%(default)s)")
+    add("--timesteps", type=_count(1), default=50_000, help="decisions to train on (%(default)s)")
+    add(
+        "--scenario",
+        default=None,
+        help="built-in scenario name or TOML file (default: the paper's)",
+    )
+    add("--tasks", default=None, help="comma list (default: every task of the map)")
+    add(
+        "--seed",
+        type=int,
+        default=0,
+        help="seeds the training episodes, the networks, the evaluation env (%(default)s)",
+    )
+    add("--reward-mode", choices=REWARD_MODES, default="terminal", help="(%(default)s)")
+    add("--asking-rule", choices=ASKING_RULES, default="every_step", help="(%(default)s)")
+    add(
+        "--no-context-estimate",
+        action="store_true",
+        help="zero the drivers' context features (the ablation)",
+    )
+    add(
+        "--hp",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="any keyword of the algorithm, e.g. learning_rate=1e-4 (repeatable)",
+    )
+    add("--out", default=None, help="model zip (default results/sb3/<team>_<algo>.zip)")
+    add(
+        "--run-dir",
+        default=None,
+        help="folder for monitor.csv, eval/ and checkpoints/ (default: --out without .zip)",
+    )
+    add(
+        "--verbose",
+        type=int,
+        choices=(0, 1, 2),
+        default=0,
+        help="SB3's verbosity: 0 quiet, 1 logs and evaluations, 2 debug (%(default)s)",
+    )
+    add(
+        "--tensorboard-log",
+        default=None,
+        metavar="DIR",
+        help="write TensorBoard events under DIR (a subfolder per run; default: off)",
+    )
+    add(
+        "--eval-every",
+        type=_count(0),
+        default=5_000,
+        metavar="N",
+        help="evaluate greedily on validation seeds every N decisions; 0: never (%(default)s)",
+    )
+    add(
+        "--eval-episodes",
+        type=_count(1),
+        default=30,
+        help="validation episodes per evaluation, the tasks in turn (%(default)s)",
+    )
+    add(
+        "--checkpoint-every",
+        type=_count(0),
+        default=0,
+        metavar="N",
+        help="save the model to checkpoints/ every N decisions; 0: never (%(default)s)",
+    )
+    add(
+        "--eval-per-task",
+        type=_count(0),
+        default=50,
+        help="validation seeds per task for the final paired comparison; 0: none (%(default)s)",
+    )
+    add("--no-progress", action="store_true", help="no progress bar")
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
     try:
         hp = parse_hp(args.hp)
+        check_hyperparameters(args.algo, hp)
+        if args.tensorboard_log is not None:
+            import tensorboard  # noqa: F401
         kwargs = env_kwargs_from(args)
         env = ManagerEnv(**kwargs)  # fail fast on a bad team, task or setting
         kwargs["scenario"] = env.scenario.config.to_mapping()  # the contents, not a file name
-    except (ValueError, argparse.ArgumentTypeError) as exc:
+        out = Path(args.out or f"results/sb3/{env.team.name}_{args.algo}.zip")
+        run_dir = Path(args.run_dir) if args.run_dir else out.with_suffix("")
+        for path in (run_dir, *((Path(args.tensorboard_log),) if args.tensorboard_log else ())):
+            if path.exists() and not path.is_dir():
+                raise ValueError(f"{str(path)!r} exists and is not a folder")
+        settings = Settings(
+            run_dir,
+            verbose=args.verbose,
+            tensorboard_log=args.tensorboard_log,
+            eval_every=args.eval_every,
+            eval_episodes=args.eval_episodes,
+            checkpoint_every=args.checkpoint_every,
+            progress=not args.no_progress,
+        )
+    except ImportError:
+        print("train_sb3: --tensorboard-log needs the tensorboard package", file=sys.stderr)
+        return 2
+    except ValueError as exc:
         print(f"train_sb3: {exc}", file=sys.stderr)
         return 2
-    out = args.out or f"results/sb3/{env.team.name}_{args.algo}.zip"
-    assert TRAIN_SEEDS.stop <= TEST_SEED0  # training never sees a test seed
     t0 = time.perf_counter()
     try:
         path = train(
@@ -244,25 +229,23 @@ def main(argv: list[str] | None = None) -> int:
             out,
             seed=args.seed,
             hyperparameters=hp,
-            progress=not args.no_progress,
+            settings=settings,
         )
-    except TypeError as exc:  # an --hp keyword the algorithm does not take
-        print(f"train_sb3: {args.algo}: {exc}", file=sys.stderr)
+    except BadSettings as exc:  # a value the algorithm refuses (its own checks)
+        print(f"train_sb3: {exc}", file=sys.stderr)
         return 2
     print(
         f"trained {args.algo} on {env.team.name}: {args.timesteps} decisions in "
-        f"{time.perf_counter() - t0:.1f} s -> {path}"
+        f"{time.perf_counter() - t0:.1f} s -> {path} (run folder {run_dir})"
     )
     if args.eval_per_task > 0:
-        seeds = heldout_seeds(args.eval_per_task, env.tasks)
-        mine = [int(o == "goal") for o, _, _ in evaluate(SB3Manager(path), env, seeds)]
-        for driver in env.driver_names:
-            solo = [int(o == "goal") for o, _, _ in evaluate(AlwaysManager(driver), env, seeds)]
-            p = paired(mine, solo)
-            print(
-                f"manager n_g {p.a:.3f} vs {driver} solo {p.b:.3f}: diff {p.diff:+.3f} "
-                f"[{p.diff_lo:+.3f}, {p.diff_hi:+.3f}] on {p.n} paired test seeds"
-            )
+        seeds = validation_episodes(args.eval_per_task * len(env.tasks), env.tasks)
+        mine = [o == "goal" for o, _, _ in evaluate(SB3Manager(path), env, seeds)]
+        solos = {
+            d: [o == "goal" for o, _, _ in evaluate(AlwaysManager(d), env, seeds)]
+            for d in env.driver_names
+        }
+        print("\n".join(comparison_lines(mine, solos)))
     return 0
 
 
