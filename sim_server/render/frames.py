@@ -236,6 +236,14 @@ def _car_box(view: View, pose: Sequence[float]) -> tuple[float, float, float, fl
     return (cx - r, cy - r, cx + r, cy + r)
 
 
+def ring_corners(
+    view: View, pose: Sequence[float], length: float, width: float, driver: int, size: int
+) -> list[marks.Point]:
+    """Where driver ``driver``'s ring around a car runs: one ring per driver, the first
+    innermost, so that every driver's verdict shows."""
+    return marks.car_corners(view, pose, length, width, grow=(4 + 6 * driver) * size / marks.BASE)
+
+
 def ring_style(s: Sight) -> str:
     """The outline a driver's perception of a car is drawn with."""
     if s.detected:
@@ -259,9 +267,7 @@ def _draw_sights(d, view: View, ep: Episode, frame: Frame, size: int, tags: bool
             continue
         pose = frame.poses[car.id]
         for i, s in seen:
-            pts = marks.car_corners(
-                view, pose, car.length, car.width, grow=(4 + 6 * i) * size / marks.BASE
-            )
+            pts = ring_corners(view, pose, car.length, car.width, i, size)
             marks.outline(d, pts, marks.driver_color(i), ring_style(s), w)
         if not tags:
             continue
