@@ -242,7 +242,8 @@ class ManagerEnv(gym.Env[np.ndarray, np.int64]):
     def _show_step(self, ep: Episode, cues: tuple[str, ...]) -> None:
         """Human mode: show this simulator step in the window (the episode's step hook)."""
         assert self._window is not None
-        self._window.show([rendering.frame_array(self.scenario, self.team, ep, cues)])
+        frame = rendering.frame_array(self.scenario, self.team, ep, cues)
+        self._window.show([frame], self.metadata["render_fps"])  # an instance may change it
         self._shown_step = ep.step_count
 
     def _next_episode(self, options: Mapping[str, Any]) -> tuple[int, str]:

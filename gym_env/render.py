@@ -101,17 +101,18 @@ def frame_array(
 
 
 class Window:
-    """A pygame window that shows frames at ``fps`` (opened at the first frame, so an env
-    that is never stepped opens none)."""
+    """A pygame window that shows frames (opened at the first frame, so an env that is never
+    stepped opens none)."""
 
-    def __init__(self, title: str, fps: int = RENDER_FPS) -> None:
-        self.title, self.fps = title, fps
+    def __init__(self, title: str) -> None:
+        self.title = title
         self._screen: Any = None
         self._clock: Any = None
 
-    def show(self, frames: Sequence[np.ndarray]) -> None:
-        """Blit each frame and wait for its turn; window events are pumped so the window
-        stays responsive (closing it only hides it until the next frame)."""
+    def show(self, frames: Sequence[np.ndarray], fps: float = RENDER_FPS) -> None:
+        """Blit each frame and wait for its turn (``fps`` a second); window events are
+        pumped so the window stays responsive (closing it only hides it until the next
+        frame)."""
         import pygame
 
         for frame in frames:
@@ -127,7 +128,7 @@ class Window:
             surface = pygame.surfarray.make_surface(np.transpose(frame, (1, 0, 2)))
             self._screen.blit(surface, (0, 0))
             pygame.display.flip()
-            self._clock.tick(self.fps)
+            self._clock.tick(fps)
 
     @property
     def is_open(self) -> bool:

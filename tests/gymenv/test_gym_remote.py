@@ -100,6 +100,9 @@ def test_the_same_seeds_and_delegations_give_the_same_episode_in_process_and_ove
     for e, (rec, l_ep) in enumerate(zip(records, in_process, strict=True)):
         infos = [p[4] for p in l_ep]
         assert rec["outcome"] == infos[-1]["outcome"]
+        # SB3's convention, in the remote env too (the infos are equal, checked above)
+        assert infos[-1]["is_success"] is (rec["outcome"] == "goal")
+        assert all("is_success" not in i for i in infos[:-1])
         assert rec["decisions"] == [drivers[plan(e, k)] for k in range(len(l_ep) - 1)]
         # the results file's event list: [seq, step, cues, driver chosen there]
         chosen = [*[info["driver"] for info in infos[1:]], None]
@@ -122,6 +125,7 @@ def test_a_slow_step_is_an_aborted_truncation_and_the_simulator_reruns_the_seed(
         _, reward, terminated, truncated, info = env.step(0)
         assert (reward, terminated, truncated) == (0.0, False, True)
         assert info["outcome"] == "aborted" and env.episodes_aborted == 1
+        assert "is_success" not in info  # neither success nor failure: SB3 skips it
         obs, info = env.reset()  # the same seed again, from its start
         assert (info["seed"], info["task"]) == first[:2] and info["seq"] == 0
         np.testing.assert_array_equal(obs, first[2])
@@ -130,6 +134,7 @@ def test_a_slow_step_is_an_aborted_truncation_and_the_simulator_reruns_the_seed(
             if terminated or truncated:
                 break
         assert info["outcome"] in ("goal", "collision", "timeout")
+        assert info["is_success"] is (info["outcome"] == "goal")
     finally:
         env.close()
     assert procs.wait("sim-a", 15) == 0, procs.err("sim-a")
@@ -144,3 +149,11 @@ def test_a_slow_step_is_an_aborted_truncation_and_the_simulator_reruns_the_seed(
 def test_no_simulator_is_a_clear_error():
     with pytest.raises(SimulatorUnavailable, match="no hello"):
         RemoteManagerEnv(prefix=unique_prefix(), connect=[endpoint()], hello_timeout_s=0.5)
+
+
+@pytest.mark.parametrize("mode", ["rgb_array", "human"])
+def test_the_remote_env_refuses_to_render_before_opening_a_session(mode):
+    assert RemoteManagerEnv.metadata["render_modes"] == []
+    # no simulator anywhere: the refusal comes first, not a hello timeout
+    with pytest.raises(ValueError, match="no world to draw"):
+        RemoteManagerEnv(prefix=unique_prefix(), connect=[endpoint()], render_mode=mode)

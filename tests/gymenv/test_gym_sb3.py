@@ -163,6 +163,7 @@ def test_the_training_cli_trains_evaluates_and_saves(tmp_path, capsys):
     assert train_sb3.main([*argv, "--no-progress"]) == 0
     printed = capsys.readouterr().out
     assert out.is_file() and "trained ppo on distracted_none" in printed
-    assert printed.count("paired test seeds") == 2  # one line per solo driver
+    assert printed.count("(paired)") == 2  # one line per solo driver
+    assert "manager n_g" in printed and printed.count("[95 % Wilson") == 3
     assert SB3Manager(out).meta["env_kwargs"]["team"] == "distracted_none"
     assert train_sb3.main(["--team", "no_such_team", "--no-progress"]) == 2
