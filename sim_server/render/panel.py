@@ -12,7 +12,7 @@ from PIL import Image, ImageDraw
 from sim_server.render import marks
 from sim_server.render.marks import Color
 from sim_server.render.replay import Event, Frame
-from sim_server.render.sight import REASON_TEXT, Sight
+from sim_server.render.sight import FAR, REASON_TEXT, Sight
 from sim_server.teams import Team
 
 
@@ -42,10 +42,21 @@ def describe_context(ctx: object) -> str:
     return kind
 
 
-def sight_text(sight: Sight | None) -> str:
-    if sight is None:
-        return "gone"
-    return "seen" if sight.detected else f"MISSED: {sight.why}"
+def sight_lines(row: Sequence[Sight | None]) -> list[tuple[str, bool]]:
+    """A driver's verdicts on the background cars (numbered from 1) as a few lines, each with
+    whether it is secondary (cars out of reach): seen, missed with the reason, beyond range."""
+    seen = [str(c) for c, s in enumerate(row, 1) if s is not None and s.detected]
+    missed = [
+        f"{c} ({s.why})"
+        for c, s in enumerate(row, 1)
+        if s is not None and not s.detected and s.why != FAR
+    ]
+    far = [str(c) for c, s in enumerate(row, 1) if s is not None and s.why == FAR]
+    lines = [("seen: car " + ", ".join(seen) if seen else "seen: none", False)]
+    lines.append(("MISSED: car " + ", ".join(missed) if missed else "missed: none", False))
+    if far:
+        lines.append(("beyond the sensing radius: car " + ", ".join(far), True))
+    return lines
 
 
 def event_text(ev: Event) -> str:
@@ -115,8 +126,8 @@ def draw_panel(
         pen.line(head, color, 18)
         pen.line(describe_context(driver.context), marks.DIM, 15, dx=marks.scale(size, 12))
         row = frame.sights[i] if frame.sights is not None else ()
-        for c, sight in enumerate(row, start=1):
-            pen.line(f"car {c}: {sight_text(sight)}", color, 16, dx=marks.scale(size, 12))
+        for text, secondary in sight_lines(row) if row else ():
+            pen.line(text, marks.DIM if secondary else color, 16, dx=marks.scale(size, 12))
         pen.gap(4)
     legend = legend_image(team, size)
     y = max(pen.y + marks.scale(size, 6), size - legend.height - marks.scale(size, 8))
