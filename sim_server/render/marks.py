@@ -78,7 +78,9 @@ class View:
         return ((x - self.x0) * self.k, (self.y1 - y) * self.k)
 
 
-def car_corners(view: View, pose: Sequence[float], length: float, width: float, grow: float = 0):
+def car_corners(
+    view: View, pose: Sequence[float], length: float, width: float, grow: float = 0
+) -> list[Point]:
     """The car's rectangle in pixels, grown by ``grow`` pixels on every side."""
     x, y, h = pose
     c, s = math.cos(h), math.sin(h)

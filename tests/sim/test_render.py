@@ -29,9 +29,10 @@ from sim_server.render import (
     render_episode,
 )
 from sim_server.render.cli import main
-from sim_server.render.frames import frame_array, ring_corners
+from sim_server.render.frames import frame_array
 from sim_server.render.panel import panel_width
 from sim_server.render.replay import events_of, frame_of
+from sim_server.render.scene import ring_corners
 from sim_server.render.sight import Sight, miss_reason
 from sim_server.teams import load_team
 
@@ -289,6 +290,15 @@ def test_bad_input_is_one_line_exit_2_and_writes_nothing(
     assert code == 2
     assert message in err and err.count("\n") == 1 and "Traceback" not in err, err
     assert list(out_dir.iterdir()) == []
+
+
+def test_an_unwritable_output_is_one_line(solo_results, capsys):
+    assert main([str(solo_results), "--out", "/proc/replay.png", "--size", "200"]) == 2
+    err = capsys.readouterr().err
+    assert (
+        err.startswith("sim-server render: cannot write /proc/replay.png") and err.count("\n") == 1
+    )
+    assert not Path("/proc/replay.png").exists()
 
 
 @pytest.mark.parametrize(
