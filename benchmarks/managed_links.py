@@ -104,7 +104,11 @@ class TimedLink:
         payload = event.encode()  # built outside every timing
         if event.seq == 0:
             refs.twin_episode += 1
-        twin = event.replace(sim_id=refs.protocol_only.hello.sim_id, episode=refs.twin_episode)
+        twin = event.replace(
+            sim_id=refs.protocol_only.hello.sim_id,
+            episode=refs.twin_episode,
+            run=refs.protocol_only.hello.run,
+        )
         arms: list[Callable[[], Any]] = [
             lambda: self._timed(self.bare_s, lambda: refs.bare.request(payload, 2.0)),
             lambda: self._timed(self.protocol_s, lambda: refs.protocol_only.request(twin, 2.0)),

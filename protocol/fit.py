@@ -11,7 +11,7 @@ class HelloFit:
     hold one and check every event with it (the simulator its own, the manager each received).
     The common case is one flat test; only a failure is worded, by naming the field."""
 
-    __slots__ = ("cues", "drivers", "hello", "n_obs", "sim_id", "tasks")
+    __slots__ = ("cues", "drivers", "hello", "n_obs", "run", "sim_id", "tasks")
 
     def __init__(self, hello: Hello) -> None:
         self.hello = hello
@@ -20,6 +20,7 @@ class HelloFit:
         self.drivers = frozenset(hello.drivers)
         self.tasks = frozenset(hello.tasks)
         self.cues = frozenset(hello.cues)
+        self.run = hello.run
 
     def check(self, event: Intervention) -> None:
         """Raise a ``field`` error unless ``event`` fits the hello."""
@@ -29,9 +30,13 @@ class HelloFit:
             and event.task in self.tasks
             and (event.driver is None or event.driver in self.drivers)
             and self.cues.issuperset(event.cues)
+            and event.run == self.run
         ):
             return
         hello = self.hello
+        if event.run != self.run:  # another run (process) of this simulator, or a forgery
+            problem = f"{show(event.run)} is not the hello's run {show(self.run)}"
+            raise field_error("intervention.run", problem, event)
         if event.sim_id != hello.sim_id:
             problem = f"{event.sim_id!r} does not match the hello's {hello.sim_id!r}"
             raise field_error("intervention.sim_id", problem, event)

@@ -25,7 +25,7 @@ class OneInstance:
     _other_instance: str | None = None
 
     def _declare_instance(self, session: zenoh.Session, keys: KeySpace, sim: str) -> None:
-        self._instance = uuid.uuid4().hex[:12]
+        self._instance = self.hello.run or uuid.uuid4().hex[:12]  # the run: one per process
         self._declare(
             session.liveliness().declare_subscriber(
                 keys.sim_instances(sim), self._guard(self._on_instance), history=True

@@ -293,13 +293,14 @@ class ManagerLink(BaseLink):
         with self._dispatch:
             sim = self._known.get(sim_id)
             if sim is None or sim.hello is not hello:
+                same_run = sim is not None and sim.hello.run == hello.run
                 sim = self._known[sim_id] = SimRecord(
                     hello,
                     sim.publisher if sim else None,
                     key,
                     self.keys.delegation(sim_id),
-                    sim.last if sim else (-1, -1),
-                    sim.in_episode if sim else False,
+                    sim.last if same_run else (-1, -1),  # a new run numbers episodes afresh
+                    sim.in_episode if same_run else False,
                 )
         return sim
 

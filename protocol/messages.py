@@ -168,9 +168,12 @@ class Hello(_Message, tag="hello"):
     obs_units: Texts
     asking_rule: AskingRule
     reply_timeout_s: Positive
+    run: Id | None = None
 
     def _check(self) -> None:
         _key_safe("hello.sim_id", self.sim_id, self)
+        if self.run is not None:  # part of the simulator's instance token key
+            _key_safe("hello.run", self.run, self)
         _unique("hello.drivers", self.drivers, self)
         _unique("hello.tasks", self.tasks, self)
         _unique("hello.cues", self.cues, self)
@@ -203,6 +206,7 @@ class Intervention(_Message, tag="intervention"):
     obs: Floats
     terminal: bool
     outcome: Outcome | None
+    run: Id | None = None
 
     def _check(self) -> None:
         # The legal shapes of an event (README.md, "intervention"), on every event received:
@@ -259,6 +263,7 @@ class Delegation(_Message, tag="delegation"):
     seq: Count
     driver: NonEmpty
     manager_id: Id
+    run: Id | None = None
 
     def _check(self) -> None:
         if self.sim_id not in _SAFE_IDS or self.manager_id not in _SAFE_IDS:
@@ -267,8 +272,8 @@ class Delegation(_Message, tag="delegation"):
 
     @classmethod
     def answer(cls, event: Intervention, driver: str, manager_id: str) -> Delegation:
-        """The delegation that answers ``event``: echoes its sim id, episode and seq."""
-        return cls(event.sim_id, event.episode, event.seq, driver, manager_id)
+        """The delegation that answers ``event``: echoes its sim id, episode, seq and run."""
+        return cls(event.sim_id, event.episode, event.seq, driver, manager_id, event.run)
 
     @classmethod
     def echo(cls, event: Intervention, driver: str, manager_id: str) -> Delegation:
@@ -282,6 +287,7 @@ class Delegation(_Message, tag="delegation"):
             event.seq,
             driver,
             manager_id,
+            event.run,
             protocol=PROTOCOL_VERSION,
         )
 
@@ -333,6 +339,7 @@ def make_hello(
     cues: Iterable[str] = CUES,
     asking_rule: str = "every_step",
     reply_timeout_s: float = 1.0,
+    run: str | None = None,
 ) -> Hello:
     """Keyword-only construction of a hello with the usual defaults."""
     return Hello(
@@ -345,6 +352,7 @@ def make_hello(
         tuple(obs_units),
         asking_rule,
         reply_timeout_s,
+        run,
     )
 
 

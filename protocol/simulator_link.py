@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 import threading
 import time
+import uuid
 from collections.abc import Callable
 from typing import Final, Protocol
 
@@ -98,6 +99,8 @@ class SimulatorLink(OneInstance, BaseLink):
         manager could otherwise see the simulator vanish before its terminal event arrives,
         and drop that episode. ``signer``: the fabric's shared secret (``protocol.auth``):
         everything sent is signed, and a delegation without a valid tag is rejected."""
+        if hello.run is None:  # this process's run: every event carries it, replies echo it
+            hello = hello.replace(run=uuid.uuid4().hex[:12])
         super().__init__(session, hello.sim_id, max_errors_per_s, signer)
         self._linger_s = linger_s
         self._last_publish = -math.inf
@@ -110,6 +113,7 @@ class SimulatorLink(OneInstance, BaseLink):
         # The simulator's own events must fit its hello (a bug here is the simulator's).
         self._check = fit.check
         self._drivers = fit.drivers
+        self._run = hello.run
         self._hello_bytes = hello.encode()
         self._hello_key = keys.hello(hello.sim_id)
         self._hello_tag = self._tag(self._hello_key, self._hello_bytes)
@@ -175,6 +179,8 @@ class SimulatorLink(OneInstance, BaseLink):
         """
         if event.terminal:
             raise ValueError("a terminal event gets no reply: use publish()")
+        if event.run is None:  # built without this process's run: stamp it (validated already)
+            event = msgspec.structs.replace(event, run=self._run)
         self._check(event)
         if timeout_s is None:
             timeout_s = self.hello.reply_timeout_s
@@ -220,6 +226,8 @@ class SimulatorLink(OneInstance, BaseLink):
 
     def publish(self, event: Intervention) -> None:
         """Publish an event without waiting: terminal events, or events nobody must answer."""
+        if event.run is None:
+            event = msgspec.structs.replace(event, run=self._run)
         self._check(event)
         payload = event.encode()
         signer = self._signer  # None: no secret (and no tag)
@@ -292,6 +300,9 @@ class SimulatorLink(OneInstance, BaseLink):
                 self._reject_delegation(d)
                 return
             st = self._stats
+            if d.run is not None and d.run != self._run:  # for another run of this sim id
+                st.stale += 1
+                return
             if self.accept_from is not None and d.manager_id != self.accept_from:
                 st.foreign += 1
                 return

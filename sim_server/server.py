@@ -144,11 +144,11 @@ class EpisodeRunner:
 
     def _managed_episode(self, task: str, seed: int, episode_id: int, link: DelegationChannel):
         ep = self._episode(task, seed)
-        sim_id = link.hello.sim_id
+        sim_id, run = link.hello.sim_id, link.hello.run
         events: list[list] = []
         point = ep.next_point()
         while not point.terminal:
-            event = to_event(sim_id, episode_id, ep, point)
+            event = to_event(sim_id, episode_id, ep, point, run)
             try:
                 reply = link.request(event)
             except NoManagerError as exc:
@@ -166,7 +166,7 @@ class EpisodeRunner:
             events.append([point.seq, point.step, list(point.cues), reply.driver])
             point = ep.next_point()
         events.append([point.seq, point.step, list(point.cues), None])
-        return ep.result(), events, to_event(sim_id, episode_id, ep, point)
+        return ep.result(), events, to_event(sim_id, episode_id, ep, point, run)
 
     def _abort(
         self,

@@ -32,8 +32,11 @@ def hello_for(
     )
 
 
-def to_event(sim_id: str, episode: int, ep: Episode, point: DecisionPoint) -> Intervention:
-    """The intervention event of a decision point of episode number ``episode``."""
+def to_event(
+    sim_id: str, episode: int, ep: Episode, point: DecisionPoint, run: str | None = None
+) -> Intervention:
+    """The intervention event of a decision point of episode number ``episode``; ``run``: the
+    simulator process's run id (its link's ``hello.run``), which binds replies to this run."""
     return Intervention(
         sim_id=sim_id,
         episode=episode,
@@ -48,4 +51,5 @@ def to_event(sim_id: str, episode: int, ep: Episode, point: DecisionPoint) -> In
         obs=point.obs,
         terminal=point.terminal,
         outcome=point.outcome,
+        run=run,
     )

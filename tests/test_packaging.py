@@ -1,7 +1,8 @@
 """Packaging promises: the simulator, the protocol, the Gymnasium env and the non-learning
 managers install and run without torch (it is only in the ``manager`` extra), and asking for
-a torch manager without torch is one clear line. Absence is made real for a child interpreter
-by ``sys.modules["torch"] = None``, which makes every ``import torch`` raise ImportError."""
+a torch manager without torch is one clear line. A child interpreter gets a meta-path finder
+that answers every ``import torch`` (and its submodules) as an uninstalled package would:
+ModuleNotFoundError, with nothing put in ``sys.modules`` (libraries such as scipy look there)."""
 
 import subprocess
 import sys
@@ -10,7 +11,15 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 
-NO_TORCH = "import sys\nsys.modules['torch'] = None\n"
+NO_TORCH = """\
+import sys
+class _NoTorch:
+    def find_spec(self, name, path=None, target=None):
+        if name == "torch" or name.startswith("torch."):
+            raise ModuleNotFoundError(f"No module named {name!r}", name=name)
+        return None
+sys.meta_path.insert(0, _NoTorch())
+"""
 
 
 def run_without_torch(code: str, tmp_path: Path) -> subprocess.CompletedProcess:
@@ -43,7 +52,9 @@ def test_simulator_protocol_gym_env_and_simple_managers_run_without_torch(tmp_pa
         obs, info = env.reset()
         obs, *_ = env.step(0)
         assert env.observation_space.contains(obs)
-        assert "torch" not in {m.split(".")[0] for m in sys.modules if sys.modules[m] is not None}
+        assert not any(m == "torch" or m.startswith("torch.") for m in sys.modules)
+        import experiments.stats  # scipy: its array-API layer must not need torch either
+        assert experiments.stats.wilson(3, 10)[0] > 0
         print("ran")
         """,
         tmp_path,

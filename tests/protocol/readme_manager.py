@@ -100,7 +100,7 @@ def main() -> int:
                         f"{prefix}/sim/{sim_id}/delegation",
                         congestion_control=zenoh.CongestionControl.BLOCK,
                     )
-                # 4. the delegation, echoing episode and seq
+                # 4. the delegation, echoing episode, seq and run
                 reply = {
                     "protocol": 1,
                     "type": "delegation",
@@ -109,6 +109,7 @@ def main() -> int:
                     "seq": ev["seq"],
                     "driver": drivers[ev["seq"] % len(drivers)],
                     "manager_id": manager_id,
+                    "run": ev.get("run"),
                 }
                 if other_encoder:
                     reply = dict(reversed([*reply.items(), ("note", "from elsewhere")]))

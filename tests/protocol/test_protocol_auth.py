@@ -56,7 +56,9 @@ def test_signed_links_work_and_a_forger_is_refused(net: Net, peer: zenoh.Session
         net.open_peer() as forger,
     ):
         assert sim.wait_for_manager(5.0)
-        assert sim.request(make_event(0)) == Delegation("sim-a", 0, 0, "human", "m1")
+        assert sim.request(make_event(0)) == Delegation(
+            "sim-a", 0, 0, "human", "m1", run=sim.hello.run
+        )
         assert wait_until(lambda: bool(forger.info.peers_zid()))
         # Without the secret: a delegation that would otherwise be perfect, an event, a hello.
         forged = Delegation("sim-a", 0, 1, "ai", "m1").encode()
@@ -72,7 +74,9 @@ def test_signed_links_work_and_a_forger_is_refused(net: Net, peer: zenoh.Session
         assert [e.seq for e in seen] == [0]  # the forged event never reached the manager
         assert manager.hellos()["sim-a"] == sim.hello
         # The real exchange goes on, answered by the real manager only.
-        assert sim.request(make_event(1)) == Delegation("sim-a", 0, 1, "human", "m1")
+        assert sim.request(make_event(1)) == Delegation(
+            "sim-a", 0, 1, "human", "m1", run=sim.hello.run
+        )
         assert sim.stats.accepted == 2
 
 

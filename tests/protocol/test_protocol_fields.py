@@ -9,6 +9,7 @@ import pickle
 import re
 
 import msgpack
+import msgspec
 import pytest
 from protocol_testlib import (
     DEL,
@@ -42,9 +43,10 @@ from protocol.messages import (
 
 
 def field_names(cls: type) -> list[str]:
-    """A message's data fields (the version field is tested apart)."""
-    names = getattr(cls, "__struct_fields__", None) or [f.name for f in dataclasses.fields(cls)]
-    return [n for n in names if n != "protocol"]
+    """A message's required data fields (the version field is tested apart)."""
+    if hasattr(cls, "__struct_fields__"):
+        return [f.name for f in msgspec.structs.fields(cls) if f.required and f.name != "protocol"]
+    return [f.name for f in dataclasses.fields(cls) if f.name != "protocol"]
 
 
 EVENT_FIELDS = field_names(Intervention)

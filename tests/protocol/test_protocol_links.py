@@ -43,8 +43,10 @@ def test_request_reply_and_terminal(net: Net, peer: zenoh.Session) -> None:
         assert sim.wait_for_manager(5.0)
         assert sim.managers_alive() == {"m1"}
         d0 = sim.request(make_event(0))
-        assert d0 == Delegation("sim-a", 0, 0, "ai", "m1")
-        assert sim.request(make_event(1)) == Delegation("sim-a", 0, 1, "ai", "m1")
+        assert d0 == Delegation("sim-a", 0, 0, "ai", "m1", run=sim.hello.run)
+        assert sim.request(make_event(1)) == Delegation(
+            "sim-a", 0, 1, "ai", "m1", run=sim.hello.run
+        )
         sim.publish(make_event(2, terminal=True, outcome="goal"))
         assert wait_until(lambda: manager.stats.terminal_events == 1)
         time.sleep(0.1)
@@ -96,7 +98,9 @@ def test_timeout_then_late_reply(net: Net, peer: zenoh.Session) -> None:
         assert wait_until(lambda: sim.stats.late == 1, 3.0)
         assert sim.stats.timeouts == 1 and sim.stats.accepted == 0
         # The next exchange is unaffected by the late answer to the previous one.
-        assert sim.request(make_event(1), timeout_s=2.0) == Delegation("sim-a", 0, 1, "ai", "slow")
+        assert sim.request(make_event(1), timeout_s=2.0) == Delegation(
+            "sim-a", 0, 1, "ai", "slow", run=sim.hello.run
+        )
 
 
 def test_abstain_failing_handler_and_bad_driver(net: Net, peer: zenoh.Session) -> None:
@@ -232,7 +236,7 @@ def test_manager_reports_bad_events_to_the_sim(net: Net, peer: zenoh.Session) ->
         assert sim.wait_for_manager(5.0)
         assert sim.request(make_event(0)) is not None  # the manager knows the hello now
         key = net.keys.event("sim-a")
-        good = make_event(1).to_wire()
+        good = make_event(1).replace(run=sim.hello.run).to_wire()
         net.session.put(key, msgpack.packb({**good, "protocol": 2}), congestion_control=BLOCK)
         net.session.put(key, msgpack.packb({**good, "obs": [1.0]}), congestion_control=BLOCK)
         net.session.put(key, msgpack.packb({**good, "sim_id": "sim-b"}), congestion_control=BLOCK)
@@ -266,7 +270,7 @@ def test_late_manager_fetches_the_hello_by_query(net: Net, peer: zenoh.Session) 
 
 def test_hello_queryable_serves_anyone(net: Net, peer: zenoh.Session) -> None:
     hello = make_test_hello()
-    with SimulatorLink(net.session, net.keys, hello):
+    with SimulatorLink(net.session, net.keys, hello) as sim:
         # The queryable's declaration reaches the peer asynchronously: ask until it is there.
         deadline = time.monotonic() + 3.0
         while True:
@@ -275,7 +279,7 @@ def test_hello_queryable_serves_anyone(net: Net, peer: zenoh.Session) -> None:
                 break
             time.sleep(0.05)
         assert len(replies) == 1 and replies[0].ok is not None
-        assert decode_hello(replies[0].ok.payload.to_bytes()) == hello
+        assert decode_hello(replies[0].ok.payload.to_bytes()) == hello.replace(run=sim.hello.run)
 
 
 def test_passive_observer_sees_every_event(net: Net, peer: zenoh.Session) -> None:
@@ -379,7 +383,9 @@ def test_links_share_one_session(net: Net) -> None:
         SimulatorLink(net.session, net.keys, make_test_hello()) as sim,
     ):
         assert sim.wait_for_manager(5.0)
-        assert sim.request(make_event(0)) == Delegation("sim-a", 0, 0, "human", "local")
+        assert sim.request(make_event(0)) == Delegation(
+            "sim-a", 0, 0, "human", "local", run=sim.hello.run
+        )
 
 
 def test_links_owning_their_session(net: Net) -> None:

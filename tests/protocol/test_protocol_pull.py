@@ -31,10 +31,11 @@ def test_recv_then_reply_answers_the_request(net: Net, peer: zenoh.Session) -> N
         assert manager.recv(0.05) is None  # nothing yet: a timeout, not an error
         t, answer = _request_in_thread(sim, make_event(0))
         got = manager.recv(5.0)
-        assert got is not None and got.event == make_event(0) and got.hello == sim.hello
+        assert got is not None and got.event == make_event(0).replace(run=sim.hello.run)
+        assert got.hello == sim.hello
         manager.reply(got.event, "human")
         t.join(5.0)
-        assert answer == [Delegation("sim-a", 0, 0, "human", "m1")]
+        assert answer == [Delegation("sim-a", 0, 0, "human", "m1", run=sim.hello.run)]
         sim.publish(make_event(1, terminal=True, outcome="goal"))
         end = manager.recv(5.0)
         assert end is not None and end.event.terminal

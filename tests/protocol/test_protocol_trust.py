@@ -179,7 +179,9 @@ def test_a_replayed_event_is_handed_on_once(net: Net, peer: zenoh.Session) -> No
         assert wait_until(lambda: bool(replayer.info.peers_zid()))
         for seq in (0, 1, 1):  # copies of what the simulator already sent
             replayer.put(
-                net.keys.event("sim-a"), make_event(seq).encode(), congestion_control=BLOCK
+                net.keys.event("sim-a"),
+                make_event(seq).replace(run=sim.hello.run).encode(),
+                congestion_control=BLOCK,
             )
         assert wait_until(lambda: manager.stats.replayed == 3)
         assert seen == [0, 1]
