@@ -20,16 +20,19 @@ import time
 import tomllib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from experiments.stats import wilson
 from manager_agent.learning.reward import EpisodeTally, episodic_reward
 from manager_agent.managers.base import Decision, Manager
-from manager_agent.policies.sac_manager import SACManager
 from protocol import ASKING_RULES, Hello, Intervention
 from protocol.program import ProgramParser
 from sim_server import wire
 from sim_server.episodes import TASKS, DecisionPoint, Episode, Scenario, load_scenario
 from sim_server.teams import Team, load_team
+
+if TYPE_CHECKING:  # torch (the manager extra) only when a manager is trained
+    from manager_agent.policies.sac_manager import SACManager
 
 TEST_SEED0 = 1_000_000
 SIM_ID = "inprocess"
@@ -317,6 +320,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
+    from manager_agent.policies.sac_manager import SACManager
+
     rules = Rules(args.asking_rule, args.observe_detections)
     # the paper's schedule for a new run; on --resume only what was given (checked against it)
     default = None if args.resume else 20

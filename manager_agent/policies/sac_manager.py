@@ -338,7 +338,7 @@ class SACManager(Manager):
 
     def log(self, record: Mapping[str, Any]) -> None:
         """Append a record (e.g. a periodic greedy evaluation) to the training logs."""
-        self._log.record({**record, "wall_s": self._wall()})
+        self._log.record({**record, "wall_s": record.get("wall_s", self._wall())})
 
     def _wall(self) -> float:
         return round(time.perf_counter() - self._t0, 3)
