@@ -15,6 +15,7 @@ sb3 = pytest.importorskip("stable_baselines3")
 from gym_testlib import BIN, Procs, endpoint, read_results, unique_prefix  # noqa: E402
 
 from experiments import train_sb3  # noqa: E402
+from experiments.train_inprocess import to_event  # noqa: E402
 from gym_env.inprocess import ManagerEnv  # noqa: E402
 from manager_agent.managers import load_manager  # noqa: E402
 from manager_agent.managers.base import Decision  # noqa: E402
@@ -102,7 +103,7 @@ def test_a_zip_without_metadata_is_loaded_by_its_policy_class(tmp_path):
     assert detect_algo(path) == "ppo" and manager.meta == {}
     env.reset(seed=1)
     hello = train_sb3.hello_for(env)
-    event = train_sb3.to_event(0, env.episode, env._point)
+    event = to_event(0, env.episode, env._point)
     assert manager.decide(Decision(hello, event)) in env.driver_names
     with pytest.raises(ValueError, match="does not exist"):
         SB3Manager(tmp_path / "missing.zip")
