@@ -17,11 +17,10 @@ import time
 import tomllib
 import uuid
 from collections.abc import Sequence
-from importlib.metadata import entry_points
 
 from manager_agent.agent import Agent
 from manager_agent.managers import load_manager
-from manager_agent.managers.loading import _REGISTRY, ENTRY_POINT_GROUP
+from manager_agent.managers.loading import manager_names
 from protocol import KeySpace, ManagerLink, TransportConfig
 from protocol.process import StopSignals, exit_with_parent
 from protocol.program import (
@@ -35,17 +34,6 @@ from protocol.program import (
 from protocol.transport import zenoh_error_text
 
 log = logging.getLogger("manager_agent.cli")
-ALWAYS = "always-"
-IMPORT_PATH = "package.module:Class"
-
-
-def manager_names(drivers: Sequence[str] | None = None) -> list[str]:
-    """The names ``--manager`` takes: the registered ones, ``always-<driver>`` (one per driver
-    when the team's ``drivers`` are known), ``sac``, the entry points of group
-    ``hybrid_delegation.managers`` (other packages add theirs), and any import path."""
-    always = [f"{ALWAYS}{d}" for d in drivers] if drivers is not None else [f"{ALWAYS}<driver>"]
-    found = sorted({ep.name for ep in entry_points(group=ENTRY_POINT_GROUP)})
-    return [*sorted(_REGISTRY), *always, "sac", *found, IMPORT_PATH]
 
 
 def check_manager_name(spec: str, drivers: Sequence[str]) -> None:

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import importlib
 import inspect
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from importlib.metadata import entry_points
 from typing import Any
 
@@ -18,7 +18,19 @@ from manager_agent.managers.base import Manager
 from manager_agent.managers.builtin import AlwaysManager, RandomManager
 
 ENTRY_POINT_GROUP = "hybrid_delegation.managers"
+ALWAYS = "always-"
+IMPORT_PATH = "package.module:Class"
 _REGISTRY: dict[str, Callable[..., Manager]] = {"random": RandomManager}
+
+
+def manager_names(drivers: Sequence[str] | None = None) -> list[str]:
+    """The names a manager can be loaded by (``--manager``): the registered ones,
+    ``always-<driver>`` (one per driver when the team's ``drivers`` are known), ``sac``, the
+    entry points of group ``hybrid_delegation.managers`` (other packages add theirs), and any
+    import path. The one list: ``--list-managers`` and every "unknown manager" error read it."""
+    always = [f"{ALWAYS}{d}" for d in drivers] if drivers is not None else [f"{ALWAYS}<driver>"]
+    found = sorted({ep.name for ep in entry_points(group=ENTRY_POINT_GROUP)})
+    return [*sorted(_REGISTRY), *always, "sac", *found, IMPORT_PATH]
 
 
 def register_manager(name: str, factory: Callable[..., Manager]) -> None:
@@ -54,8 +66,8 @@ def _construct(factory: Callable[..., Manager], what: str, **kwargs: Any) -> Man
 
 def load_manager(spec: str, **kwargs: Any) -> Manager:
     """Build the manager ``spec`` names; errors are one line and list what exists."""
-    if spec.startswith("always-"):
-        return AlwaysManager(spec[len("always-") :])
+    if spec.startswith(ALWAYS):
+        return AlwaysManager(spec[len(ALWAYS) :])
     if spec == "sac":
         try:  # torch only when asked for: the 'manager' extra
             from manager_agent.policies.sac_manager import SACManager
@@ -79,5 +91,4 @@ def load_manager(spec: str, **kwargs: Any) -> Manager:
     for ep in entry_points(group=ENTRY_POINT_GROUP):
         if ep.name == spec:
             return _construct(ep.load(), spec, **kwargs)
-    known = [*sorted(_REGISTRY), "sac", "always-<driver>", "package.module:Class"]
-    raise ValueError(f"unknown manager {spec!r}; known: {known}")
+    raise ValueError(f"unknown manager {spec!r}; known: {manager_names()}")
