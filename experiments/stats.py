@@ -147,7 +147,11 @@ def seeds_bootstrap_ci(
     with replacement and, within every task, the test episodes with replacement, shared by the
     drawn seeds (the design is crossed: every seed meets the same episodes); the statistic is
     the mean over drawn seeds of the goal share over every task's drawn episodes. Both sources
-    of chance, a new training run and new test episodes, so widen the interval."""
+    of chance, a new training run and new test episodes, so widen the interval.
+
+    A percentile bootstrap collapses at 0 and 1 (every resample of all-goal episodes is all
+    goals), so the interval is never narrower than the Wilson interval of every seed's episodes
+    pooled, what the episodes alone would give were they all independent."""
     rng = np.random.default_rng(seed)
     blocks = [np.asarray(g, dtype=float) for g in goals]
     k = blocks[0].shape[0]
@@ -159,9 +163,10 @@ def seeds_bootstrap_ci(
         ep_w = rng.multinomial(m, [1.0 / m] * m, size=resamples)  # (B, m), within the task
         total += np.einsum("bk,km,bm->b", seed_w, g, ep_w)
     stats = total / (k * n)
-    estimate = float(sum(g.sum() for g in blocks) / (k * n))
+    goals_all = int(sum(g.sum() for g in blocks))
     lo, hi = np.quantile(stats, [ALPHA / 2, 1 - ALPHA / 2])
-    return estimate, (float(lo), float(hi))
+    w_lo, w_hi = wilson(goals_all, k * n)
+    return goals_all / (k * n), (min(float(lo), w_lo), max(float(hi), w_hi))
 
 
 def summarize(episodes: Iterable[dict]) -> dict[str, dict]:

@@ -138,10 +138,11 @@ def test_seed_bootstrap_is_seeded_covers_both_sources_and_holds_the_mean():
     # between-seed spread widens the interval beyond the episodes' noise alone
     width = [np.diff(seeds_bootstrap_ci(g)[1])[0] for g in (same, apart)]
     assert width[1] > 1.5 * width[0]
-    # stratified: two tasks keep their episode counts; "all" is the pooled mean
+    # stratified: two tasks keep their episode counts, so every resample's mean is 0.25; the
+    # interval does not collapse there but is the pooled episodes' Wilson interval
     two = [np.ones((2, 10), bool), np.zeros((2, 30), bool)]
-    est, (lo, hi) = seeds_bootstrap_ci(two)
-    assert est == pytest.approx(0.25) and lo == pytest.approx(0.25) and hi == pytest.approx(0.25)
+    assert seeds_bootstrap_ci(two) == (0.25, wilson(20, 80))
+    assert seeds_bootstrap_ci([np.ones((2, 6), bool)]) == (1.0, wilson(12, 12))
 
 
 def test_summary_never_counts_an_abort_as_a_success():

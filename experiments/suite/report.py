@@ -1,12 +1,32 @@
-"""The suite's report: ``results.md`` (tables, paired tests, targets, what happens within the
-episodes). Its figures are drawn by ``experiments.suite.figures``."""
+"""The suite's report: ``results.md`` (tables, paired tests with q-values, target verdicts,
+means over training seeds, what happens within the episodes). Its figures are drawn by
+``experiments.suite.figures``; docs/statistics.md explains every number."""
 
 from __future__ import annotations
 
+import json
 from typing import Any
 
+from experiments.stats import CONFIDENCE
 from protocol import CUE_COSTS
 from sim_server.episodes import ScenarioConfig
+
+VERDICT_WORDS = {"met": "met", "not met": "NOT met", "undecided": "undecided"}
+
+MULTIPLICITY_NOTE = (
+    "Multiplicity: the comparisons marked **(target)** decide the targets below; they and "
+    "their rules were declared before the runs (docs/delegation.md, docs/statistics.md), each "
+    "target is one claim at the 5 % level, and a target over several tasks must hold on "
+    "every task (an intersection-union test, which needs no correction). Every other "
+    "comparison is exploratory: read it with its q-value, the Benjamini-Hochberg adjusted p "
+    "over all of this team's paired comparisons (a false discovery rate of 5 % when "
+    "q < 0.05), not with its raw p."
+)
+
+MULTIPLICITY_NOTE_NO_TARGET = (
+    "Multiplicity: no target is decided here, so every comparison is exploratory: read it with "
+    "its q-value (Benjamini-Hochberg over this team's paired comparisons), not its raw p."
+)
 
 
 def markdown(report: dict[str, Any]) -> str:
@@ -18,8 +38,14 @@ def markdown(report: dict[str, Any]) -> str:
         f"(the same for every control case); n_g with 95 % Wilson intervals; decisions = "
         "the manager's decisions per episode (solo: the would-be interventions); onsets per "
         "episode. Oracle: bounds [known / N, (known + unknown) / N]; `/oracle` = n_g over the "
-        f"oracle's upper and lower bound. Wall time {report['wall_s'] / 60:.1f} min"
+        "oracle's upper and lower bound. A **bold** family row (e.g. **sac**) is the mean "
+        "over its training seeds with a 95 % bootstrap interval over seeds and test episodes. "
+        "Targets are met, NOT met, or undecided (the interval straddles the threshold: too "
+        "few episodes to decide); docs/statistics.md gives every method. "
+        f"Wall time {report['wall_s'] / 60:.1f} min"
         f" ({report.get('invocations', 1)} invocation(s) of the command).",
+        "",
+        "![summary](figures/summary.png)",
         "",
     ]
     rule = suite.get("asking_rule", "every_step")
@@ -34,13 +60,7 @@ def markdown(report: dict[str, Any]) -> str:
         ),
         "",
     ]
-    scenario = suite.get("scenario")
-    if scenario and scenario != ScenarioConfig().to_mapping():
-        lines += [
-            f"Scenario: map `{scenario['map']}` with options {scenario['map_options']}, the team "
-            f"from arm {scenario['team_arm']} (every setting is in results.json).",
-            "",
-        ]
+    lines += scenario_lines(suite.get("scenario"))
     for t in report["teams"]:
         lines += [f"## {t['team']} ({t['kind']}: {', '.join(t['drivers'])})", ""]
         if "car_colours" in t:
@@ -54,48 +74,102 @@ def markdown(report: dict[str, Any]) -> str:
             + "/oracle (all) |"
         )
         lines.append("|---|" + "---|" * (len(tasks) + 3 + len(CUE_COSTS)))
-        orc = t["oracle"].get("all")
-        for name, per in t["controls"].items():
-            cells = [
-                f"{per[x]['n_g']:.3f} [{per[x]['ci95'][0]:.2f}, {per[x]['ci95'][1]:.2f}]"
-                for x in [*tasks, "all"]
-            ]
-            a = per["all"]
-            frac = (
-                f"{a['n_g'] / orc['upper']:.2f}–{a['n_g'] / orc['lower']:.2f}"
-                if orc and orc["lower"] > 0
-                else ""
-            )
-            lines.append(
-                f"| {name} | "
-                + " | ".join(cells)
-                + f" | {a['decisions']:.2f} | "
-                + "".join(f"{a['onsets'][c]:.2f} | " for c in CUE_COSTS)
-                + f"{frac} |"
-            )
+        lines += control_rows(t, tasks)
         if t["oracle"]:
             cells = [
                 f"[{t['oracle'][x]['lower']:.3f}, {t['oracle'][x]['upper']:.3f}]"
                 for x in [*tasks, "all"]
             ]
             lines.append("| oracle | " + " | ".join(cells) + " | | | | |")
-        lines += ["", "Paired (same seeds, exact McNemar): difference in n_g [95 % CI], p", ""]
-        for key, r in t["paired"].items():
-            lines.append(
-                f"- {key}: {r['diff']:+.3f} [{r['diff_ci95'][0]:+.3f}, {r['diff_ci95'][1]:+.3f}], "
-                f"p = {r['p_value']:.3g} ({r['a_only']} vs {r['b_only']} discordant)"
-            )
-        for sac, v in t["targets"].items():
-            lines.append(
-                f"- **target** ({sac}): {v['rule']}: **{'met' if v['met'] else 'NOT met'}**"
-            )
-        lines += ["", *within_lines(t)]
+        lines += ["", *paired_lines(t), "", *target_lines(t), "", *within_lines(t)]
         lines.append("")
         lines.append(f"![n_g]({'figures/' + t['team'] + '.png'})")
         if t.get("within"):
             lines.append(f"![within]({'figures/' + t['team'] + '-within.png'})")
         lines.append("")
     return "\n".join(lines)
+
+
+def scenario_lines(scenario: dict[str, Any] | None) -> list[str]:
+    """Every scenario setting that differs from ``ScenarioConfig``'s default, by name."""
+    default = ScenarioConfig().to_mapping()
+    changed = {k: v for k, v in (scenario or {}).items() if default.get(k) != v}
+    if not changed:
+        return []
+    named = ", ".join(f"`{k} = {json.dumps(v)}`" for k, v in changed.items())
+    return [f"Scenario: {named}; every other setting is the default (docs/simulator.md).", ""]
+
+
+def _ng(x: dict[str, Any]) -> str:
+    return f"{x['n_g']:.3f} [{x['ci95'][0]:.2f}, {x['ci95'][1]:.2f}]"
+
+
+def control_rows(t: dict[str, Any], tasks: list[str]) -> list[str]:
+    """One row per control case; after a family's last seed, one row of the family's mean
+    over its training seeds with its bootstrap interval."""
+    orc = t["oracle"].get("all")
+    last_seed = {v["seeds"][-1]: fam for fam, v in t.get("aggregates", {}).items()}
+    rows = []
+    for name, per in t["controls"].items():
+        a = per["all"]
+        frac = (
+            f"{a['n_g'] / orc['upper']:.2f}–{a['n_g'] / orc['lower']:.2f}"
+            if orc and orc["lower"] > 0
+            else ""
+        )
+        rows.append(
+            f"| {name} | "
+            + " | ".join(_ng(per[x]) for x in [*tasks, "all"])
+            + f" | {a['decisions']:.2f} | "
+            + "".join(f"{a['onsets'][c]:.2f} | " for c in CUE_COSTS)
+            + f"{frac} |"
+        )
+        if name in last_seed:
+            rows.append(aggregate_row(t, last_seed[name], tasks))
+    return rows
+
+
+def aggregate_row(t: dict[str, Any], fam: str, tasks: list[str]) -> str:
+    """The family's row: n_g averaged over its seeds [bootstrap interval], and the seeds' mean
+    decisions and onsets per episode."""
+    agg = t["aggregates"][fam]
+    seeds = [t["controls"][s]["all"] for s in agg["seeds"]]
+    decisions = sum(a["decisions"] for a in seeds) / len(seeds)
+    onsets = {c: sum(a["onsets"][c] for a in seeds) / len(seeds) for c in CUE_COSTS}
+    return (
+        f"| **{fam}** (mean of {len(seeds)} seeds, bootstrap) | "
+        + " | ".join(_ng(agg["tasks"][x]) for x in [*tasks, "all"])
+        + f" | {decisions:.2f} | "
+        + "".join(f"{onsets[c]:.2f} | " for c in CUE_COSTS)
+        + " |"
+    )
+
+
+def paired_lines(t: dict[str, Any]) -> list[str]:
+    """Every paired comparison with its interval, exact p and Benjamini-Hochberg q."""
+    declared = set(t.get("multiplicity", {}).get("targets", []))
+    lines = [
+        f"Paired (same seeds): difference in n_g [{CONFIDENCE:.0%} interval, exact, agreeing "
+        "with the test], exact McNemar p, Benjamini-Hochberg q over this team's "
+        f"{len(t['paired'])} paired comparisons (docs/statistics.md).",
+        "",
+    ]
+    for key, r in t["paired"].items():
+        q = f", q = {r['q_value']:.3g}" if "q_value" in r else ""
+        mark = " **(target)**" if key in declared else ""
+        lines.append(f"- {key}:{mark} {_ci(r)}{q} ({r['a_only']} vs {r['b_only']} discordant)")
+    note = MULTIPLICITY_NOTE if declared else MULTIPLICITY_NOTE_NO_TARGET
+    return [*lines, "", note]
+
+
+def target_lines(t: dict[str, Any]) -> list[str]:
+    """Each target's rule, verdict and why (the intervals against the threshold)."""
+    lines = []
+    for sac, v in t["targets"].items():
+        word = VERDICT_WORDS[v.get("verdict", "met" if v["met"] else "not met")]
+        why = f": {v['why']}" if "why" in v else ""
+        lines.append(f"- **target** ({sac}): {v['rule']}: **{word}**{why}")
+    return lines
 
 
 def _ci(r: dict[str, Any]) -> str:

@@ -64,7 +64,7 @@ def targets(team, managers: list[str], by_task, paired, tasks: list[str]) -> dic
             free = next(f"solo-{d.name}" for d in team.drivers if d.context.kind == "none")
             parts = {t: _pair(paired, sac, free, t) for t in tasks}
             out[sac] = _target(
-                f"not worse than {free} by more than {NON_INFERIORITY:.0%} on any task: every "
+                f"not worse than {free} by more than {NON_INFERIORITY * 100:.0f} points on any task: every "
                 f"task's paired interval above {-NON_INFERIORITY:+.2f}",
                 -NON_INFERIORITY,
                 parts,
@@ -114,7 +114,7 @@ def delegation_targets(sac: str, by_task, paired) -> dict[str, Any]:
             f"above task-best over all tasks (paired interval above 0), since the lookahead "
             f"beats it by >= {CLEAR_GAIN:.2f}"
             if clear
-            else f"not worse than task-best by more than {NON_INFERIORITY:.0%} over all tasks "
+            else f"not worse than task-best by more than {NON_INFERIORITY * 100:.0f} points over all tasks "
             f"(paired interval above {-NON_INFERIORITY:+.2f}): the lookahead gains less than "
             f"{CLEAR_GAIN:.2f} over it"
         )

@@ -8,7 +8,12 @@ from pathlib import Path
 
 import pytest
 
+from experiments.stats import mcnemar
 from experiments.suite import Suite, main
+from experiments.suite.report import scenario_lines
+from experiments.suite.targets import targets
+from sim_server.episodes import ScenarioConfig
+from sim_server.teams import load_team
 
 TINY = """
 name = "tiny"
@@ -18,7 +23,7 @@ controls = ["solo", "task-best", "random", "sac", "sac-first", "lookahead", "ora
 test_seeds = [0, 3]
 train_seed0 = 100_000
 train_episodes = 24
-training_seeds = [0]
+training_seeds = [0, 1]
 oracle_budget = 300
 calibration_seeds = [900_000, 900_010]
 lookahead_rollouts = 4
@@ -51,12 +56,37 @@ def test_tiny_suite_runs_every_control_on_the_same_seeds_and_resumes(tmp_path):
         "random",
         "sac-s0",
         "sac-s0-first",
+        "sac-s1",
+        "sac-s1-first",
         "lookahead",
     }
     for per in team["controls"].values():
         assert per["all"]["n"] == 6  # 3 seeds x 2 tasks, the same for every control
-        lo, hi = per["all"]["ci95"]
-        assert lo <= per["all"]["n_g"] <= hi
+        for x in per.values():
+            assert x["ci95"][0] <= x["n_g"] <= x["ci95"][1]
+            assert x["decisions_ci95"][0] <= x["decisions"] <= x["decisions_ci95"][1]
+    # one aggregate per family of training seeds, its mean the seeds' mean n_g
+    assert {f: a["seeds"] for f, a in team["aggregates"].items()} == {
+        "sac": ["sac-s0", "sac-s1"],
+        "sac-first": ["sac-s0-first", "sac-s1-first"],
+    }
+    for agg in team["aggregates"].values():
+        assert set(agg["tasks"]) == {"left", "straight", "all"}
+        for task, a in agg["tasks"].items():
+            seeds = [team["controls"][s][task]["n_g"] for s in agg["seeds"]]
+            assert a["n_g"] == pytest.approx(sum(seeds) / 2)
+            assert 0.0 <= a["ci95"][0] <= a["n_g"] <= a["ci95"][1] <= 1.0
+    # every comparison has its q-value; the targets' comparisons are named
+    assert team["multiplicity"]["comparisons"] == len(team["paired"])
+    for r in team["paired"].values():
+        assert r["p_value"] <= r["q_value"] <= 1.0
+        assert -1.0 <= r["diff_ci95"][0] <= r["diff"] <= r["diff_ci95"][1] <= 1.0
+    # 3 seeds per task cannot show non-inferiority by 5 points, nor its failure: undecided
+    for sac in ("sac-s0", "sac-s1"):
+        target = team["targets"][sac]
+        assert target["verdict"] == "undecided" and not target["met"]
+        assert target["comparisons"] == [f"{sac} vs solo-ai / left", f"{sac} vs solo-ai / straight"]
+        assert set(target["comparisons"]) <= set(team["multiplicity"]["targets"])
     assert team["oracle"]["all"]["n"] == 6
     assert team["oracle"]["all"]["upper"] >= team["controls"]["solo-ai"]["all"]["n_g"]
     assert "sac-s0 vs solo-ai / all" in team["paired"]
@@ -74,6 +104,12 @@ def test_tiny_suite_runs_every_control_on_the_same_seeds_and_resumes(tmp_path):
     assert report["provenance"]["versions"]["eclipse-zenoh"]
     md = (out / "results.md").read_text()
     assert "Wilson" in md and "McNemar" in md and "**target**" in md
+    assert md.index("![summary](figures/summary.png)") < md.index("## distracted_none")
+    assert "| **sac** (mean of 2 seeds, bootstrap) |" in md
+    assert "| **sac-first** (mean of 2 seeds, bootstrap) |" in md
+    assert "**undecided**: an interval straddles -0.050: n too small to decide" in md
+    assert "q = " in md and "**(target)**" in md and "Multiplicity:" in md
+    assert "Benjamini-Hochberg" in md and f"{len(team['paired'])} paired comparisons" in md
     assert "**decomposition** (sac-s0" in md and "Asking rule: `every_step` (the paper's)" in md
     assert "Scenario:" not in md  # only a suite on another map names its scenario
     assert (out / "figures" / "distracted_none.png").stat().st_size > 1000
@@ -151,8 +187,8 @@ def test_a_suite_on_another_map_with_a_three_driver_team_file(tmp_path, capsys):
     report = json.loads((out / "results.json").read_text())
     assert report["suite"]["scenario"]["map_options"] == {"closed": "E"}
     assert (
-        "Scenario: map `t_junction` with options {'closed': 'E'}"
-        in (out / "results.md").read_text()
+        'Scenario: `map = "t_junction"`, `map_options = {"closed": "E"}`; every other setting '
+        "is the default" in (out / "results.md").read_text()
     )
     team = report["teams"][0]
     assert team["team"] == "three_on_a_t" and team["drivers"] == ["human", "ai", "copilot"]
@@ -203,3 +239,72 @@ def test_a_badly_typed_suite_is_one_clear_error(tmp_path, old, new, message):
     path.write_text(TINY.replace(old, new).format(extra=""))
     with pytest.raises(ValueError, match=message):
         Suite.load(path)
+
+
+def _by_task(ng: dict[str, float], tasks: list[str]) -> dict[str, dict]:
+    return {c: {t: {"n_g": v} for t in [*tasks, "all"]} for c, v in ng.items()}
+
+
+def _paired(outcomes: dict[str, list[bool]], pairs: list[tuple[str, str]], tasks: list[str]):
+    """Paired tests of constructed outcomes, the same list for every task and for all."""
+    return {
+        f"{a} vs {b} / {t}": mcnemar(outcomes[a], outcomes[b])
+        for a, b in pairs
+        for t in [*tasks, "all"]
+    }
+
+
+def test_biased_target_met_not_met_undecided_by_the_paired_interval():
+    team = load_team("distracted_none")  # the AI is error-free
+    tasks = ["left"]
+    free = [True] * 900 + [False] * 100
+    outcomes = {
+        "solo-ai": free,
+        "sac-s0": free,  # 0 discordant of 1000: within 5 points, shown
+        "sac-s1": [not x for x in free[:200]] + free[200:],  # 200 discordant, all against it
+    }
+    paired = _paired(outcomes, [("sac-s0", "solo-ai"), ("sac-s1", "solo-ai")], tasks)
+    # 0 discordant of 20 (the quick suite's n): too few to show anything
+    paired["sac-s2 vs solo-ai / left"] = mcnemar(free[:20], free[:20])
+    got = targets(team, ["sac-s0", "sac-s1", "sac-s2"], {}, paired, tasks)
+    assert {k: v["verdict"] for k, v in got.items()} == {
+        "sac-s0": "met",
+        "sac-s1": "not met",
+        "sac-s2": "undecided",
+    }
+    assert "n too small to decide" in got["sac-s2"]["why"]
+
+
+def test_mixed_targets_decided_by_the_paired_interval():
+    team = load_team("night1_colorblind1")  # both drivers degraded: a mixed team
+    tasks = ["left", "straight"]
+    base = [True] * 600 + [False] * 400
+    better = [True] * 700 + [False] * 300  # 100 more goals, none fewer: clearly above
+    outcomes = {"solo-human": base, "solo-ai": base[::-1], "task-best": base, "sac-s0": better}
+    outcomes["lookahead"] = better
+    pairs = [("sac-s0", "solo-human"), ("sac-s0", "task-best"), ("sac-s0", "lookahead")]
+    paired = _paired(outcomes, pairs, tasks)
+    ng = {c: sum(v) / len(v) for c, v in outcomes.items()}
+    got = targets(team, ["sac-s0"], _by_task(ng, tasks), paired, tasks)
+    assert got["sac-s0"]["best_solo"] in ("solo-human", "solo-ai")
+    assert got["sac-s0"]["verdict"] == "met"
+    assert got["sac-s0 vs task-best"]["verdict"] == "met"  # clear gain: superiority needed
+    assert got["sac-s0 vs lookahead"]["verdict"] == "met" and got["sac-s0 vs lookahead"][
+        "share"
+    ] == pytest.approx(1.0)
+    # worse than the lookahead by 20 % of its n_g: NOT met; a small sample: undecided
+    outcomes["sac-s0"] = [True] * 560 + [False] * 440
+    paired = _paired(outcomes, pairs, tasks)
+    ng["sac-s0"] = 0.56
+    got = targets(team, ["sac-s0"], _by_task(ng, tasks), paired, tasks)
+    assert got["sac-s0 vs lookahead"]["verdict"] == "not met"
+    assert got["sac-s0"]["verdict"] == "not met"  # significantly worse than the best solo
+    assert got["sac-s0"]["significantly_worse_on"] == tasks
+
+
+def test_the_report_names_every_non_default_scenario_setting():
+    default = ScenarioConfig().to_mapping()
+    assert scenario_lines(default) == [] and scenario_lines(None) == []
+    line = scenario_lines({**default, "n_background": 4, "team_speed": [5.0, 8.0]})[0]
+    assert "`n_background = 4`" in line and "`team_speed = [5.0, 8.0]`" in line
+    assert "map" not in line.split(";")[0]  # a default setting is not named
