@@ -8,10 +8,14 @@ Ids (the version changes whenever spaces, rewards or dynamics change):
 
 * ``HybridDelegation-v0``: :class:`gym_env.inprocess.ManagerEnv`, the simulator in-process
   (fast, reproducible; kwargs ``team``, ``tasks``, ``seed``, ``asking_rule``,
-  ``observe_contexts``, ``reward_mode``, ``episode_seeds``, ``order``, ...).
+  ``observe_contexts``, ``reward_mode``, ``episode_seeds``, ``allow_reserved_seeds``,
+  ``order``, ``render_mode`` ("rgb_array", "human"), ...).
 * ``HybridDelegationRemote-v0``: :class:`gym_env.remote.RemoteManagerEnv`, the manager's side
   against a running ``sim-server`` over Zenoh (kwargs ``sim_id``, ``prefix``, ``connect``,
   ``reward_mode``, ...; the simulator's command line chooses team, tasks and seeds).
+
+Seed ranges (training, and the reserved test, calibration and validation seeds) are
+:mod:`gym_env.seeds`; rendering is :mod:`gym_env.render`.
 
 Entry points are strings, so importing this package loads neither the simulator nor Zenoh;
 ``gym.make("gym_env:HybridDelegation-v0")`` imports it for you.

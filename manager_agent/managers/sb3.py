@@ -15,9 +15,11 @@ module import, so listing managers does not need the ``sb3`` extra. The manager 
 online (SB3 trains through its own loop on the env); ``episode_end`` only counts.
 
 A zip written by ``train_sb3`` carries the layout it was trained on (team, drivers,
-observation names) as the model attribute ``hybrid_delegation``; the manager checks every hello
-against it, so a model is never silently applied to a team or observation layout it has not
-seen (a different driver order would swap every decision).
+observation names) as the model attribute ``hybrid_delegation``, and so do the checkpoints and
+the best model of its run folder (``checkpoints/*.zip``, ``eval/best_model.zip``: SB3 saves the
+attribute with the model); the manager checks every hello against it, so a model is never
+silently applied to a team or observation layout it has not seen (a different driver order
+would swap every decision).
 """
 
 from __future__ import annotations

@@ -117,3 +117,17 @@ def test_record_video_writes_a_video_of_the_episode(tmp_path):
     reader.close()
     assert len(frames) == steps + 1  # the start and every decision point after it
     assert frames[0].ndim == 3 and frames[0].shape[2] == 3
+
+
+def test_the_env_loads_no_renderer_window_or_torch_until_asked():
+    import subprocess
+
+    code = (
+        "import sys, gym_env.inprocess;"
+        "e = gym_env.inprocess.ManagerEnv(); e.reset(seed=0); e.step(0);"
+        "bad = sorted(m for m in sys.modules if m.split('.')[0] in ('torch', 'PIL', 'pygame')"
+        " or m.startswith('sim_server.render'));"
+        "sys.exit(repr(bad) if bad else 0)"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr + done.stdout
