@@ -66,7 +66,7 @@ def aggregate_entry(fam: str, agg: dict[str, Any], controls: dict, keys: list[st
         if ds:
             dec[k] = (sum(ds) / len(ds), None, None)
             dec_dots[k] = ds
-    label = f"{fam}: {len(seeds)} training seeds"
+    label = f"{fam}: mean of {len(seeds)} training seeds"
     return Entry(fam, label, colour(fam), n_g, dec, dots, dec_dots)
 
 

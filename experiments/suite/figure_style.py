@@ -21,7 +21,7 @@ CONTROL_COLOURS: dict[str, str] = {
     "sac": "#0072B2",
     "sac-first": "#CC79A7",
     "sb3": "#D55E00",
-    "lookahead": "#332288",
+    "lookahead": "#5E3C99",
 }
 # For controls the table does not name (a team's third driver, a plugin manager): a stable
 # choice by name, so that the colour does not depend on which other controls a figure has.

@@ -34,9 +34,12 @@ from experiments.suite.figure_style import (
 ORACLE_KNOWN_LABEL = "oracle: goal proven reachable (lower bound)"
 ORACLE_UNKNOWN_LABEL = "oracle: undecided in its search budget (up to the upper bound)"
 WILSON_LABEL = "error bars: 95 % Wilson interval (n_g)"
-DECISIONS_CI_LABEL = "error bars: 95 % interval of the mean (decisions)"
-SEED_DOT_LABEL = "dot: one training seed (bar: their aggregate, 95 % bootstrap)"
-SUMMARY_SEED_DOT_LABEL = "dot: one training seed (marker: their aggregate, 95 % bootstrap)"
+DECISIONS_CI_LABEL = "error bars: 95 % t interval of the mean (decisions)"
+SEED_DOT_LABEL = "dot: one training seed (bar: mean over the seeds, 95 % bootstrap)"
+ROW_IN = 0.085  # the summary's height per control row, inches (10+ teams fit a page)
+LEGEND_ROW_IN = 0.17  # a legend row's height, inches
+NAME_WIDTH = 24  # characters of a team name per line in the summary
+SUMMARY_SEED_DOT_LABEL = "dot: one training seed (marker: mean over the seeds, 95 % bootstrap)"
 
 
 def _yerr(values: list[Interval]) -> list[list[float]] | None:
@@ -240,7 +243,7 @@ def within_figure(plt, t: dict[str, Any]):
     ax1.set_xlim(-0.5, 9.5)
     ax1.set_xlabel("task progress at the switch (fraction of the way to the goal)")
     ax1.set_ylabel("share of the control's switches")
-    ax1.set_title("Where switches of driver happen")
+    ax1.set_title("Where switches happen (test seeds, all tasks)")
     if rows:
         ax2 = axes[0][1]
         ys = [r["diff"] for _, r in rows]
@@ -259,11 +262,22 @@ def within_figure(plt, t: dict[str, Any]):
         ax.grid(axis="x" if ax is not ax1 else "y", color="0.9", lw=0.5)
         ax.set_axisbelow(True)
     fig.suptitle(
-        f"{t.get('team', '?')}: switches of driver within the episode (test seeds, all tasks)",
+        f"{t.get('team', '?')}: switches of driver within the episode",
         fontsize=9.5,
     )
     _legend_below(fig, ax1.get_legend_handles_labels()[0])
     return fig
+
+
+def wrap_name(name: str, width: int = NAME_WIDTH) -> str:
+    """A long team name on several lines, broken after an underscore where one is near (team
+    names are identifiers: spaces are rare), so that the axis keeps its width."""
+    lines, rest = [], name
+    while len(rest) > width:
+        cut = rest.rfind("_", 0, width) + 1 or width
+        lines.append(rest[:cut])
+        rest = rest[cut:]
+    return "\n".join([*lines, rest])
 
 
 def summary_figure(plt, teams: list[dict[str, Any]]):
@@ -272,7 +286,9 @@ def summary_figure(plt, teams: list[dict[str, Any]]):
     over the oracle's band (a line at its proven lower bound, hatched up to its upper bound)."""
     rows = [(t, [e for e in entries(t, [ALL]) if ALL in e.n_g]) for t in teams]
     units = sum(max(len(es), 1) + 1 for _, es in rows)
-    fig, ax = plt.subplots(figsize=(PRINT_WIDTH_IN, 1.7 + 0.14 * units), layout="constrained")
+    n_keys = len({e.key for _, es in rows for e in es}) + 5  # the legend's entries, about
+    height = 1.0 + ROW_IN * units + LEGEND_ROW_IN * -(-n_keys // 2)
+    fig, ax = plt.subplots(figsize=(PRINT_WIDTH_IN, height), layout="constrained")
     y, ticks, seen = 0.0, [], {}
     for n_team, (t, es) in enumerate(rows):
         h = max(len(es), 1)
@@ -300,7 +316,7 @@ def summary_figure(plt, teams: list[dict[str, Any]]):
                 [top + j],
                 xerr=xerr,
                 fmt="o",
-                ms=4,
+                ms=3.5,
                 color=e.colour,
                 mec="black",
                 mew=0.4,
@@ -313,14 +329,14 @@ def summary_figure(plt, teams: list[dict[str, Any]]):
             ax.scatter(
                 dots,
                 [top + j] * len(dots),
-                s=7,
+                s=6,
                 c="white",
                 edgecolors="black",
                 linewidths=0.5,
                 zorder=4,
             )
             seen.setdefault(e.key, e)
-        ticks.append((mid, f"{t.get('team', '?')}\n({t.get('kind', '?')})"))
+        ticks.append((mid, f"{wrap_name(str(t.get('team', '?')))}\n({t.get('kind', '?')})"))
         y += h + 1
     ax.set_yticks([m for m, _ in ticks], [lab for _, lab in ticks])
     ax.set_ylim(max(y, 1.0) - 1.25, -0.75)
@@ -345,7 +361,7 @@ def summary_figure(plt, teams: list[dict[str, Any]]):
 
 def _summary_label(e: Entry) -> str:
     """In the summary a family's seed count may differ between teams: name the family only."""
-    return f"{e.key} (aggregate over training seeds)" if e.aggregate else e.label
+    return f"{e.key} (mean over training seeds)" if e.aggregate else e.label
 
 
 def figures(report: dict[str, Any], out: Path) -> None:

@@ -221,7 +221,7 @@ def test_a_family_with_an_aggregate_is_one_bar_with_a_dot_per_seed():
     dots = sum(len(c.get_offsets()) for c in ng.collections if isinstance(c, PathCollection))
     assert dots == 2 * SEEDS * 4  # two families x three seeds x (three tasks + all)
     assert SEED_DOT_LABEL in _legend_labels(fig)
-    assert "sac: 3 training seeds" in _legend_labels(fig)
+    assert "sac: mean of 3 training seeds" in _legend_labels(fig)
     plt.close(fig)
 
 
