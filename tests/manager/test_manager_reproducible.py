@@ -80,8 +80,16 @@ def _zenoh_run(folder: Path) -> dict:
 
 def test_training_over_zenoh_is_bit_reproducible(tmp_path):
     """Two real sim-server + manager-agent runs with the same seeds: the same nets, the same
-    per-episode rows (returns, losses, ...), wall time aside."""
+    per-episode rows (returns, losses, ...), wall time aside; the same nets as in-process."""
     first, second = _zenoh_run(tmp_path / "a"), _zenoh_run(tmp_path / "b")
     assert first["updates"] > 0 and first["episodes_done"] == 12
     assert same_nets(first, second)
     assert csv_rows(tmp_path / "a" / "log.csv") == csv_rows(tmp_path / "b" / "log.csv")
+    # and the in-process harness, given the simulator's order of episodes, trains the same nets
+    team, scenario = load_team(TEAM), Scenario()
+    hello = hello_for(team, scenario)
+    m = SACManager(seed=5, **SMALL)
+    order = [(task, seed) for seed in range(4) for task in ("left", "right", "straight")]
+    for index, (task, seed) in enumerate(order):
+        play(m, hello, team, scenario, task, seed, index)
+    assert same_nets(m.state(), first)
