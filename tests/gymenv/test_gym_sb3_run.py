@@ -143,13 +143,17 @@ def test_a_bad_flag_is_one_line_exit_2_and_writes_nothing(tmp_path, capsys, args
 
 
 def test_the_program_itself_says_one_line_without_a_traceback(tmp_path):
-    for args in (["--hp", "learning_rate=fast"], ["--eval-every", "soon"]):
-        cmd = [sys.executable, "-m", "experiments.train_sb3", "--out", str(tmp_path / "m.zip")]
-        done = subprocess.run(
-            [*cmd, "--no-progress", *args], cwd=ROOT, capture_output=True, text=True, timeout=120
-        )
-        assert done.returncode == 2 and len(done.stderr.strip().splitlines()) == 1, done.stderr
-        assert "Traceback" not in done.stderr and not list(tmp_path.iterdir())
+    # a value only the algorithm's own checks (asserts, in SB3) refuse, once the model is built
+    cmd = [sys.executable, "-m", "experiments.train_sb3", "--out", str(tmp_path / "m.zip")]
+    done = subprocess.run(
+        [*cmd, "--no-progress", "--hp", "learning_rate=fast"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert done.returncode == 2 and len(done.stderr.strip().splitlines()) == 1, done.stderr
+    assert "Traceback" not in done.stderr and not list(tmp_path.iterdir())
 
 
 def test_every_flag_has_help_and_shows_its_default():
