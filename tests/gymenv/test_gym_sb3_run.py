@@ -163,3 +163,24 @@ def test_every_flag_has_help_and_shows_its_default():
     assert "(default: 5000)" in text.replace("5_000", "5000") or "(5000)" in text
     for action in train_sb3.parser()._actions:
         assert action.help, action.option_strings
+
+
+def test_the_same_seed_trains_the_same_run(tmp_path):
+    """Training episodes, exploration and networks all follow --seed: two runs write the same
+    monitor.csv (but for wall-clock times) and the same evaluations."""
+
+    def run(name: str, seed: int) -> tuple[list[tuple[str, ...]], list[dict[str, str]]]:
+        folder = tmp_path / name
+        settings = train_sb3.Settings(folder, eval_every=75, eval_episodes=3)
+        hp = {"learning_starts": 50, "target_update_interval": 50}
+        train_sb3.train("dqn", {"team": TEAM}, 150, folder / "m.zip", seed=seed,
+                        hyperparameters=hp, settings=settings)  # fmt: skip
+        with (folder / "monitor.csv").open(encoding="utf-8") as fh:
+            fh.readline()
+            rows = [(r["r"], r["l"], r["is_success"]) for r in csv.DictReader(fh)]
+        with (folder / "eval" / "evaluations.csv").open(encoding="utf-8") as fh:
+            return rows, list(csv.DictReader(fh))
+
+    first = run("a", 3)
+    assert len(first[0]) > 5 and len(first[1]) == 2
+    assert run("b", 3) == first
