@@ -111,10 +111,15 @@ def parser() -> argparse.ArgumentParser:
     add(
         "--team",
         default="night1_colorblind1",
-        help="built-in team or a team .toml file (%(default)s)",
+        help="built-in team or a team .toml file (default: %(default)s)",
     )
-    add("--algo", choices=ALGOS, default="dqn", help="SB3 algorithm (%(default)s)")
-    add("--timesteps", type=_count(1), default=50_000, help="decisions to train on (%(default)s)")
+    add("--algo", choices=ALGOS, default="dqn", help="SB3 algorithm (default: %(default)s)")
+    add(
+        "--timesteps",
+        type=_count(1),
+        default=50_000,
+        help="decisions to train on (default: %(default)s)",
+    )
     add(
         "--scenario",
         default=None,
@@ -125,10 +130,20 @@ def parser() -> argparse.ArgumentParser:
         "--seed",
         type=int,
         default=0,
-        help="seeds the training episodes, the networks, the evaluation env (%(default)s)",
+        help="seeds the training episodes, the networks, the evaluation env (default: %(default)s)",
     )
-    add("--reward-mode", choices=REWARD_MODES, default="terminal", help="(%(default)s)")
-    add("--asking-rule", choices=ASKING_RULES, default="every_step", help="(%(default)s)")
+    add(
+        "--reward-mode",
+        choices=REWARD_MODES,
+        default="terminal",
+        help="terminal: R at the episode's end; dense: R as it accrues (default: %(default)s)",
+    )
+    add(
+        "--asking-rule",
+        choices=ASKING_RULES,
+        default="every_step",
+        help="when the simulator asks the manager (default: %(default)s)",
+    )
     add(
         "--no-context-estimate",
         action="store_true",
@@ -152,7 +167,7 @@ def parser() -> argparse.ArgumentParser:
         type=int,
         choices=(0, 1, 2),
         default=0,
-        help="SB3's verbosity: 0 quiet, 1 logs and evaluations, 2 debug (%(default)s)",
+        help="SB3's verbosity: 0 quiet, 1 logs and evaluations, 2 debug (default: %(default)s)",
     )
     add(
         "--tensorboard-log",
@@ -165,26 +180,26 @@ def parser() -> argparse.ArgumentParser:
         type=_count(0),
         default=5_000,
         metavar="N",
-        help="evaluate greedily on validation seeds every N decisions; 0: never (%(default)s)",
+        help="evaluate greedily on validation seeds every N decisions; 0: never (default: %(default)s)",
     )
     add(
         "--eval-episodes",
         type=_count(1),
         default=30,
-        help="validation episodes per evaluation, the tasks in turn (%(default)s)",
+        help="validation episodes per evaluation, the tasks in turn (default: %(default)s)",
     )
     add(
         "--checkpoint-every",
         type=_count(0),
         default=0,
         metavar="N",
-        help="save the model to checkpoints/ every N decisions; 0: never (%(default)s)",
+        help="save the model to checkpoints/ every N decisions; 0: never (default: %(default)s)",
     )
     add(
         "--eval-per-task",
         type=_count(0),
         default=50,
-        help="validation seeds per task for the final paired comparison; 0: none (%(default)s)",
+        help="validation seeds per task for the final paired comparison; 0: none (default: %(default)s)",
     )
     add("--no-progress", action="store_true", help="no progress bar")
     return ap

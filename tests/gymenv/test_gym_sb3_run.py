@@ -160,7 +160,7 @@ def test_every_flag_has_help_and_shows_its_default():
     text = train_sb3.parser().format_help()
     for flag in ("--verbose", "--tensorboard-log", "--eval-every", "--eval-episodes"):
         assert flag in text
-    assert "(default: 5000)" in text.replace("5_000", "5000") or "(5000)" in text
+    assert "(default: 5000)" in text and "(default: 30)" in text
     for action in train_sb3.parser()._actions:
         assert action.help, action.option_strings
 
