@@ -47,10 +47,7 @@ class CurveBudget:
 
     @classmethod
     def of(cls, suite: Suite) -> CurveBudget:
-        return cls(
-            getattr(suite, "curve_points", CURVE_POINTS),
-            getattr(suite, "curve_per_task", CURVE_PER_TASK),
-        )
+        return cls(suite.curve_points, suite.curve_per_task)
 
 
 def training_episodes(suite: Suite) -> int:

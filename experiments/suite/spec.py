@@ -19,6 +19,7 @@ from dataclasses import MISSING, dataclass, field
 from pathlib import Path
 from typing import Any
 
+from experiments.suite.curves import CURVE_PER_TASK, CURVE_POINTS
 from protocol import ASKING_RULES
 from sim_server.config import is_int
 from sim_server.episodes import Scenario, load_scenario
@@ -81,6 +82,8 @@ class Suite:
     workers: int = 0  # processes for the in-process references; 0: every core
     sb3_algo: str = "dqn"  # the optional "sb3" control: a Stable-Baselines3 manager
     sb3_timesteps: int = 20_000  # decisions it trains on, in-process through ManagerEnv
+    curve_points: int = CURVE_POINTS  # learning-curve snapshots along each SAC training run
+    curve_per_task: int = CURVE_PER_TASK  # validation episodes per task and curve point
     # ScenarioConfig keys, a built-in scenario's name ("grid") or a scenario file; {}: the paper's
     scenario: dict[str, Any] | str = field(default_factory=dict)
     source: str = ""
@@ -133,6 +136,8 @@ class Suite:
                 "a non-empty list of integers >= 0 (steps)",
             ),
             "workers": (is_int(self.workers), "an integer >= 0"),
+            "curve_points": (is_int(self.curve_points, 1), "an integer >= 1"),
+            "curve_per_task": (is_int(self.curve_per_task, 1), "an integer >= 1"),
             "sac": (isinstance(self.sac, dict), "a table"),
             "sb3_algo": (isinstance(self.sb3_algo, str), "a string"),
             "sb3_timesteps": (is_int(self.sb3_timesteps, 1), "an integer >= 1"),
