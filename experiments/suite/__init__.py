@@ -98,8 +98,12 @@ def main(argv: list[str] | None = None) -> int:
         disable=True if args.quiet else None,  # a bar only on a terminal, and not with -q
     ) as bar:
         scenario_args = scenario_arguments(suite, out)
-        for team in suite.teams:
-            run_team(suite, team, out, bar, scenario_args)
+        try:
+            for team in suite.teams:
+                run_team(suite, team, out, bar, scenario_args)
+        except RuntimeError as exc:  # a cell failed (its manager died, ...): finished cells stay
+            log.error("hybrid-suite: %s; the finished cells are kept, run again to resume", exc)
+            return 1
     report = {
         "suite": {
             "name": suite.name,

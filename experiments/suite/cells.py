@@ -118,6 +118,7 @@ def run_team(suite: Suite, team_name: str, out: Path, bar: tqdm, scenario_args: 
             on_progress=bar.update,
             quiet=True,
             extra_sim_args=scenario_args,
+            fail_fast=True,  # a manager that dies ends the cell at once, not after a wait
             **kw,
         )
         if code != 0 or not cell_complete(path, expected):
