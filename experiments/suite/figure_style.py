@@ -71,7 +71,7 @@ def seed_shade(hex_colour: str, index: int) -> tuple[float, float, float]:
     """The family colour lightened for the index-th seed drawn on its own (no aggregate): the
     seeds stay recognisably one family and still tell apart."""
     r, g, b = (int(hex_colour[i : i + 2], 16) / 255 for i in (1, 3, 5))
-    mix = min(0.15 * index, 0.6)
+    mix = min(0.3 * index, 0.6)
     return (r + (1 - r) * mix, g + (1 - g) * mix, b + (1 - b) * mix)
 
 

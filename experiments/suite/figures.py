@@ -219,6 +219,13 @@ def _decomposition_rows(t: dict[str, Any]) -> list[tuple[str, dict[str, Any]]]:
     ]
 
 
+def _seed_colour(name: str, names: list[str]) -> tuple[float, float, float]:
+    """The control's colour, lightened by its rank among the names of its family drawn
+    beside it, so that two seeds of one manager tell apart."""
+    same = [n for n in names if family(n) == family(name)]
+    return seed_shade(colour(name), same.index(name))
+
+
 def within_figure(plt, t: dict[str, Any]):
     """Where switches happen (task progress) and, where the suite ran SAC frozen after its first
     choice, SAC - task-best split into that first choice and the switching."""
@@ -230,15 +237,12 @@ def within_figure(plt, t: dict[str, Any]):
     within = t.get("within") or {}
     names = sorted(within, key=order_key)
     width = 0.8 / max(len(names), 1)
-    shades: dict[str, int] = {}
     for i, name in enumerate(names):
         bins = within[name].get("progress") or {}
         total = sum(bins.values()) or 1
-        shade = shades.get(family(name), 0)
-        shades[family(name)] = shade + 1
         ys = [bins.get(str(b), 0) / total for b in range(10)]
         xs = [b - 0.4 + (i + 0.5) * width for b in range(10)]
-        ax1.bar(xs, ys, width, color=seed_shade(colour(name), shade), label=name)
+        ax1.bar(xs, ys, width, color=_seed_colour(name, names), label=name)
     ax1.set_xticks(range(10), [f"{b / 10:.1f}" for b in range(10)])
     ax1.set_xlim(-0.5, 9.5)
     ax1.set_xlabel("task progress at the switch (fraction of the way to the goal)")
@@ -251,7 +255,8 @@ def within_figure(plt, t: dict[str, Any]):
             [max(0.0, y - r["diff_ci95"][0]) for y, (_, r) in zip(ys, rows, strict=True)],
             [max(0.0, r["diff_ci95"][1] - y) for y, (_, r) in zip(ys, rows, strict=True)],
         ]
-        cs = [colour(n.split(":")[0]) for n, _ in rows]
+        sacs = list(dict.fromkeys(n.split(":")[0] for n, _ in rows))
+        cs = [_seed_colour(n.split(":")[0], sacs) for n, _ in rows]
         ax2.barh(range(len(rows)), ys, xerr=err, capsize=2, color=cs, error_kw={"elinewidth": 0.8})
         ax2.set_yticks(range(len(rows)), [n for n, _ in rows])
         ax2.axvline(0.0, color="black", linewidth=0.8)

@@ -41,6 +41,7 @@ from experiments.suite.figures import (  # noqa: E402
     summary_figure,
     team_figure,
     within_figure,
+    wrap_name,
 )
 
 TASKS3 = ["left", "right", "straight"]
@@ -325,3 +326,13 @@ def test_no_controls_missing_tasks_and_no_teams_draw_without_error(tmp_path):
     plt.close(fig)
     figures(make_report([], TASKS3), tmp_path / "none")
     assert (tmp_path / "none" / "figures" / "summary.svg").exists()
+
+
+def test_long_team_names_wrap_at_underscores_and_keep_every_character():
+    name = "night_colorblind_paper_with_a_long_name_00"
+    lines = wrap_name(name).split("\n")
+    assert len(lines) > 1 and all(len(x) <= 24 for x in lines)
+    assert "".join(lines) == name
+    assert all(x.endswith("_") for x in lines[:-1])  # broken after an underscore
+    assert wrap_name("a" * 30).split("\n") == ["a" * 24, "a" * 6]  # none near: a hard break
+    assert wrap_name("short") == "short"
