@@ -19,7 +19,7 @@ from sim_server.episodes import Episode, Scenario
 from sim_server.references import LookaheadBudget, lookahead
 from sim_server.teams import load_team
 
-SEED0 = 720_000  # outside every test, training, validation and calibration range
+SEED0 = 720_000  # inside the training range (experiments.seeds): no test, validation or calibration seed
 
 
 def main(argv: list[str]) -> int:

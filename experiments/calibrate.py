@@ -27,6 +27,7 @@ import time
 from pathlib import Path
 
 from experiments.references import run_reference
+from experiments.seeds import CALIBRATION_SEEDS
 from experiments.stats import wilson
 from protocol import ASKING_RULES
 from protocol.program import (
@@ -41,7 +42,7 @@ from sim_server.episodes import Episode, Scenario, load_scenario
 from sim_server.references import LookaheadBudget
 from sim_server.teams import Team, load_team, team_names
 
-CALIBRATION_SEED0 = 900_000
+CALIBRATION_SEED0 = CALIBRATION_SEEDS.start  # experiments.seeds
 log = logging.getLogger("experiments.calibrate")
 
 

@@ -7,10 +7,10 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 
+from experiments.seeds import validation_seeds
 from experiments.stats import mcnemar, wilson
 from experiments.train_inprocess import to_event
 from gym_env.inprocess import ManagerEnv
-from gym_env.seeds import validation_seeds
 from manager_agent.learning.reward import EpisodeTally, episodic_reward
 from manager_agent.managers.base import Decision, Manager
 from protocol import Hello, make_hello

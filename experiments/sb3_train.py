@@ -13,8 +13,8 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from experiments.seeds import validation_seeds
 from gym_env.inprocess import ManagerEnv
-from gym_env.seeds import validation_seeds
 from manager_agent.managers.sb3 import ALGOS, META_ATTR, META_FORMAT
 
 #: Small-problem defaults: an episode is about ten decisions and the reward arrives at its

@@ -8,7 +8,7 @@ computes the episodic reward from the cue onsets with the manager's own reward f
 trains here trains the same way over Zenoh, only faster and reproducibly (one simulator, fixed
 seeds: the same seed gives the same manager).
 
-Training seeds are 0, 1, 2, ...; test seeds start at ``TEST_SEED0``, disjoint by construction.
+Training seeds are 0, 1, 2, ...; held-out seeds start at ``VALIDATION_SEED0``, disjoint by construction.
 """
 
 from __future__ import annotations
@@ -22,6 +22,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+from experiments.seeds import VALIDATION_SEEDS
 from experiments.stats import wilson
 from manager_agent.learning.reward import EpisodeTally, episodic_reward
 from manager_agent.managers.base import Decision, Manager
@@ -34,7 +35,7 @@ from sim_server.teams import Team, load_team
 if TYPE_CHECKING:  # torch (the manager extra) only when a manager is trained
     from manager_agent.policies.sac_manager import SACManager
 
-TEST_SEED0 = 1_000_000
+VALIDATION_SEED0 = VALIDATION_SEEDS.start  # the held-out seeds (experiments.seeds)
 SIM_ID = "inprocess"
 
 
@@ -95,7 +96,7 @@ def play(
 
 
 def heldout_seeds(n_per_task: int, tasks: Sequence[str] = TASKS) -> list[tuple[str, int]]:
-    return [(task, TEST_SEED0 + k) for k in range(n_per_task) for task in tasks]
+    return [(task, VALIDATION_SEED0 + k) for k in range(n_per_task) for task in tasks]
 
 
 def solo_goals(team: Team, scenario: Scenario, driver: str, seeds: Sequence[tuple[str, int]]):

@@ -15,7 +15,7 @@ Ids (the version changes whenever spaces, rewards or dynamics change):
   ``reward_mode``, ...; the simulator's command line chooses team, tasks and seeds).
 
 Seed ranges (training, and the reserved test, calibration and validation seeds) are
-:mod:`gym_env.seeds`; rendering is :mod:`gym_env.render`.
+:mod:`experiments.seeds`; rendering is :mod:`gym_env.render`.
 
 Entry points are strings, so importing this package loads neither the simulator nor Zenoh;
 ``gym.make("gym_env:HybridDelegation-v0")`` imports it for you.

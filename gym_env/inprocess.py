@@ -11,7 +11,7 @@ nothing, as in the paper. So the agent's "time" is decision points, not simulato
 Episodes. Each ``reset`` starts one simulator episode, identified by (episode seed, task):
 
 * ``order="random"`` (default): both drawn from the env's ``np_random``, the episode seed
-  uniformly from ``episode_seeds`` (default :data:`gym_env.seeds.TRAIN_SEEDS`, disjoint from
+  uniformly from ``episode_seeds`` (default :data:`experiments.seeds.TRAIN_SEEDS`, disjoint from
   every test, calibration and validation seed; the env refuses reserved seeds unless
   ``allow_reserved_seeds=True``), the task uniformly from ``tasks``. ``reset(seed=s)`` makes the sequence
   of episodes reproducible, as Gymnasium expects.
@@ -39,6 +39,7 @@ from typing import Any, Final, SupportsFloat
 import gymnasium as gym
 import numpy as np
 
+from experiments.seeds import TRAIN_SEEDS, check_training_seeds
 from gym_env import render as rendering
 from gym_env.common import (
     RewardTracker,
@@ -50,7 +51,6 @@ from gym_env.common import (
     terminal_info,
     to_obs,
 )
-from gym_env.seeds import TRAIN_SEEDS, check_training_seeds
 from manager_agent.learning.reward import RewardConfig
 from protocol import ASKING_RULES
 from sim_server.episodes import TASKS, DecisionPoint, Episode, EpisodeResult, Scenario
@@ -220,7 +220,7 @@ class ManagerEnv(gym.Env[np.ndarray, np.int64]):
             raise RuntimeError("call reset() before render()")
         cues = self._point.cues if self._point is not None else ()
         if self._window is None:
-            return rendering.frame_array(self.scenario, self.team, ep, cues)
+            return rendering.frame_array(self.team, ep, cues)
         if self._shown_step != ep.step_count:
             self._show_step(ep, cues)
         return None
@@ -242,7 +242,7 @@ class ManagerEnv(gym.Env[np.ndarray, np.int64]):
     def _show_step(self, ep: Episode, cues: tuple[str, ...]) -> None:
         """Human mode: show this simulator step in the window (the episode's step hook)."""
         assert self._window is not None
-        frame = rendering.frame_array(self.scenario, self.team, ep, cues)
+        frame = rendering.frame_array(self.team, ep, cues)
         self._window.show([frame], self.metadata["render_fps"])  # an instance may change it
         self._shown_step = ep.step_count
 

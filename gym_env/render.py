@@ -50,7 +50,7 @@ def check_render_mode(mode: str | None) -> None:
     if mode not in RENDER_MODES:
         raise ValueError(f"render_mode must be None or one of {list(RENDER_MODES)}, got {mode!r}")
     try:
-        import sim_server.render  # noqa: F401  (Pillow)
+        import sim_server.render.frames  # noqa: F401  (Pillow)
     except ImportError as exc:
         raise DependencyNotInstalled(f"render_mode={mode!r}: {exc}") from None
     if mode == "human":
@@ -67,20 +67,6 @@ def check_render_mode(mode: str | None) -> None:
             ) from None
 
 
-def frame_of(ep: Any, cues: Sequence[str]) -> Any:
-    """The simulator renderer's Frame of ``ep``'s current state (what ``record`` keeps at
-    every step), built by keyword so that fields the renderer adds with defaults still fit."""
-    from sim_server.render import Frame
-
-    return Frame(
-        step=ep.step_count,
-        driver=ep.controller,
-        poses=tuple(c.path.pose(c.s) for c in ep.cars),
-        active=tuple(ep.is_active(c.id) for c in ep.cars),
-        cues=tuple(cues),
-    )
-
-
 def even(image: np.ndarray) -> np.ndarray:
     """Pad an odd height or width by one edge row or column: video encoders (H.264 in
     yuv420p, what ``RecordVideo`` writes) need even sizes."""
@@ -90,14 +76,12 @@ def even(image: np.ndarray) -> np.ndarray:
     return np.pad(image, ((0, h % 2), (0, w % 2), (0, 0)), mode="edge")
 
 
-def frame_array(
-    scenario: Any, team: Any, ep: Any, cues: Sequence[str], size: int = FRAME_SIZE
-) -> np.ndarray:
-    """``ep``'s current state drawn by ``sim_server.render.draw_frame``, HxWx3 uint8."""
-    from sim_server.render import draw_frame
+def frame_array(team: Any, ep: Any, cues: Sequence[str], size: int = FRAME_SIZE) -> np.ndarray:
+    """``ep``'s current state drawn by the simulator's renderer
+    (``sim_server.render.frame_array``), HxWx3 uint8 with even sides."""
+    from sim_server.render import frame_array as draw
 
-    image = draw_frame(scenario, team, ep, frame_of(ep, cues), size)
-    return even(np.ascontiguousarray(np.asarray(image.convert("RGB"), dtype=np.uint8)))
+    return even(np.ascontiguousarray(draw(ep, team, tuple(cues), size)[..., :3]))
 
 
 class Window:

@@ -3,7 +3,7 @@ episodes, from the policy snapshots the training keeps.
 
 Why validation seeds: a curve drawn on the test seeds would let whoever reads it pick a budget
 on the test set. The seeds are the held-out seeds of ``experiments.train_inprocess``
-(``TEST_SEED0`` = 1,000,000 on: never a suite's test, training or calibration seed; checked).
+(``VALIDATION_SEED0`` = 1,000,000 on: never a suite's test, training or calibration seed; checked).
 
 The training cell keeps a snapshot every ``checkpoint_every`` episodes (about ``points`` along
 the run); after training each snapshot (and the final model) is evaluated greedily in-process on
@@ -26,8 +26,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from experiments.stats import wilson
-from experiments.train_inprocess import TEST_SEED0 as VALIDATION_SEED0
-from experiments.train_inprocess import Rules, hello_for, manager_goals
+from experiments.train_inprocess import VALIDATION_SEED0, Rules, hello_for, manager_goals
 
 if TYPE_CHECKING:
     from experiments.suite.spec import Suite

@@ -19,6 +19,7 @@ from dataclasses import MISSING, dataclass, field
 from pathlib import Path
 from typing import Any
 
+from experiments.seeds import CALIBRATION_SEEDS as CALIBRATION
 from experiments.suite.curves import CURVE_PER_TASK, CURVE_POINTS
 from protocol import ASKING_RULES
 from sim_server.config import is_int
@@ -27,7 +28,8 @@ from sim_server.teams import load_team
 
 CONTROLS = ("solo", "task-best", "random", "sac", "sac-first", "sb3", "lookahead", "oracle")
 NON_INFERIORITY = 0.05  # points: "not worse than the error-free solo driver by more than 5"
-CALIBRATION_SEEDS = (900_000, 900_200)  # the per-task choice's seeds: never test seeds
+# The per-task choice's seeds: the first 200 calibration seeds (experiments.seeds), never test seeds.
+CALIBRATION_SEEDS = (CALIBRATION.start, CALIBRATION.start + 200)
 PATH_SUFFIXES = ("_path", "_dir")  # the [sac] settings that name files or folders
 
 

@@ -12,7 +12,7 @@ import pytest
 import experiments.suite.curves as curves
 from experiments.suite import Suite, main
 from experiments.suite.cells import claim_scenario
-from experiments.train_inprocess import TEST_SEED0
+from experiments.train_inprocess import VALIDATION_SEED0
 
 TINY = """
 name = "tiny-curves"
@@ -52,7 +52,7 @@ def test_every_snapshot_is_a_point_on_validation_seeds(ran):
     assert every == 24 // curves.CURVE_POINTS
     record = json.loads((cells / "sac-s0.curve.json").read_text())
     first, end = record["settings"]["validation_seeds"]
-    assert first == TEST_SEED0 and end - first == curves.CURVE_PER_TASK
+    assert first == VALIDATION_SEED0 and end - first == curves.CURVE_PER_TASK
     assert not set(range(first, end)) & set(range(*suite.test_seeds))
     assert [p["episodes"] for p in record["points"]] == list(range(every, 25, every))
     assert record["learn_from"] == 4 * 2 + 4

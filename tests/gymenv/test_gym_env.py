@@ -14,7 +14,7 @@ gym = pytest.importorskip("gymnasium")
 from gymnasium.utils.env_checker import check_env  # noqa: E402
 
 import gym_env  # noqa: E402
-from gym_env import seeds  # noqa: E402
+from experiments import seeds  # noqa: E402
 from gym_env.inprocess import TRAIN_SEEDS, ManagerEnv  # noqa: E402
 from manager_agent.learning.reward import episodic_reward  # noqa: E402
 from sim_server.episodes import Episode, Scenario  # noqa: E402

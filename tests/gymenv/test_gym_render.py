@@ -87,7 +87,7 @@ def test_human_mode_shows_every_simulator_step_in_a_pygame_window(monkeypatch):
     assert len(shown) == 1, "the start, once (render() after reset adds nothing)"
     assert env._window.is_open
     size = pygame.display.get_surface().get_size()
-    frame = rendering.frame_array(env.scenario, env.team, env.episode, ())
+    frame = rendering.frame_array(env.team, env.episode, ())
     assert size == (frame.shape[1], frame.shape[0])
     _, _, _, _, info = env.step(1)
     assert len(shown) == info["sim_step"] + 1, "each simulator step once"

@@ -18,8 +18,8 @@ from experiments import train_sb3  # noqa: E402
 from experiments.sb3_callbacks import EVAL_COLUMNS, ValidationEval, eval_row  # noqa: E402
 from experiments.sb3_eval import validation_episodes  # noqa: E402
 from experiments.sb3_train import _eval_env  # noqa: E402
+from experiments.seeds import VALIDATION_SEEDS  # noqa: E402
 from gym_env.inprocess import ManagerEnv  # noqa: E402
-from gym_env.seeds import VALIDATION_SEEDS  # noqa: E402
 from manager_agent.managers.sb3 import SB3Manager  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]

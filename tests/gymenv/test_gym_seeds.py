@@ -1,4 +1,4 @@
-"""The seed ranges (gym_env.seeds): the env trains only on training seeds unless told, and the
+"""The seed ranges (experiments.seeds): the env trains only on training seeds unless told, and the
 ranges agree with every other place of the project that names seeds."""
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ import pytest
 
 pytest.importorskip("gymnasium")
 
-from gym_env import seeds
+from experiments import seeds
 from gym_env.inprocess import ManagerEnv
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -72,15 +72,8 @@ def test_validation_seeds_are_the_start_of_the_validation_range():
         seeds.validation_seeds(len(seeds.VALIDATION_SEEDS) + 1)
 
 
-def test_every_other_definition_of_seeds_in_the_project_agrees():
-    """Until the experiments import gym_env.seeds, their own constants must match it."""
-    from experiments.calibrate import CALIBRATION_SEED0
-    from experiments.suite.spec import CALIBRATION_SEEDS
-    from experiments.train_inprocess import TEST_SEED0
-
-    assert seeds.VALIDATION_SEEDS.start == TEST_SEED0  # its held-out seeds are validation seeds
-    assert seeds.CALIBRATION_SEEDS.start == CALIBRATION_SEED0
-    assert set(range(*CALIBRATION_SEEDS)) <= set(seeds.CALIBRATION_SEEDS)
+def test_the_shipped_suites_keep_to_the_ranges():
+    """The suite files name their seeds as numbers: they must lie in the ranges' uses."""
     suites = sorted((ROOT / "experiments" / "suites").glob("*.toml"))
     assert suites
     for path in suites:
