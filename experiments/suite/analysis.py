@@ -35,6 +35,8 @@ def _outcomes(path: Path, suite: Suite) -> dict[tuple[str, int], dict]:
 
 
 def analyse_team(suite: Suite, team_name: str, out: Path) -> dict[str, Any]:
+    """Everything the report and the figures show of one team, from its cells' results files
+    (the per-seed controls, their aggregates, the paired tests, the targets, ...)."""
     team = load_team(team_name)
     cells = out / "cells" / team.name
     keys = [(t, s) for s in range(*suite.test_seeds) for t in suite.tasks]
@@ -47,7 +49,7 @@ def analyse_team(suite: Suite, team_name: str, out: Path) -> dict[str, Any]:
     by_task = {name: per_task(recs, keys, suite.tasks) for name, recs in controls.items()}
     paired = paired_tests(team, controls, keys, suite.tasks)
     managers = [c for c in by_task if is_manager(c)]
-    goals = targets(team, managers, by_task, paired, suite.tasks)
+    decided = targets(team, managers, by_task, paired, suite.tasks)
     return {
         "team": team.name,
         "kind": team_kind(team),
@@ -57,11 +59,11 @@ def analyse_team(suite: Suite, team_name: str, out: Path) -> dict[str, Any]:
         "aggregates": aggregates(controls, keys, suite.tasks),
         "oracle": oracle_bounds(cells / "oracle.jsonl", keys, suite.tasks),
         "paired": paired,
-        "targets": goals,
+        "targets": decided,
         "multiplicity": {
             "comparisons": len(paired),
             "method": "Benjamini-Hochberg",
-            "targets": sorted({k for v in goals.values() for k in v["comparisons"]}),
+            "targets": sorted({k for v in decided.values() for k in v["comparisons"]}),
         },
         "within": within_episode(controls, keys),
         "decomposition": decomposition(controls, paired),

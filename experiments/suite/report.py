@@ -105,10 +105,13 @@ def _ng(x: dict[str, Any]) -> str:
 
 
 def control_rows(t: dict[str, Any], tasks: list[str]) -> list[str]:
-    """One row per control case; after a family's last seed, one row of the family's mean
-    over its training seeds with its bootstrap interval."""
+    """One row per control case; after the last row of a family's seeds, one row of the
+    family's mean over its training seeds with its bootstrap interval."""
     orc = t["oracle"].get("all")
-    last_seed = {v["seeds"][-1]: fam for fam, v in t.get("aggregates", {}).items()}
+    order = list(t["controls"])
+    last_seed = {
+        max(v["seeds"], key=order.index): fam for fam, v in t.get("aggregates", {}).items()
+    }
     rows = []
     for name, per in t["controls"].items():
         a = per["all"]

@@ -10,8 +10,9 @@ import pytest
 
 from experiments.stats import mcnemar
 from experiments.suite import Suite, main
-from experiments.suite.report import scenario_lines
+from experiments.suite.report import control_rows, scenario_lines
 from experiments.suite.targets import targets
+from protocol import CUE_COSTS
 from sim_server.episodes import ScenarioConfig
 from sim_server.teams import load_team
 
@@ -37,9 +38,13 @@ random_episodes = 4
 """
 
 
-def write_suite(tmp_path: Path, extra: str = "") -> Path:
+def write_suite(tmp_path: Path, extra: str = "", training_seeds: str = "[0, 1]") -> Path:
+    """The tiny suite; two training seeds by default (the aggregate over seeds needs two)."""
     path = tmp_path / "tiny.toml"
-    path.write_text(TINY.format(extra=extra))
+    text = TINY.format(extra=extra).replace(
+        "training_seeds = [0, 1]", f"training_seeds = {training_seeds}"
+    )
+    path.write_text(text)
     return path
 
 
@@ -142,7 +147,8 @@ def test_a_bad_suite_file_is_one_clear_error(tmp_path, capsys):
 def test_sb3_control_case(tmp_path):
     pytest.importorskip("stable_baselines3")
     out = tmp_path / "out"
-    assert main([str(write_suite(tmp_path, ', "sb3"')), "--out", str(out)]) == 0
+    suite_file = write_suite(tmp_path, ', "sb3"', training_seeds="[0]")  # one seed is enough
+    assert main([str(suite_file), "--out", str(out)]) == 0
     team = json.loads((out / "results.json").read_text())["teams"][0]
     assert team["controls"]["sb3-s0"]["all"]["n"] == 6
     assert "sb3-s0 vs solo-ai / all" in team["paired"]
@@ -222,7 +228,7 @@ def test_a_suite_on_another_map_with_a_three_driver_team_file(tmp_path, capsys):
         ("test_seeds = [0, 3]", "test_seeds = [3, 0]", r"test_seeds must be \[first, end\)"),
         ("train_episodes = 24", 'train_episodes = "many"', "train_episodes must be an integer"),
         ('"oracle"{extra}]', '"dqn"]', "controls must be a non-empty list drawn from"),
-        ("training_seeds = [0]", "training_seeds = 0", "training_seeds must be a list"),
+        ("training_seeds = [0, 1]", "training_seeds = 0", "training_seeds must be a list"),
         ("oracle_budget = 300", "", r"missing key\(s\) \['oracle_budget'\]"),
         ('"solo", ', "", "controls: 'task-best' needs 'solo'"),
         ("workers = 2", 'asking_rule = "sometimes"', "asking_rule must be one of"),
@@ -308,3 +314,31 @@ def test_the_report_names_every_non_default_scenario_setting():
     line = scenario_lines({**default, "n_background": 4, "team_speed": [5.0, 8.0]})[0]
     assert "`n_background = 4`" in line and "`team_speed = [5.0, 8.0]`" in line
     assert "map" not in line.split(";")[0]  # a default setting is not named
+
+
+def test_one_aggregate_row_after_the_last_of_its_seeds():
+    row = {
+        "n_g": 0.5,
+        "ci95": [0.2, 0.8],
+        "decisions": 2.0,
+        "onsets": dict.fromkeys(CUE_COSTS, 0.0),
+    }
+    per = {"left": row, "all": row}
+    t = {
+        "oracle": {},
+        "controls": {"sac-s10": per, "sac-s2": per, "solo-ai": per},  # the cells' file order
+        "aggregates": {
+            "sac": {
+                "seeds": ["sac-s2", "sac-s10"],
+                "tasks": {x: {"n_g": 0.5, "ci95": [0.3, 0.7]} for x in ("left", "all")},
+            }
+        },
+    }
+    rows = control_rows(t, ["left"])
+    assert [r.split(" | ")[0] for r in rows] == [
+        "| sac-s10",
+        "| sac-s2",
+        "| **sac** (mean of 2 seeds, bootstrap)",
+        "| solo-ai",
+    ]
+    assert "0.500 [0.30, 0.70]" in rows[2]
