@@ -8,8 +8,9 @@
 
 A manager trained on several seeds is drawn as ONE bar (the aggregate the analysis computes,
 with its interval) with each seed's n_g as a dot on it; without an aggregate, a bar per seed.
-Legends sit outside the axes, so they never hide data; colours come from
-``experiments.suite.figure_style`` (one colour per control in every figure).
+The pieces beside this module: ``figure_data`` (which bars, from the report), ``figure_legend``
+(legends below the axes, naming every mark, so they never hide data) and ``figure_style`` (one
+colour per control in every figure, print fonts, the three formats).
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from experiments.suite.figure_data import ALL, Entry, Interval, entries, task_keys
+from experiments.suite.figure_legend import SUMMARY_SEED_DOT_LABEL, legend_below, legend_handles
 from experiments.suite.figure_style import (
     ORACLE_EDGE,
     ORACLE_HATCH,
@@ -31,15 +33,9 @@ from experiments.suite.figure_style import (
     seed_shade,
 )
 
-ORACLE_KNOWN_LABEL = "oracle: goal proven reachable (lower bound)"
-ORACLE_UNKNOWN_LABEL = "oracle: undecided in its search budget (up to the upper bound)"
-WILSON_LABEL = "error bars: 95 % Wilson interval (n_g)"
-DECISIONS_CI_LABEL = "error bars: 95 % t interval of the mean (decisions)"
-SEED_DOT_LABEL = "dot: one training seed (bar: mean over the seeds, 95 % bootstrap)"
 ROW_IN = 0.085  # the summary's height per control row, inches (10+ teams fit a page)
 LEGEND_ROW_IN = 0.17  # a legend row's height, inches
 NAME_WIDTH = 24  # characters of a team name per line in the summary
-SUMMARY_SEED_DOT_LABEL = "dot: one training seed (marker: mean over the seeds, 95 % bootstrap)"
 
 
 def _yerr(values: list[Interval]) -> list[list[float]] | None:
@@ -110,47 +106,6 @@ def bar_panel(ax, ents: list[Entry], keys: list[str], which: str, oracle: dict |
         ax.axvline(len(keys) - 1.5, color="0.6", lw=0.6, ls=":")
 
 
-def _proxy(label: str, **style: Any) -> Any:
-    """A legend handle for a mark drawn without a label of its own."""
-    from matplotlib.lines import Line2D
-
-    return Line2D([], [], ls="none", label=label, **style)
-
-
-def legend_handles(
-    ents: list[Entry], oracle: str | None, decisions_ci: bool, dot_label: str = SEED_DOT_LABEL
-) -> list[Any]:
-    """One legend entry per kind of mark: every control, the oracle's lower bound and undecided
-    band (``oracle`` is how they are drawn: "bars", "band" or None), what the error bars are
-    and what the dots are."""
-    from matplotlib.patches import Patch
-
-    hs: list[Any] = [Patch(facecolor=e.colour, label=e.label) for e in ents]
-    if oracle == "bars":
-        hs.append(
-            Patch(facecolor=ORACLE_KNOWN, edgecolor=ORACLE_EDGE, lw=0.5, label=ORACLE_KNOWN_LABEL)
-        )
-    elif oracle == "band":
-        hs.append(_proxy(ORACLE_KNOWN_LABEL, marker="|", ms=10, mew=2.0, color=ORACLE_EDGE))
-    if oracle:
-        hs.append(
-            Patch(
-                facecolor="white",
-                edgecolor=ORACLE_EDGE,
-                lw=0.5,
-                hatch=ORACLE_HATCH,
-                label=ORACLE_UNKNOWN_LABEL,
-            )
-        )
-    if any(v[1] is not None for e in ents for v in e.n_g.values()):
-        hs.append(_proxy(WILSON_LABEL, marker="|", ms=9, mew=0.8, color="black"))
-    if decisions_ci:
-        hs.append(_proxy(DECISIONS_CI_LABEL, marker="|", ms=9, mew=0.8, color="black"))
-    if any(e.aggregate for e in ents):
-        hs.append(_proxy(dot_label, marker="o", ms=3.5, mfc="white", mec="black", mew=0.6))
-    return hs
-
-
 def _n_per_task(t: dict[str, Any], tasks: list[str]) -> str:
     ns = {
         p[k]["n"] for p in (t.get("controls") or {}).values() for k in tasks if "n" in p.get(k, {})
@@ -188,22 +143,8 @@ def team_figure(plt, t: dict[str, Any], tasks: list[str]):
         f"{t.get('team', '?')} ({t.get('kind', '?')} team), {_n_per_task(t, tasks)}", fontsize=9.5
     )
     decisions_ci = any(v[1] is not None for e in dec_ents for v in e.decisions.values())
-    _legend_below(fig, legend_handles(ents, "bars" if oracle else None, decisions_ci))
+    legend_below(fig, legend_handles(ents, "bars" if oracle else None, decisions_ci))
     return fig
-
-
-def _legend_below(fig, handles: list[Any]) -> None:
-    """The figure's legend under the axes (constrained layout makes room for it), in as many
-    columns as fit the figure's width: measured, since a legend wider than the figure would be
-    cut off at both sides."""
-    if not handles:
-        return
-    renderer = fig.canvas.get_renderer()
-    for ncols in range(min(len(handles), 4), 0, -1):
-        leg = fig.legend(handles=handles, loc="outside lower center", ncols=ncols, frameon=False)
-        if ncols == 1 or leg.get_window_extent(renderer).width <= 0.97 * fig.bbox.width:
-            return
-        leg.remove()
 
 
 def _decomposition_rows(t: dict[str, Any]) -> list[tuple[str, dict[str, Any]]]:
@@ -270,7 +211,7 @@ def within_figure(plt, t: dict[str, Any]):
         f"{t.get('team', '?')}: switches of driver within the episode",
         fontsize=9.5,
     )
-    _legend_below(fig, ax1.get_legend_handles_labels()[0])
+    legend_below(fig, ax1.get_legend_handles_labels()[0])
     return fig
 
 
@@ -312,7 +253,7 @@ def summary_figure(plt, teams: list[dict[str, Any]]):
                 lw=0.4,
                 zorder=1,
             )
-            ax.vlines(o["lower"], *span, color=ORACLE_EDGE, lw=2.0, zorder=2)
+            ax.vlines(o["lower"], *span, color=ORACLE_EDGE, lw=1.6, zorder=2)
         for j, e in enumerate(es):
             v, lo, hi = e.n_g[ALL]
             xerr = None if lo is None else [[max(0.0, v - lo)], [max(0.0, hi - v)]]
@@ -360,7 +301,7 @@ def summary_figure(plt, teams: list[dict[str, Any]]):
         False,
         SUMMARY_SEED_DOT_LABEL,
     )
-    _legend_below(fig, handles)
+    legend_below(fig, handles)
     return fig
 
 

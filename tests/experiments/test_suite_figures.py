@@ -22,6 +22,13 @@ from matplotlib.colors import to_rgb  # noqa: E402
 from matplotlib.container import BarContainer, ErrorbarContainer  # noqa: E402
 
 from experiments.suite.figure_data import entries  # noqa: E402
+from experiments.suite.figure_legend import (  # noqa: E402
+    DECISIONS_CI_LABEL,
+    ORACLE_KNOWN_LABEL,
+    ORACLE_UNKNOWN_LABEL,
+    SEED_DOT_LABEL,
+    WILSON_LABEL,
+)
 from experiments.suite.figure_style import (  # noqa: E402
     CONTROL_COLOURS,
     PNG_DPI,
@@ -32,11 +39,6 @@ from experiments.suite.figure_style import (  # noqa: E402
     save,
 )
 from experiments.suite.figures import (  # noqa: E402
-    DECISIONS_CI_LABEL,
-    ORACLE_KNOWN_LABEL,
-    ORACLE_UNKNOWN_LABEL,
-    SEED_DOT_LABEL,
-    WILSON_LABEL,
     figures,
     summary_figure,
     team_figure,
