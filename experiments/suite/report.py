@@ -152,8 +152,8 @@ def paired_lines(t: dict[str, Any]) -> list[str]:
     """Every paired comparison with its interval, exact p and Benjamini-Hochberg q."""
     declared = set(t.get("multiplicity", {}).get("targets", []))
     lines = [
-        f"Paired (same seeds): difference in n_g [{CONFIDENCE * 100:.0f} % interval, exact, agreeing "
-        "with the test], exact McNemar p, Benjamini-Hochberg q over this team's "
+        f"Paired (same seeds): difference in n_g [{CONFIDENCE * 100:.0f} % interval, exact, "
+        "agreeing with the test], exact McNemar p, Benjamini-Hochberg q over this team's "
         f"{len(t['paired'])} paired comparisons (docs/statistics.md).",
         "",
     ]

@@ -13,6 +13,7 @@ from experiments.suite.spec import NON_INFERIORITY
 
 LOOKAHEAD_SHARE = 0.90  # target: a learned manager reaches this share of the lookahead's n_g
 CLEAR_GAIN = 0.05  # where the lookahead beats task-best by this, a manager must beat it too
+MARGIN = f"{NON_INFERIORITY * 100:.0f} points"  # the non-inferiority margin, in words
 
 
 def team_kind(team) -> str:
@@ -64,8 +65,8 @@ def targets(team, managers: list[str], by_task, paired, tasks: list[str]) -> dic
             free = next(f"solo-{d.name}" for d in team.drivers if d.context.kind == "none")
             parts = {t: _pair(paired, sac, free, t) for t in tasks}
             out[sac] = _target(
-                f"not worse than {free} by more than {NON_INFERIORITY * 100:.0f} points on any task: every "
-                f"task's paired interval above {-NON_INFERIORITY:+.2f}",
+                f"not worse than {free} by more than {MARGIN} on any task: every task's "
+                f"paired interval above {-NON_INFERIORITY:+.2f}",
                 -NON_INFERIORITY,
                 parts,
                 worst_lower_bound=min(r["diff_ci95"][0] for r in parts.values()),
@@ -114,7 +115,7 @@ def delegation_targets(sac: str, by_task, paired) -> dict[str, Any]:
             f"above task-best over all tasks (paired interval above 0), since the lookahead "
             f"beats it by >= {CLEAR_GAIN:.2f}"
             if clear
-            else f"not worse than task-best by more than {NON_INFERIORITY * 100:.0f} points over all tasks "
+            else f"not worse than task-best by more than {MARGIN} over all tasks "
             f"(paired interval above {-NON_INFERIORITY:+.2f}): the lookahead gains less than "
             f"{CLEAR_GAIN:.2f} over it"
         )
