@@ -4,6 +4,7 @@ and saving a figure in the three formats a paper needs (PNG at 300 dpi, PDF, SVG
 
 from __future__ import annotations
 
+import logging
 import os
 import re
 import zlib
@@ -90,10 +91,16 @@ def save(fig: Any, stem: Path) -> list[Path]:
     itself under a temporary name and renamed, so an interrupted run leaves no half-written
     figure under the name the report links to."""
     paths = []
-    for fmt in FORMATS:
-        path = stem.with_name(f"{stem.name}.{fmt}")
-        tmp = stem.with_name(f".{stem.name}.{fmt}.part")
-        fig.savefig(tmp, format=fmt, dpi=PNG_DPI if fmt == "png" else None)
-        os.replace(tmp, path)
-        paths.append(path)
+    fonts = logging.getLogger("fontTools")  # the PDF's font subsetting reports at INFO
+    level = fonts.level
+    fonts.setLevel(logging.WARNING)  # the programs log INFO on stderr: keep it theirs
+    try:
+        for fmt in FORMATS:
+            path = stem.with_name(f"{stem.name}.{fmt}")
+            tmp = stem.with_name(f".{stem.name}.{fmt}.part")
+            fig.savefig(tmp, format=fmt, dpi=PNG_DPI if fmt == "png" else None)
+            os.replace(tmp, path)
+            paths.append(path)
+    finally:
+        fonts.setLevel(level)
     return paths

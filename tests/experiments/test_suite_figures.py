@@ -7,6 +7,7 @@ controls or missing tasks."""
 from __future__ import annotations
 
 import itertools
+import logging
 import random
 import struct
 from pathlib import Path
@@ -338,3 +339,13 @@ def test_long_team_names_wrap_at_underscores_and_keep_every_character():
     assert all(x.endswith("_") for x in lines[:-1])  # broken after an underscore
     assert wrap_name("a" * 30).split("\n") == ["a" * 24, "a" * 6]  # none near: a hard break
     assert wrap_name("short") == "short"
+
+
+def test_saving_logs_nothing_at_the_programs_info_level(tmp_path, caplog):
+    # The programs log at INFO on stderr; the PDF's font subsetting must not add lines there.
+    caplog.set_level(logging.INFO)
+    with plt.rc_context(RC):
+        fig = team_figure(plt, make_team("t", ["left"], seed=8), ["left"])
+        save(fig, tmp_path / "t")
+    plt.close(fig)
+    assert [r.getMessage() for r in caplog.records if r.name.startswith("fontTools")] == []
