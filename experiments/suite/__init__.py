@@ -104,6 +104,9 @@ def main(argv: list[str] | None = None) -> int:
         except RuntimeError as exc:  # a cell failed (its manager died, ...): finished cells stay
             log.error("hybrid-suite: %s; the finished cells are kept, run again to resume", exc)
             return 1
+        except ValueError as exc:  # e.g. a cell folder of an older release (its checkpoints)
+            log.error("hybrid-suite: %s: %s", out, exc)
+            return 2
     report = {
         "suite": {
             "name": suite.name,
