@@ -139,7 +139,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"hybrid-suite: {out / 'results.md'} ({report['wall_s'] / 60:.1f} min)")
     for t in report["teams"]:
         for sac, v in t["targets"].items():
-            print(f"  {t['team']} {sac}: target {'met' if v['met'] else 'NOT met'}")
+            print(f"  {t['team']} {sac}: target {v['verdict']}")
     return 0
 
 

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from experiments.stats import bh_q_values, mcnemar, mean_ci, seeds_bootstrap_ci, wilson
+from experiments.suite.curves import team_curves
 from experiments.suite.spec import Suite
 from experiments.suite.targets import targets, team_kind
 from protocol import CUE_COSTS
@@ -67,6 +68,7 @@ def analyse_team(suite: Suite, team_name: str, out: Path) -> dict[str, Any]:
         },
         "within": within_episode(controls, keys),
         "decomposition": decomposition(controls, paired),
+        "curves": team_curves(cells),
     }
 
 

@@ -12,7 +12,8 @@ the run); after training each snapshot (and the final model) is evaluated greedi
 changed budget or validation range evaluates again. n_g carries a 95 % Wilson interval.
 
 For the report: ``team_curves(cells)`` gives what ``curve_lines(t)`` (markdown) and
-``curve_figure(t, path)`` (a PNG) read from ``t["curves"]``.
+``curve_figure(plt, t)`` (a figure, saved by ``experiments.suite.figures``) read from
+``t["curves"]``.
 """
 
 from __future__ import annotations
@@ -195,31 +196,28 @@ def _rate(r: dict[str, Any]) -> str:
     return f"{r['n_g']:.2f} [{r['ci95'][0]:.2f}, {r['ci95'][1]:.2f}]"
 
 
-def curve_figure(t: dict[str, Any], path: Path) -> bool:
-    """A team's learning curves as a PNG at ``path``: validation n_g (all tasks) with its
-    95 % Wilson band against training episodes, one line per training seed, and where the
-    policy starts choosing. False (nothing written) without curves or without matplotlib."""
+def curve_figure(plt: Any, t: dict[str, Any]) -> Any | None:
+    """A team's learning curves: validation n_g (all tasks) with its 95 % Wilson band against
+    training episodes, one line per training seed (the family's colour, a shade per seed, as
+    in every suite figure), and where the policy starts choosing. None without curves. Saved
+    by ``experiments.suite.figures`` like the other figures (PNG, PDF, SVG)."""
+    from experiments.suite.figure_style import colour, seed_shade
+
     curves = t.get("curves") or {}
     if not any(c["points"] for c in curves.values()):
-        return False
-    try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
-        return False
+        return None
     fig, ax = plt.subplots(figsize=(7.5, 4.2))
     learn_from_at: set[int] = set()
-    for name, c in curves.items():
+    for i, (name, c) in enumerate(curves.items()):
         xs = [p["episodes"] for p in c["points"]]
         ys = [p["n_g"] for p in c["points"]]
-        (line,) = ax.plot(xs, ys, marker="o", label=f"{name}: greedy n_g")
+        shade = seed_shade(colour(name), i)
+        ax.plot(xs, ys, marker="o", color=shade, label=f"{name}: greedy n_g")
         ax.fill_between(
             xs,
             [p["ci95"][0] for p in c["points"]],
             [p["ci95"][1] for p in c["points"]],
-            color=line.get_color(),
+            color=shade,
             alpha=0.2,
             label=f"{name}: 95 % Wilson interval",
         )
@@ -245,10 +243,7 @@ def curve_figure(t: dict[str, Any], path: Path) -> bool:
     ax.grid(alpha=0.3)
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=150, bbox_inches="tight")
-    plt.close(fig)
-    return True
+    return fig
 
 
 def _write_json(path: Path, record: dict[str, Any]) -> None:

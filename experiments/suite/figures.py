@@ -18,6 +18,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from experiments.suite.curves import curve_figure
 from experiments.suite.figure_data import ALL, Entry, Interval, entries, task_keys
 from experiments.suite.figure_legend import SUMMARY_SEED_DOT_LABEL, legend_below, legend_handles
 from experiments.suite.figure_style import (
@@ -329,6 +330,9 @@ def figures(report: dict[str, Any], out: Path) -> None:
             draw(plt, team_figure(plt, t, tasks), figdir / t["team"])
             if t.get("within"):
                 draw(plt, within_figure(plt, t), figdir / f"{t['team']}-within")
+            curve = curve_figure(plt, t)
+            if curve is not None:
+                draw(plt, curve, figdir / f"{t['team']}-curve")
         draw(plt, summary_figure(plt, teams), figdir / "summary")
 
 

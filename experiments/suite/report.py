@@ -8,6 +8,7 @@ import json
 from typing import Any
 
 from experiments.stats import CONFIDENCE
+from experiments.suite.curves import curve_lines
 from protocol import CUE_COSTS
 from sim_server.episodes import ScenarioConfig
 
@@ -82,10 +83,13 @@ def markdown(report: dict[str, Any]) -> str:
             ]
             lines.append("| oracle | " + " | ".join(cells) + " | | | | |")
         lines += ["", *paired_lines(t), "", *target_lines(t), "", *within_lines(t)]
+        lines += ["", *curve_lines(t)] if t.get("curves") else []
         lines.append("")
         lines.append(f"![n_g]({'figures/' + t['team'] + '.png'})")
         if t.get("within"):
             lines.append(f"![within]({'figures/' + t['team'] + '-within.png'})")
+        if t.get("curves"):
+            lines.append(f"![learning curve]({'figures/' + t['team'] + '-curve.png'})")
         lines.append("")
     return "\n".join(lines)
 

@@ -93,9 +93,18 @@ def test_markdown_lines_and_figure(ran, tmp_path):
     assert "validation seeds 1000000..1000009" in lines[0] and "never test seeds" in lines[0]
     assert lines[2] == "| training episodes | left n_g | straight n_g | all n_g |"
     assert sum(line.startswith("| 4 |") or line.startswith("| 24 |") for line in lines) == 2
-    png = tmp_path / "curve.png"
-    assert curves.curve_figure(t, png) and png.stat().st_size > 10_000
-    assert curves.curve_lines({"team": "x"}) == [] and not curves.curve_figure({"team": "x"}, png)
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from experiments.suite.figures import draw
+
+    draw(plt, curves.curve_figure(plt, t), tmp_path / "curve")
+    assert all((tmp_path / f"curve.{ext}").stat().st_size > 10_000 for ext in ("png", "pdf", "svg"))
+    assert (
+        curves.curve_lines({"team": "x"}) == [] and curves.curve_figure(plt, {"team": "x"}) is None
+    )
 
 
 def test_validation_seeds_that_meet_the_suites_are_one_clear_error(tmp_path, capsys):
