@@ -5,6 +5,7 @@ numbered from 0 again, are not taken for replays. Real Zenoh sessions."""
 
 from __future__ import annotations
 
+import contextlib
 import threading
 
 import zenoh
@@ -15,6 +16,23 @@ from protocol.messages import Delegation, Hello, Intervention
 from protocol.simulator_link import SimulatorLink
 
 BLOCK = zenoh.CongestionControl.BLOCK
+
+
+def first_exchange(net: Net, peer):
+    """A pull-mode manager, a simulator waiting on its first request (in a thread), and a third
+    peer that hears them both: what the delegation tests put their answers through."""
+    stack = contextlib.ExitStack()
+    manager = stack.enter_context(ManagerLink(peer, net.keys, "m1"))
+    sim = stack.enter_context(SimulatorLink(net.session, net.keys, make_test_hello()))
+    other = stack.enter_context(net.open_peer())
+    assert sim.wait_for_manager(5.0)
+    answer: list = []
+    t = threading.Thread(target=lambda: answer.append(sim.request(make_event(0), 5.0)))
+    t.start()
+    stack.callback(t.join, 5.0)
+    got = manager.recv(5.0)
+    assert got is not None and wait_until(lambda: bool(other.info.peers_zid()))
+    return stack, manager, sim, other, got, t, answer
 
 
 def test_every_event_carries_the_run_and_each_process_has_its_own(net: Net, peer) -> None:
@@ -38,18 +56,9 @@ def test_every_event_carries_the_run_and_each_process_has_its_own(net: Net, peer
 
 
 def test_a_delegation_for_another_run_is_never_applied(net: Net, peer) -> None:
-    with (
-        ManagerLink(peer, net.keys, "m1") as manager,
-        SimulatorLink(net.session, net.keys, make_test_hello()) as sim,
-        net.open_peer() as other,
-    ):
-        assert sim.wait_for_manager(5.0)
-        answer: list = []
-        t = threading.Thread(target=lambda: answer.append(sim.request(make_event(0), 5.0)))
-        t.start()
-        got = manager.recv(5.0)
-        assert got is not None and got.event.run == sim.hello.run
-        assert wait_until(lambda: bool(other.info.peers_zid()))
+    stack, manager, sim, other, got, t, answer = first_exchange(net, peer)
+    with stack:
+        assert got.event.run == sim.hello.run
         # The same exchange (episode 0, seq 0) answered for an earlier run of this sim id.
         stale = Delegation("sim-a", 0, 0, "ai", "m1", run="earlier0run1")
         other.put(net.keys.delegation("sim-a"), stale.encode(), congestion_control=BLOCK)
@@ -62,17 +71,8 @@ def test_a_delegation_for_another_run_is_never_applied(net: Net, peer) -> None:
 
 def test_a_delegation_without_a_run_is_still_accepted(net: Net, peer) -> None:
     """Managers of earlier releases do not echo the run (an optional field): still answered."""
-    with (
-        ManagerLink(peer, net.keys, "m1") as manager,
-        SimulatorLink(net.session, net.keys, make_test_hello()) as sim,
-        net.open_peer() as old,
-    ):
-        assert sim.wait_for_manager(5.0)
-        answer: list = []
-        t = threading.Thread(target=lambda: answer.append(sim.request(make_event(0), 5.0)))
-        t.start()
-        assert manager.recv(5.0) is not None
-        assert wait_until(lambda: bool(old.info.peers_zid()))
+    stack, _, _, old, _, t, answer = first_exchange(net, peer)
+    with stack:
         plain = Delegation("sim-a", 0, 0, "ai", "m1")
         old.put(net.keys.delegation("sim-a"), plain.encode(), congestion_control=BLOCK)
         t.join(5.0)
