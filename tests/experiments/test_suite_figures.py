@@ -147,14 +147,14 @@ def _png_size(path: Path) -> tuple[int, int]:
     [
         (1, ["left"], True, True),
         (1, TASKS3, False, False),
-        (12, TASKS3, True, True),  # without the within figures, to keep the test quick
+        (3, TASKS3, True, True),  # (twelve teams' layout: the legend and label tests)
     ],
 )
 def test_every_figure_is_written_in_three_formats(tmp_path, n_teams, tasks, aggregates, oracle):
     teams = (
         [make_team("t0", tasks, seed=0, aggregates=aggregates, oracle=oracle)]
         if n_teams == 1
-        else twelve_teams(tasks, aggregates=aggregates, oracle=oracle, within=False)
+        else twelve_teams(tasks, aggregates=aggregates, oracle=oracle, within=False)[:n_teams]
     )
     figures(make_report(teams, tasks), tmp_path)
     figdir = tmp_path / "figures"

@@ -37,15 +37,16 @@ def test_render_a_recorded_episode_from_its_results_file(tmp_path):
         capture_output=True,
         timeout=60,
     )
-    gif = tmp_path / "ep1.gif"
+    gif = tmp_path / "ep1.png"  # one frame: whole GIFs and MP4s are tests/sim/test_render.py's
     done = subprocess.run(
-        [str(BIN / "sim-server"), "render", str(results), "--index", "1", "--out", str(gif)],
+        [str(BIN / "sim-server"), "render", str(results), "--index", "1", "--out", str(gif)]
+        + ["--frame", "20"],
         check=True,
         capture_output=True,
         text=True,
         timeout=120,
     )
-    assert "frames" in done.stderr and gif.stat().st_size > 10_000
+    assert "frame 20" in done.stderr and gif.stat().st_size > 10_000
     bad = subprocess.run(
         [str(BIN / "sim-server"), "render", str(results), "--index", "9", "--out", str(gif)],
         capture_output=True,
