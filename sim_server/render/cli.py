@@ -31,6 +31,12 @@ def parser() -> ProgramParser:
     ap = ProgramParser(prog="sim-server render", description=__doc__)
     ap.add_argument("results", help="a results file written by sim-server or hybrid-run")
     ap.add_argument("--index", type=int, default=0, help="which episode of the file, from 0")
+    ap.add_argument(
+        "--outcome",
+        choices=("goal", "collision", "timeout"),
+        default=None,
+        help="the first episode (from --index on) that ended so, e.g. a collision to see why",
+    )
     ap.add_argument("--out", required=True, help=".gif or .mp4 (every step) or .png (one frame)")
     ap.add_argument(
         "--frame", type=int, default=None, help="with a .png: this step's frame (default: the last)"
@@ -79,8 +85,9 @@ def check_libraries(out: Path) -> None:
             ) from None
 
 
-def load_record(path: str, index: int) -> tuple[dict, dict]:
-    """(run header, episode record) of episode ``index`` of the results file, checked."""
+def load_record(path: str, index: int, outcome: str | None = None) -> tuple[int, dict, dict]:
+    """(index, run header, episode record) of episode ``index`` of the results file, checked;
+    with ``outcome``, of the first episode from ``index`` on that ended so."""
     from sim_server.results import read_episodes_with_runs
 
     try:
@@ -92,6 +99,18 @@ def load_record(path: str, index: int) -> tuple[dict, dict]:
     episodes = [(run, rec) for run, rec in episodes if isinstance(rec, dict)]
     if not episodes:
         raise RenderError(f"{path}: no episodes (not a results file?)")
+    if outcome is not None:
+        found = next(
+            (
+                i
+                for i in range(max(index, 0), len(episodes))
+                if episodes[i][1].get("outcome") == outcome
+            ),
+            None,
+        )
+        if found is None:
+            raise RenderError(f"{path}: no episode from index {index} on ended in {outcome}")
+        index = found
     if not 0 <= index < len(episodes):
         raise RenderError(f"{path} has {len(episodes)} episodes; no index {index}")
     run, rec = episodes[index]
@@ -105,7 +124,7 @@ def load_record(path: str, index: int) -> tuple[dict, dict]:
     missing = [k for k in ("seed", "task", "outcome", "steps") if k not in rec]
     if missing:
         raise RenderError(f"{path}: episode {index} has no {', '.join(missing)}")
-    return run, rec
+    return index, run, rec
 
 
 def replay(run: dict, rec: dict, path: str, index: int):
@@ -141,17 +160,17 @@ def render(args: Any) -> str:
     from sim_server.render.frames import draw_frame, write_images
     from sim_server.render.replay import pick_frame
 
-    run, rec = load_record(args.results, args.index)
-    scenario, team, ep, frames = replay(run, rec, args.results, args.index)
+    index, run, rec = load_record(args.results, args.index, args.outcome)
+    scenario, team, ep, frames = replay(run, rec, args.results, index)
     last = len(frames) - 1
-    ending = f"{rec['outcome']} at step {rec['steps']}, as recorded"
+    ending = f"episode {index}: {rec['outcome']} at step {rec['steps']}, as recorded"
     if out.suffix == ".png":
         if args.frame is None:
             n, what = pick_frame(frames)
         elif 0 <= args.frame <= last:
             n, what = args.frame, f"step {args.frame}"
         else:
-            raise RenderError(f"--frame {args.frame}: episode {args.index} has frames 0..{last}")
+            raise RenderError(f"--frame {args.frame}: episode {index} has frames 0..{last}")
         write_images([draw_frame(scenario, team, ep, frames[n], args.size, frames)], out, args.fps)
         return f"wrote frame {n} of 0..{last} ({what}; the episode ends in {ending}) to {out}"
     images = [draw_frame(scenario, team, ep, f, args.size, frames) for f in frames]

@@ -222,6 +222,19 @@ def test_gif_mp4_and_png_from_a_results_file(solo_results, tmp_path, capsys):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["ep.gif", "ep.mp4", "last.png", "s10.png"]
 
 
+def test_outcome_picks_the_first_episode_that_ended_so(solo_results, tmp_path, capsys):
+    """Seed 4 collides (episode 0), seed 5 reaches the goal (episode 1)."""
+    png = tmp_path / "goal.png"
+    assert main([str(solo_results), "--outcome", "goal", "--out", str(png), "--size", "200"]) == 0
+    assert "episode 1: goal" in capsys.readouterr().err
+    args = [str(solo_results), "--outcome", "collision", "--index", "1", "--out", str(png)]
+    assert main(args) == 2
+    said = capsys.readouterr().err.strip().splitlines()
+    assert said == [
+        f"sim-server render: {solo_results}: no episode from index 1 on ended in collision"
+    ]
+
+
 def test_a_managed_episode_shows_its_decisions_and_switches(managed_results, tmp_path, capsys):
     (rec,) = episodes_of(managed_results)
     sc, team = Scenario(), load_team(PAPER)
