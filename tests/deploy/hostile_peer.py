@@ -16,7 +16,8 @@ What it does, until SIGINT/SIGTERM (each probe counted; ``sent`` lines on stderr
 * ``token``: liveliness tokens claiming a target's instance, and a second manager;
 * ``error``: error messages naming the targets and the manager.
 
-It holds no shared secret. Through a router it holds whatever credentials its config gives.
+It holds no shared secret. Through a router it holds whatever credentials its config gives;
+``--mode peer`` makes it a peer of a fabric without a router.
 A refused put (the router's ACL) is silent on the sender's side: the counts are attempts.
 """
 
@@ -46,7 +47,7 @@ def say(msg: str) -> None:
 
 def open_session(args: argparse.Namespace) -> zenoh.Session:
     cfg = load_config_file(args.zenoh_config) if args.zenoh_config else zenoh.Config()
-    cfg.insert_json5("mode", '"client"')
+    cfg.insert_json5("mode", f'"{args.mode}"')
     cfg.insert_json5("connect/endpoints", f'["{args.connect}"]')
     cfg.insert_json5("scouting/multicast/enabled", "false")
     cfg.insert_json5("transport/shared_memory/enabled", "false")
@@ -77,6 +78,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--targets", required=True, help="comma list of sim ids")
     ap.add_argument("--manager-id", default="manager-0")
     ap.add_argument("--zenoh-config", default=None)
+    ap.add_argument("--mode", choices=("client", "peer"), default="client")
     ap.add_argument("--rate", type=float, default=40.0, help="rounds of probes per second")
     args = ap.parse_args(argv)
     p, targets, mid = args.prefix, args.targets.split(","), args.manager_id

@@ -7,8 +7,8 @@ probe at once: forged hellos, a mute hello queryable, ghost simulators, mutated 
 copies of the real events, forged delegations (for the exchange in flight, other runs, no run),
 2 MB payloads, forged instance and manager tokens, forged errors. Under each defence:
 
-* **open fabric + shared secret**: an open router (anyone may put anything, as in peer mode)
-  and ``--auth-key-file`` on the programs; the attacker has no secret;
+* **shared secret**: ``--auth-key-file`` on the programs, the attacker without it, on an open
+  router (anyone may put anything) and in peer mode (no router; the attacker a peer too);
 * **router with ACL**: user/password and ``deploy/router.json5``; the attacker holds a
   simulator's credentials (sim-3) and no secret is used;
 * and the control, **no defence** (an open router, no secret): there the same peer does stop a
@@ -29,6 +29,7 @@ from pathlib import Path
 
 import pytest
 
+from experiments.processes import program
 from experiments.topology import client_config, manager_summary, parse_stats
 
 HERE = Path(__file__).resolve().parent
@@ -50,25 +51,52 @@ def start_attacker(stack, identity: str | None):
     return proc
 
 
-@pytest.mark.parametrize("defence", ["secret", "acl", "none"])
+def start_peers(stack, manager_args: list[str], sim_args: list[str], tmp_path: Path):
+    """Peer mode, no router: the manager listens, the simulators and the attacker connect to it
+    (gossip then meshes them: the attacker reaches every peer directly)."""
+    endpoint = stack.endpoint()
+    common = ["--mode", "peer", "--prefix", stack.prefix]
+    mgr_argv = [program("manager-agent"), *manager_args, "--manager-id", "manager-0", *common]
+    mgr = stack.start("manager-0", [*mgr_argv, "--listen", endpoint])
+    mgr.wait_text(" serving ", 30.0)
+    bad = [sys.executable, str(HERE / "hostile_peer.py"), "--connect", endpoint, "--mode", "peer"]
+    attacker = stack.start(
+        "attacker", [*bad, "--prefix", stack.prefix, "--targets", ",".join(SIMS)]
+    )
+    attacker.wait_text("hostile_peer: ready", 20.0)
+    sims = {}
+    for s in SIMS:
+        argv = [program("sim-server"), "--sim-id", s, "--team", "night1_colorblind1", *sim_args]
+        argv += ["--seeds", SEEDS, "--tasks", TASKS, "--results", str(tmp_path / f"{s}.jsonl")]
+        sims[s] = stack.start(
+            s, [*argv, "--accept-from", "manager-0", *common, "--connect", endpoint]
+        )
+    return mgr, attacker, sims
+
+
+@pytest.mark.parametrize("defence", ["secret", "secret-peer", "acl", "none"])
 def test_a_hostile_peer_spoils_nothing_of_the_others(stacks, tmp_path, defence) -> None:
     env = {"PYTHONPATH": str(HERE)}
     stack = stacks(acl=defence == "acl", env=env)
-    stack.router()
     auth: list[str] = []
-    if defence == "secret":
+    if defence.startswith("secret"):
         key = tmp_path / "fabric.key"
         key.write_text(secrets.token_hex(32))
         auth = ["--auth-key-file", str(key)]
-    attacker = start_attacker(stack, "sim-3" if defence == "acl" else None)
     log = tmp_path / "manager-episodes.jsonl"
     cfg = tmp_path / "keyed.toml"
     cfg.write_text(f'log_path = "{log}"\n')
-    mgr = stack.manager("keyed_manager:KeyedManager", "--manager-config", str(cfg), *auth)
-    sims = {
-        s: stack.sim(s, *auth, seeds=SEEDS, tasks=TASKS, results=tmp_path / f"{s}.jsonl")
-        for s in SIMS
-    }
+    keyed, config = "keyed_manager:KeyedManager", ["--manager-config", str(cfg), *auth]
+    if defence == "secret-peer":
+        mgr, attacker, sims = start_peers(stack, ["--manager", keyed, *config], auth, tmp_path)
+    else:
+        stack.router()
+        attacker = start_attacker(stack, "sim-3" if defence == "acl" else None)
+        mgr = stack.manager(keyed, *config)
+        sims = {
+            s: stack.sim(s, *auth, seeds=SEEDS, tasks=TASKS, results=tmp_path / f"{s}.jsonl")
+            for s in SIMS
+        }
     codes = {s: proc.popen.wait(180) for s, proc in sims.items()}
     if defence == "none":  # the control: the test can fail, and a defence is needed
         assert any(codes.values()), "an undefended fabric withstood every probe?"
