@@ -8,7 +8,8 @@ computes the episodic reward from the cue onsets with the manager's own reward f
 trains here trains the same way over Zenoh, only faster and reproducibly (one simulator, fixed
 seeds: the same seed gives the same manager).
 
-Training seeds are 0, 1, 2, ...; held-out seeds start at ``VALIDATION_SEED0``, disjoint by construction.
+Training episode k plays seed ``TRAIN_SEED0 + k`` (the training range of experiments.seeds: never a
+test, calibration or validation seed); held-out seeds start at ``VALIDATION_SEED0``.
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-from experiments.seeds import VALIDATION_SEEDS
+from experiments.seeds import TRAIN_SEEDS, VALIDATION_SEEDS
 from experiments.stats import wilson
 from manager_agent.learning.reward import EpisodeTally, episodic_reward
 from manager_agent.managers.base import Decision, Manager
@@ -36,6 +37,7 @@ if TYPE_CHECKING:  # torch (the manager extra) only when a manager is trained
     from manager_agent.policies.sac_manager import SACManager
 
 VALIDATION_SEED0 = VALIDATION_SEEDS.start  # the held-out seeds (experiments.seeds)
+TRAIN_SEED0 = TRAIN_SEEDS.start  # training episode k plays seed TRAIN_SEED0 + k
 SIM_ID = "inprocess"
 
 
@@ -157,7 +159,7 @@ def train(
     rules: Rules = PAPER,
     start: int = 0,
 ) -> int:
-    """Run training episodes ``start`` .. ``episodes - 1`` (episode k on seed k, tasks in
+    """Run training episodes ``start`` .. ``episodes - 1`` (episode k on seed TRAIN_SEED0 + k, tasks in
     rotation: a run resumed from a checkpoint after ``start`` episodes continues with the
     episodes an uninterrupted run would play); every ``eval_every`` episodes a greedy
     evaluation on ``eval_seeds`` goes into the manager's log. Returns the number of episodes
@@ -170,7 +172,7 @@ def train(
         bar = tqdm(total=episodes, initial=start, desc=f"sac {team.name}", file=sys.stderr)
     for k in range(start, episodes):
         task = scenario.tasks[k % len(scenario.tasks)]
-        _, reward, _ = play(manager, hello, team, scenario, task, k, k, rules)
+        _, reward, _ = play(manager, hello, team, scenario, task, TRAIN_SEED0 + k, k, rules)
         if bar is not None:
             bar.update(1)
             bar.set_postfix(phase=manager.phase(), R=f"{reward:+.2f}")
@@ -321,7 +323,12 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
-    from manager_agent.policies.sac_manager import SACManager
+    try:
+        from manager_agent.policies.sac_manager import SACManager
+    except ImportError as exc:
+        print(f"train_inprocess: needs torch ({exc}): pip install 'hybrid-delegation[manager]'",
+              file=sys.stderr)  # fmt: skip
+        return 2
 
     rules = Rules(args.asking_rule, args.observe_detections)
     # the paper's schedule for a new run; on --resume only what was given (checked against it)

@@ -209,9 +209,20 @@ def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     try:
         hp = parse_hp(args.hp)
-        check_hyperparameters(args.algo, hp)
+        try:
+            check_hyperparameters(args.algo, hp)
+        except ImportError:
+            raise ValueError(
+                "needs Stable-Baselines3: pip install 'hybrid-delegation[sb3]'"
+            ) from None
         if args.tensorboard_log is not None:
-            import tensorboard  # noqa: F401
+            try:
+                import tensorboard  # noqa: F401
+            except ImportError:
+                raise ValueError(
+                    "--tensorboard-log needs the tensorboard package: "
+                    "pip install 'hybrid-delegation[tensorboard]'"
+                ) from None
         kwargs = env_kwargs_from(args)
         env = ManagerEnv(**kwargs)  # fail fast on a bad team, task or setting
         kwargs["scenario"] = env.scenario.config.to_mapping()  # the contents, not a file name
@@ -229,9 +240,6 @@ def main(argv: list[str] | None = None) -> int:
             checkpoint_every=args.checkpoint_every,
             progress=not args.no_progress,
         )
-    except ImportError:
-        print("train_sb3: --tensorboard-log needs the tensorboard package", file=sys.stderr)
-        return 2
     except ValueError as exc:
         print(f"train_sb3: {exc}", file=sys.stderr)
         return 2

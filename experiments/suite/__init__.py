@@ -84,7 +84,7 @@ def main(argv: list[str] | None = None) -> int:
             + len(suite.training_seeds)
             * sum(c in suite.controls for c in ("sac", "sac-first", "sb3"))
         )
-        n_train = -(-suite.train_episodes // len(suite.tasks)) * len(suite.tasks)
+        n_train = suite.training_episodes
         return (
             suite.n_test * n_cells + ("sac" in suite.controls) * len(suite.training_seeds) * n_train
         )

@@ -137,15 +137,19 @@ def run_team(suite: Suite, team_name: str, out: Path, bar: tqdm, scenario_args: 
     if "sac" in suite.controls:
         for k in suite.training_seeds:
             ckpt = cells / f"sac-s{k}.pt"
-            n_train_seeds = -(-suite.train_episodes // len(suite.tasks))
-            first = suite.train_seed0 + 10_000 * k
+            seeds = suite.training_seed_range(k)
             if not ckpt.exists():
+                # Trained into a .part file, renamed once the cell is complete: a failed or
+                # interrupted training (whose manager saves on its way out) never passes for
+                # a trained manager when the suite resumes.
+                part = ckpt.with_name(ckpt.name + ".part")
+                part.unlink(missing_ok=True)
                 cfg = cells / f"sac-s{k}.train.toml"
                 snapshots = cells / f"sac-s{k}.checkpoints"  # for the learning curve
                 cfg.write_text(
                     _toml(
                         {
-                            "save_path": str(ckpt),
+                            "save_path": str(part),
                             "log_path": str(cells / f"sac-s{k}.train.log.jsonl"),
                             "csv_path": str(cells / f"sac-s{k}.train.csv"),
                             "checkpoint_every": checkpoint_every(suite),
@@ -160,15 +164,16 @@ def run_team(suite: Suite, team_name: str, out: Path, bar: tqdm, scenario_args: 
                 shutil.rmtree(snapshots, ignore_errors=True)
                 cell(
                     f"sac-s{k}.train",
-                    n_train_seeds * len(suite.tasks),
-                    seeds=f"{first}:{first + n_train_seeds}",
+                    suite.training_episodes,
+                    seeds=f"{seeds.start}:{seeds.stop}",
                     manager="sac",
                     manager_config=cfg,
                     manager_seed=k,
                 )
+                os.replace(part, ckpt)
                 (snapshots / "latest.pt").unlink(missing_ok=True)  # sac-s<k>.pt holds it all
             else:
-                bar.update(n_train_seeds * len(suite.tasks))
+                bar.update(suite.training_episodes)
             bar.set_postfix_str(f"{team.name}: sac-s{k} learning curve")
             evaluate_curve(suite, team_name, cells, k)
             # the trained policy greedily, and (sac-first) frozen after its first decision

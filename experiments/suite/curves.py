@@ -50,30 +50,22 @@ class CurveBudget:
         return cls(suite.curve_points, suite.curve_per_task)
 
 
-def training_episodes(suite: Suite) -> int:
-    """Episodes a SAC cell trains for: whole seeds, each over every task."""
-    return -(-suite.train_episodes // len(suite.tasks)) * len(suite.tasks)
-
-
 def checkpoint_every(suite: Suite) -> int:
     """The snapshot period that gives about ``points`` snapshots over the training run."""
-    return max(1, math.ceil(training_episodes(suite) / max(1, CurveBudget.of(suite).points)))
+    return max(1, math.ceil(suite.training_episodes / max(1, CurveBudget.of(suite).points)))
 
 
 def validation_seeds(suite: Suite) -> tuple[int, int]:
     """[first, end) of the validation seeds; a ValueError if they meet any seed the suite
     tests, trains or calibrates on."""
     first, end = VALIDATION_SEED0, VALIDATION_SEED0 + CurveBudget.of(suite).per_task
-    n_train = training_episodes(suite) // len(suite.tasks)
     used = {
         "test_seeds": tuple(suite.test_seeds),
         "calibration_seeds": tuple(suite.calibration_seeds),
         **{
-            f"training seeds of sac-s{k}": (
-                suite.train_seed0 + 10_000 * k,
-                suite.train_seed0 + 10_000 * k + n_train,
-            )
+            f"training seeds of sac-s{k}": (r.start, r.stop)
             for k in suite.training_seeds
+            for r in [suite.training_seed_range(k)]
         },
     }
     for what, (lo, hi) in used.items():
@@ -115,7 +107,7 @@ def evaluate_curve(
     models = dict(snapshots(cells / f"sac-s{k}.checkpoints"))
     final = cells / f"sac-s{k}.pt"
     if final.exists():
-        models.setdefault(training_episodes(suite), final)
+        models.setdefault(suite.training_episodes, final)
     team, scenario = load_team(team_name), suite.build_scenario()
     rules = Rules(suite.asking_rule, suite.observe_detections)
     hello = hello_for(team, scenario, rules)

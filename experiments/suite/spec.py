@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from experiments.seeds import CALIBRATION_SEEDS as CALIBRATION
+from experiments.seeds import check_training_seeds
 from experiments.suite.curves import CURVE_PER_TASK, CURVE_POINTS
 from protocol import ASKING_RULES
 from sim_server.config import is_int
@@ -30,6 +31,7 @@ CONTROLS = ("solo", "task-best", "random", "sac", "sac-first", "sb3", "lookahead
 NON_INFERIORITY = 0.05  # points: "not worse than the error-free solo driver by more than 5"
 # The per-task choice's seeds: the first 200 calibration seeds (experiments.seeds), never test seeds.
 CALIBRATION_SEEDS = (CALIBRATION.start, CALIBRATION.start + 200)
+TRAIN_SEED_STRIDE = 10_000  # training seed k trains from train_seed0 + k * this
 PATH_SUFFIXES = ("_path", "_dir")  # the [sac] settings that name files or folders
 
 
@@ -155,6 +157,12 @@ class Suite:
         for control, needed in needs.items():
             if control in self.controls and needed not in self.controls:
                 raise ValueError(f"controls: {control!r} needs {needed!r}")
+        for k in self.training_seeds:  # training never sees a test, calibration or validation seed
+            check_training_seeds(self.training_seed_range(k))
+        if not set(range(*self.calibration_seeds)) <= set(CALIBRATION):
+            raise ValueError(
+                f"calibration_seeds must lie in {CALIBRATION.start}..{CALIBRATION.stop - 1}"
+            )
 
     @classmethod
     def load(cls, path: Path) -> Suite:
@@ -205,3 +213,14 @@ class Suite:
     @property
     def n_test(self) -> int:
         return (self.test_seeds[1] - self.test_seeds[0]) * len(self.tasks)
+
+    def training_seed_range(self, k: int) -> range:
+        """The episode seeds a SAC cell of training seed ``k`` trains on: whole seeds (each
+        over every task), ``train_episodes`` at least, from ``train_seed0 + 10,000 k``."""
+        first = self.train_seed0 + TRAIN_SEED_STRIDE * k
+        return range(first, first + -(-self.train_episodes // len(self.tasks)))
+
+    @property
+    def training_episodes(self) -> int:
+        """Episodes a SAC cell trains for (whole seeds, each over every task)."""
+        return len(self.training_seed_range(0)) * len(self.tasks)

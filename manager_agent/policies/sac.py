@@ -32,6 +32,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from manager_agent.learning.credit import CREDITS
+
 
 @dataclass
 class SACConfig:
@@ -97,7 +99,7 @@ class SACConfig:
             need(number(v := getattr(self, name)) and v >= 0, name, "a number >= 0")
         need(number(self.tau) and 0 < self.tau <= 1, "tau", "a number in (0, 1]")
         need(isinstance(self.autotune, bool), "autotune", "true or false")
-        need(self.credit in ("every", "last"), "credit", "'every' or 'last'")
+        need(self.credit in CREDITS, "credit", " or ".join(map(repr, CREDITS)))
 
     @classmethod
     def from_dict(cls, values: Mapping[str, Any]) -> SACConfig:

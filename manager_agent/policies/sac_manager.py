@@ -13,16 +13,8 @@ policy's first decision of each episode for the whole episode: the same trained 
 its switching removed, so that what a manager gains by delegating *within* the episode can be
 told apart from what its choice at the start gives (the suite's ``sac-first`` control).
 
-Credit of the episodic reward R (docs/design.md, "The manager's reward"), ``SACConfig.credit``:
-
-* ``"every"`` (default): each decision d_k of the episode becomes (s_k, a_k, R, s_{k+1},
-  done=True): Q(s, a) regresses on the episode's R with no bootstrapping (Monte Carlo). R is
-  counted once per decision and never again through a bootstrap.
-* ``"last"``: (s_k, a_k, 0, s_{k+1}, done=False) for k < K and (s_K, a_K, R, s_terminal, True)
-  for the last decision, bootstrapped with ``gamma`` (near 1).
-
-Never both, which would count R many times. s_{k+1} is the next decision's observation, or the
-terminal event's.
+Credit of the episodic reward R, ``SACConfig.credit``: ``"every"`` (default, Monte Carlo on R)
+or ``"last"`` (bootstrapped), defined in ``manager_agent.learning.credit``.
 
 Episodes are keyed by (sim_id, episode), so several simulators can feed one manager; that makes
 training order-dependent (not bit-reproducible); a single simulator is reproducible from
@@ -46,6 +38,7 @@ from typing import Any
 import torch
 
 from manager_agent.learning import checkpoints as ckpt
+from manager_agent.learning.credit import transitions
 from manager_agent.learning.logs import TrainingLog, episode_row
 from manager_agent.managers.base import Decision, Manager
 from manager_agent.policies.sac import (
@@ -299,21 +292,20 @@ class SACManager(Manager):
         self._open.pop((sim_id, episode), None)
 
     def close(self) -> None:
-        if self.save_path is not None and self.nets is not None:
-            self.save(self.save_path)
+        """Save (``save_path``, and ``checkpoint_dir/latest.pt`` so that the folder a resume
+        reads is never behind the clean stop's save), then close the logs."""
+        if self.nets is not None:
+            for path in (self.save_path, self.checkpoint_dir and self.checkpoint_dir / ckpt.LATEST):
+                if path is not None:
+                    self.save(path)
         self._log.close()
 
     # ------------------------------------------------------------------ learning
     def _store(self, trace: _Trace, terminal_obs: tuple[float, ...], reward: float) -> None:
-        """The episode's transitions under the credit scheme (module docstring)."""
+        """The episode's transitions under the credit scheme (manager_agent.learning.credit)."""
         assert self.replay is not None
-        nxt = [*trace.obs[1:], terminal_obs]
-        last = len(trace.actions) - 1
-        for k, (s, a, s2) in enumerate(zip(trace.obs, trace.actions, nxt, strict=True)):
-            if self.cfg.credit == "every":
-                self.replay.add(s, a, reward, s2, True)
-            else:
-                self.replay.add(s, a, reward if k == last else 0.0, s2, k == last)
+        for t in transitions(trace.obs, trace.actions, terminal_obs, reward, self.cfg.credit):
+            self.replay.add(*t)
 
     def train(self, steps: int) -> dict[str, float]:
         """``steps`` gradient steps, then one soft target update; the mean statistics."""

@@ -185,8 +185,9 @@ def main(argv: list[str]) -> int:
     except RenderError as exc:
         print(f"sim-server render: {exc}", file=sys.stderr)
         return 2
-    except OSError as exc:  # writing the image: a full disk, a read-only folder
-        print(f"sim-server render: cannot write {args.out}: {exc.strerror or exc}", file=sys.stderr)
+    except (OSError, RuntimeError) as exc:  # writing: a full disk, a read-only folder, ffmpeg
+        print(f"sim-server render: cannot write {args.out}: {getattr(exc, 'strerror', None) or exc}",
+              file=sys.stderr)  # fmt: skip
         return 2
     print(f"sim-server render: {message}", file=sys.stderr)
     return 0

@@ -11,7 +11,7 @@ import torch
 from sac_testlib import SMALL, TEAM, csv_rows, same_nets, trained
 
 from experiments.processes import run_cell
-from experiments.train_inprocess import PAPER, SIM_ID, hello_for, play, to_event
+from experiments.train_inprocess import PAPER, SIM_ID, TRAIN_SEED0, hello_for, play, to_event
 from manager_agent.managers.base import Decision
 from manager_agent.policies.sac_manager import SACManager
 from sim_server.episodes import Scenario
@@ -47,10 +47,11 @@ def test_an_aborted_and_rerun_attempt_changes_nothing(tmp_path):
     index = 0
     for k in range(13):
         task = scenario.tasks[k % len(scenario.tasks)]
+        seed = TRAIN_SEED0 + k  # the seeds train() plays
         if k in (3, 5, 9):  # in the random phase and while learning (draws from pi)
-            _aborted_attempt(m, hello, team, scenario, task, k, index)
+            _aborted_attempt(m, hello, team, scenario, task, seed, index)
             index += 1
-        play(m, hello, team, scenario, task, k, index)
+        play(m, hello, team, scenario, task, seed, index)
         index += 1
     m.close()
     assert same_nets(m.state(), clean.state())
