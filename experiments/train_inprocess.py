@@ -15,7 +15,6 @@ test, calibration or validation seed); held-out seeds start at ``VALIDATION_SEED
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 import time
 import tomllib
@@ -121,29 +120,6 @@ def manager_goals(
         int(play(manager, hello, team, scenario, task, seed, 10_000_000 + i, rules)[0])
         for i, (task, seed) in enumerate(seeds)
     ]
-
-
-@dataclass
-class Paired:
-    """n_g of two control cases on the same seeds and their paired difference a - b."""
-
-    n: int
-    a: float
-    b: float
-    diff: float
-    diff_lo: float  # one-sided 95 % lower bound of the mean paired difference
-    diff_hi: float
-
-
-def paired(a: Sequence[int], b: Sequence[int], z: float = 1.644854) -> Paired:
-    """Normal approximation on the per-seed differences (the paired t-test's large-n form);
-    with no discordant seeds the difference is exactly 0 and so is its spread."""
-    n = len(a)
-    d = [x - y for x, y in zip(a, b, strict=True)]
-    mean = sum(d) / n
-    var = sum((x - mean) ** 2 for x in d) / max(1, n - 1)
-    half = z * math.sqrt(var / n)
-    return Paired(n, sum(a) / n, sum(b) / n, mean, mean - half, mean + half)
 
 
 def train(

@@ -29,7 +29,7 @@ from experiments.processes import TqdmLogHandler
 from experiments.suite.analysis import analyse_team
 from experiments.suite.cells import add_wall_time, claim_scenario, run_team, scenario_arguments
 from experiments.suite.figures import figures
-from experiments.suite.report import markdown
+from experiments.suite.report import VERDICT_WORDS, markdown
 from experiments.suite.spec import Suite
 from protocol.process import StopSignals
 from protocol.program import ProgramParser, add_common_options, quiet_broken_pipe, setup_logging
@@ -139,7 +139,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"hybrid-suite: {out / 'results.md'} ({report['wall_s'] / 60:.1f} min)")
     for t in report["teams"]:
         for sac, v in t["targets"].items():
-            print(f"  {t['team']} {sac}: target {v['verdict']}")
+            print(f"  {t['team']} {sac}: target {VERDICT_WORDS[v['verdict']]}")
     return 0
 
 

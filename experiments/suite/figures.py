@@ -15,6 +15,7 @@ colour per control in every figure, print fonts, the three formats).
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 from typing import Any
 
@@ -319,7 +320,9 @@ def figures(report: dict[str, Any], out: Path) -> None:
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
     except ImportError:
-        print("hybrid-suite: matplotlib is not installed; no figures (pip install '.[plots]')")
+        logging.getLogger("experiments.suite").warning(
+            "hybrid-suite: matplotlib is not installed; no figures (pip install '.[plots]')"
+        )
         return
     figdir = out / "figures"
     figdir.mkdir(parents=True, exist_ok=True)
