@@ -186,24 +186,33 @@ class TrainingLog:
                 if k != "eval_after" and _number(v):
                     self._tb.add_scalar(f"eval/{k}", float(v), global_step=step)
 
+    def check_drivers(self, drivers: list[str]) -> None:
+        """Refuse, as soon as the drivers are known (before any episode), an existing CSV log
+        whose columns are not this run's: found only at the first row, the error would come
+        after the episode was counted and before its checkpoint."""
+        if self.csv_path is None or not self.csv_path.exists():
+            return
+        if self.csv_path.stat().st_size == 0:
+            return
+        header = csv_header(drivers)
+        with open(self.csv_path, encoding="utf-8", newline="") as f:
+            theirs = next(csv.reader(f), [])
+        if theirs != header:
+            raise ValueError(
+                f"csv_path {self.csv_path} has the columns {theirs}; this run writes "
+                f"{header}: use another file"
+            )
+
     def _csv_row(self, row: Mapping[str, Any]) -> None:
         assert self.csv_path is not None
-        header = csv_header(list(row["shares"]))
         if self._csv is None:
             self.csv_path.parent.mkdir(parents=True, exist_ok=True)
+            self.check_drivers(list(row["shares"]))
             fresh = not self.csv_path.exists() or self.csv_path.stat().st_size == 0
-            if not fresh:
-                with open(self.csv_path, encoding="utf-8", newline="") as f:
-                    theirs = next(csv.reader(f), [])
-                if theirs != header:
-                    raise ValueError(
-                        f"csv_path {self.csv_path} has the columns {theirs}; this run writes "
-                        f"{header}: use another file"
-                    )
             self._csv = open(self.csv_path, "a", encoding="utf-8", newline="", buffering=1)  # noqa: SIM115
             self._csv_writer = csv.writer(self._csv, lineterminator="\n")
             if fresh:
-                self._csv_writer.writerow(header)
+                self._csv_writer.writerow(csv_header(list(row["shares"])))
         self._csv_writer.writerow(csv_cells(row))
 
     def flush(self) -> None:

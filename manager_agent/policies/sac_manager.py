@@ -155,6 +155,7 @@ class SACManager(Manager):
 
     def _ensure(self, hello: Hello) -> None:
         if self.nets is None:
+            self._log.check_drivers(list(hello.drivers))  # before any episode counts
             self._build(len(hello.obs_names), hello.drivers)
         elif tuple(hello.drivers) != self.drivers or len(hello.obs_names) != self.nets.obs_dim:
             raise ValueError(

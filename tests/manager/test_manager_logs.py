@@ -88,3 +88,24 @@ def test_tensorboard_missing_is_one_clear_error(monkeypatch, tmp_path):
     with pytest.raises(ValueError, match="tensorboard"):
         TrainingLog(tensorboard_dir=tmp_path / "tb")
     assert not (tmp_path / "tb").exists()
+
+
+def test_a_csv_of_another_team_is_refused_at_the_first_hello_before_any_episode(tmp_path):
+    """The per-driver share columns differ: found when the drivers are known, not after an
+    episode has been counted (which would also skip its checkpoint)."""
+    from protocol import make_hello
+
+    log = tmp_path / "run.csv"
+    log.write_text(",".join([*FIELD_NAMES, "share_alice", "share_bob"]) + "\n")
+    m = SACManager(csv_path=log)
+    hello = make_hello(
+        "sim-x",
+        team="t",
+        drivers=("human", "ai"),
+        tasks=("left",),
+        obs_names=("a",),
+        obs_units=("",),
+    )
+    with pytest.raises(ValueError, match="has the columns"):
+        m._ensure(hello)
+    assert m.episodes_done == 0 and m.nets is None
