@@ -5,7 +5,7 @@ wall time to train the distracted team's manager (blind human + error-free AI) t
 
 Targets: decide() p50 <= 100 us; training to the target level <= 5 minutes.
 The target level: greedy n_g on the held-out seeds not below the AI solo driver's by more than
-5 points (paired one-sided 95 % bound), checked every ``--eval-every`` learning episodes.
+5 points (the lower end of the paired exact 95 % interval, experiments.stats.mcnemar), checked every ``--eval-every`` learning episodes.
 """
 
 from __future__ import annotations
@@ -15,11 +15,11 @@ import time
 import numpy as np
 import torch
 
+from experiments.stats import mcnemar
 from experiments.train_inprocess import (
     heldout_seeds,
     hello_for,
     manager_goals,
-    paired,
     solo_goals,
     to_event,
     train,
@@ -108,11 +108,14 @@ def main(argv: list[str]) -> int:
         nonlocal eval_s
         t = time.perf_counter()
         m.greedy = True
-        p = paired(manager_goals(m, hello, team, scenario, seeds), ai)
+        mine = manager_goals(m, hello, team, scenario, seeds)
         m.greedy = False
         eval_s += time.perf_counter() - t
-        if m.episodes_done > warm and p.diff_lo >= -0.05:
-            reached.update(n_g=p.a, ai=p.b, lo=p.diff_lo, hi=p.diff_hi, episodes=m.episodes_done)
+        p = mcnemar(mine, ai)
+        lo, hi = p["diff_ci95"]
+        if m.episodes_done > warm and lo >= -0.05:
+            n_g, ai_n_g = sum(mine) / len(mine), sum(ai) / len(ai)
+            reached.update(n_g=n_g, ai=ai_n_g, lo=lo, hi=hi, episodes=m.episodes_done)
             return True
         return False
 

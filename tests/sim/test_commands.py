@@ -38,9 +38,9 @@ def test_render_a_recorded_episode_from_its_results_file(tmp_path):
         timeout=60,
     )
     gif = tmp_path / "ep1.png"  # one frame: whole GIFs and MP4s are tests/sim/test_render.py's
+    render = [str(BIN / "sim-server"), "render", str(results), "--index", "1", "--frame", "20"]
     done = subprocess.run(
-        [str(BIN / "sim-server"), "render", str(results), "--index", "1", "--out", str(gif)]
-        + ["--frame", "20"],
+        [*render, "--out", str(gif)],
         check=True,
         capture_output=True,
         text=True,
