@@ -41,7 +41,8 @@ class SimulatorStats:
     # valid delegations for an exchange that ended unanswered (timed out, or no manager left),
     # the pending one or a remembered one
     late: int = 0
-    # valid delegations for any other exchange: never asked, or older than the remembered ones
+    # valid delegations for any other exchange: never asked, older than the remembered ones,
+    # or carrying another run's `run`
     stale: int = 0
     # valid delegations from a manager other than accept_from (never applied, never reported)
     foreign: int = 0
