@@ -15,7 +15,6 @@ is importable; it is not a project dependency, so it is skipped where it does no
 
 from __future__ import annotations
 
-import argparse
 import subprocess
 import sys
 import time
@@ -34,6 +33,7 @@ from protocol.codec import (
 )
 from protocol.errors import CODES, ProtocolError
 from protocol.messages import Delegation, ErrorMessage, Intervention, make_hello
+from protocol.program import ProgramParser, count, positive
 from protocol.vocabulary import CUES
 
 DECODERS = (decode, decode_intervention, decode_delegation, decode_hello, decode_error)
@@ -216,10 +216,12 @@ def run_atheris(n: int, slow_ms: float) -> tuple[int, str]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="fuzz", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--inputs", type=int, default=100_000)
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--slow-ms", type=float, default=250.0, help="an input slower is a hang")
+    ap = ProgramParser(prog="fuzz", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--inputs", type=positive(int), default=100_000)
+    ap.add_argument("--seed", type=count, default=0)
+    ap.add_argument(
+        "--slow-ms", type=positive(float), default=250.0, help="an input slower is a hang"
+    )
     ap.add_argument("--no-atheris", action="store_true")
     args = ap.parse_args(argv)
     s = run_hypothesis(args.inputs, args.slow_ms, args.seed)

@@ -14,7 +14,6 @@ its growth between the end of the warm-up and the end of the run.
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 import tempfile
@@ -25,6 +24,7 @@ from typing import Any
 
 from experiments.processes import count_episodes
 from experiments.topology import Stack, manager_summary, parse_stats, rss_kib
+from protocol.program import ProgramParser, positive
 
 TASKS = "left,right"
 
@@ -161,9 +161,9 @@ def run_soak(
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="soak", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--episodes", type=int, default=10_000)
-    ap.add_argument("--sims", type=int, default=2)
+    ap = ProgramParser(prog="soak", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--episodes", type=positive(int), default=10_000)
+    ap.add_argument("--sims", type=positive(int), default=2)
     ap.add_argument("--no-acl", action="store_true", help="an open router, no credentials")
     ap.add_argument(
         "--logs", default=None, help="folder for logs and results (default: a temp dir)"

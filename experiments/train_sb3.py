@@ -28,7 +28,7 @@ import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import Any
 
 from experiments.sb3_eval import (
     comparison_lines,
@@ -43,6 +43,7 @@ from gym_env.inprocess import ManagerEnv
 from manager_agent.managers.builtin import AlwaysManager
 from manager_agent.managers.sb3 import ALGOS, SB3Manager
 from protocol import ASKING_RULES
+from protocol.program import ProgramParser, count, positive
 
 __all__ = [
     "DEFAULTS",
@@ -81,32 +82,8 @@ def parse_hp(items: Sequence[str]) -> dict[str, Any]:
     return out
 
 
-class _Parser(argparse.ArgumentParser):
-    """argparse, but a usage error is one line (the cause), exit code 2."""
-
-    def error(self, message: str) -> NoReturn:
-        self.exit(2, f"{self.prog}: {message}\n")
-
-
-def _count(low: int) -> Any:
-    """An argparse type: an integer >= ``low``."""
-
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-        if value < low:
-            raise argparse.ArgumentTypeError(f"must be >= {low}, got {value}")
-        return value
-
-    return parse
-
-
 def parser() -> argparse.ArgumentParser:
-    ap = _Parser(
-        prog="train_sb3", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
+    ap = ProgramParser(prog="train_sb3", description=__doc__)
     add = ap.add_argument
     add(
         "--team",
@@ -116,7 +93,7 @@ def parser() -> argparse.ArgumentParser:
     add("--algo", choices=ALGOS, default="dqn", help="SB3 algorithm (default: %(default)s)")
     add(
         "--timesteps",
-        type=_count(1),
+        type=positive(int),
         default=50_000,
         help="decisions to train on (default: %(default)s)",
     )
@@ -177,27 +154,27 @@ def parser() -> argparse.ArgumentParser:
     )
     add(
         "--eval-every",
-        type=_count(0),
+        type=count,
         default=5_000,
         metavar="N",
         help="evaluate greedily on validation seeds every N decisions; 0: never (default: %(default)s)",
     )
     add(
         "--eval-episodes",
-        type=_count(1),
+        type=positive(int),
         default=30,
         help="validation episodes per evaluation, the tasks in turn (default: %(default)s)",
     )
     add(
         "--checkpoint-every",
-        type=_count(0),
+        type=count,
         default=0,
         metavar="N",
         help="save the model to checkpoints/ every N decisions; 0: never (default: %(default)s)",
     )
     add(
         "--eval-per-task",
-        type=_count(0),
+        type=count,
         default=50,
         help="validation seeds per task for the final paired comparison; 0: none (default: %(default)s)",
     )
