@@ -1,7 +1,7 @@
 """Scale: episodes/s of N simulators against one manager through one router.
 
     hybrid-bench scale [--sims 1,2,4] [--episodes-per-sim 90] [--manager random] [--no-acl]
-                       [--json]
+                       [--hosts loopback|netns] [--delay-ms 0,2] [--sim-arg ARGS] [--json]
 
 For each N the deployment topology runs as local processes (``deploy/router.py`` with the
 ACL config, one ``manager-agent``, N ``sim-server`` in client mode, each its own seeds). The
@@ -9,6 +9,20 @@ rate is measured between the first episode line written by any simulator and the
 last simulator exits, so process start-up (imports, Box2D, session opening) is left out: it
 is the steady rate at which the manager serves N simulators at once. Every run is also
 reconciled exactly (experiments.soak.reconcile), so a fast run that lost messages fails.
+
+``--hosts netns`` puts every program on its own network host (``experiments/netns.py``, needs
+root): the router in a hub namespace, the manager and each simulator in a namespace of its own
+with a veth pair to the hub, real TCP across them, no other route. For each N the loopback
+case runs first, in the same run, as the baseline; ``--delay-ms`` adds ``tc netem`` delays
+(one-way, every link; a decision crosses four links) where the kernel has netem. The
+namespaces separate the network, not the CPU: every process still shares this machine's cores.
+``--sim-arg`` passes arguments through to every ``sim-server`` (e.g. ``--sim-arg
+"--concurrent 4"``). The namespaces are named after this process and removed on every exit
+(Ctrl-C, SIGTERM, an error); those of a killed earlier run are removed at the next start.
+
+``ms/decision`` is each simulator's wall time per decision in the steady window (N / the
+decisions per second): one decision interval stepped plus one round trip through the router;
+the difference between the hosts is what the network path adds.
 
 What limits it on a small machine: every simulator, the manager and the router are separate
 processes, so beyond the core count they share CPU; the manager serves events one at a time
@@ -18,38 +32,107 @@ processes, so beyond the core count they share CPU; the manager serves events on
 from __future__ import annotations
 
 import json
+import shlex
+import signal
 import sys
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
+from experiments.netns import Hosts, NetnsUnavailable, sweep_stale
 from experiments.processes import count_episodes
 from experiments.soak import reconcile
-from experiments.topology import Stack, manager_summary, parse_stats
+from experiments.topology import Stack, client_config, manager_summary, parse_stats
 from protocol.program import ProgramParser, positive
 
 TASKS = "left,right,straight"
+PROG = "hybrid-bench scale"
+
+
+@dataclass(frozen=True)
+class Arm:
+    """Where one measurement's programs run: all on loopback, or each on its own netns host
+    (with a one-way delay on every link)."""
+
+    hosts: str = "loopback"
+    delay_ms: float = 0.0
+
+    @property
+    def label(self) -> str:
+        return "loopback" if self.hosts == "loopback" else f"netns {self.delay_ms:g} ms"
+
+
+def sim_roles(n: int) -> list[str]:
+    return [f"sim-{i}" for i in range(n)]
+
+
+def wraps(hosts: Hosts | None, n: int) -> dict[str, list[str]]:
+    """Stack.wrap for the arm: every program's ``ip netns exec`` prefix (none on loopback)."""
+    if hosts is None:
+        return {}
+    return {"router": hosts.wrap(), "manager": hosts.wrap("manager")} | {
+        sid: hosts.wrap(sid) for sid in sim_roles(n)
+    }
+
+
+def rates(
+    total: int, decisions: int, n: int, first: tuple[float, int], end: float
+) -> dict[str, float]:
+    """Steady rates of a run: episodes and decisions per second after the first recorded
+    episode, and each simulator's wall time per decision (pure)."""
+    t0, done0 = first
+    seconds = end - t0
+    eps = (total - done0) / seconds if seconds > 0 else float("nan")
+    dps = eps * decisions / max(total, 1)
+    return {
+        "seconds": round(seconds, 3),
+        "episodes_per_s": round(eps, 2),
+        "decisions_per_s": round(dps, 1),
+        "ms_per_decision": round(1000 * n / dps, 3) if dps > 0 else float("nan"),
+    }
 
 
 def run_once(
-    n: int, per_sim: int, manager: str, acl: bool, log_dir: Path, batch: bool = False
+    n: int,
+    per_sim: int,
+    manager: str,
+    acl: bool,
+    log_dir: Path,
+    batch: bool = False,
+    *,
+    arm: Arm = Arm(),
+    hosts: Hosts | None = None,
+    sim_args: tuple[str, ...] = (),
 ) -> dict[str, object]:
-    """One measurement with ``n`` simulators of ``per_sim`` episodes each."""
+    """One measurement with ``n`` simulators of ``per_sim`` episodes each, on ``hosts`` (the
+    netns hosts, whose delay is already set) or on loopback (None)."""
     seeds_per_sim = per_sim // len(TASKS.split(","))
-    results = [log_dir / f"n{n}-sim-{i}.jsonl" for i in range(n)]
-    with Stack(log_dir / f"n{n}", acl=acl) as stack:
-        stack.router()
-        mgr = stack.manager(manager, "--seed", "0", *(["--batch"] if batch else []))
+    name = f"n{n}-{arm.label.replace(' ', '')}"
+    results = [log_dir / f"{name}-sim-{i}.jsonl" for i in range(n)]
+    on_hosts = hosts is not None
+    with Stack(log_dir / name, acl=acl, wrap=wraps(hosts, n)) as stack:
+        stack.router(listen_host="0.0.0.0" if on_hosts else None)
+        mgr = stack.manager(
+            manager,
+            "--seed",
+            "0",
+            *(["--batch"] if batch else []),
+            connect_host=hosts.hub_address("manager") if hosts else None,
+        )
         sims = [
             stack.sim(
-                f"sim-{i}",
+                sid,
                 "--reply-timeout",
                 "10",
+                *sim_args,
                 seeds=f"{1000 + i * seeds_per_sim}:{1000 + (i + 1) * seeds_per_sim}",
                 tasks=TASKS,
                 results=results[i],
+                connect_host=hosts.hub_address(sid) if hosts else None,
             )
-            for i in range(n)
+            for i, sid in enumerate(sim_roles(n))
         ]
         first = None
         while any(s.running() for s in sims):
@@ -58,6 +141,12 @@ def run_once(
             time.sleep(0.01)
         end = time.monotonic()
         codes = [s.popen.wait() for s in sims]
+        if first is None:
+            last = [s.err().strip().splitlines()[-1] for s in sims if s.err().strip()]
+            raise RuntimeError(
+                f"N={n} {arm.label}: no episode was recorded (exit codes {codes}): "
+                + " | ".join(last)
+            )
         mgr.stop()
         counts, bad = reconcile(
             results,
@@ -65,24 +154,108 @@ def run_once(
             manager_summary(mgr.err()),
         )
     total = counts["episodes (results files)"]
-    if first is None:
-        raise RuntimeError(f"N={n}: no episode was recorded (exit codes {codes})")
-    t0, done0 = first
-    rate = (total - done0) / (end - t0) if end > t0 else float("nan")
     return {
         "sims": n,
+        "hosts": arm.hosts,
+        "delay_ms": arm.delay_ms,
         "episodes": total,
         "decisions": counts["decisions (manager)"],
-        "seconds": round(end - t0, 3),
-        "episodes_per_s": round(rate, 2),
-        "decisions_per_s": round(rate * counts["decisions (manager)"] / max(total, 1), 1),
+        **rates(total, counts["decisions (manager)"], n, first, end),
         "reconciled": not bad and not any(codes),
         "mismatches": bad,
     }
 
 
+def _line(r: dict[str, Any], base: dict[str, Any] | None) -> str:
+    arm = Arm(str(r["hosts"]), float(r["delay_ms"])).label
+    versus = ""
+    if base is not None and base is not r:
+        versus = (
+            f" [{r['episodes_per_s'] / base['episodes_per_s']:.2f}x episodes/s, "
+            f"{r['ms_per_decision'] - base['ms_per_decision']:+.3f} ms/decision vs loopback]"
+        )
+    return (
+        f"N={r['sims']} {arm:13s}: {r['episodes_per_s']:7.2f} episodes/s, "
+        f"{r['decisions_per_s']:7.1f} decisions/s, {r['ms_per_decision']:6.3f} ms/decision "
+        f"({r['episodes']} episodes in {r['seconds']} s, reconciled={r['reconciled']})" + versus
+    )
+
+
+def _counts(text: str) -> list[int]:
+    try:
+        ns = [int(x) for x in text.split(",")]
+    except ValueError:
+        ns = []
+    if not ns or min(ns) < 1:
+        raise ValueError(f"--sims: a comma list of simulator counts >= 1, got {text!r}")
+    return ns
+
+
+def _delays(text: str) -> list[float]:
+    try:
+        ds = [float(x) for x in text.split(",")]
+    except ValueError:
+        ds = []
+    if not ds or min(ds) < 0 or max(ds) > 10_000:
+        raise ValueError(f"--delay-ms: a comma list of delays in ms, 0..10000, got {text!r}")
+    return ds
+
+
+def _interrupt(_signum: int, _frame: object) -> None:
+    raise KeyboardInterrupt
+
+
+def measure(args: Any, ns: list[int], arms: list[Arm], log_dir: Path) -> list[dict[str, Any]]:
+    """Every (N, arm) run, loopback first for each N; the netns hosts are made once for the
+    largest N and removed however this ends."""
+    sim_args = tuple(a for text in args.sim_arg for a in shlex.split(text))
+    rows: list[dict[str, Any]] = []
+    hosts = None
+    try:
+        if any(a.hosts == "netns" for a in arms):
+            for stale in sweep_stale():
+                print(f"{PROG}: removed namespace {stale} of an earlier run", file=sys.stderr)
+            hosts = Hosts(["manager", *sim_roles(max(ns))]).open()
+            if any(a.delay_ms > 0 for a in arms):
+                hosts.set_delay(max(a.delay_ms for a in arms))  # fails early without netem
+            if not args.json:
+                print(
+                    f"{PROG}: netns hosts {hosts.tag}*: router on the hub, the manager and each "
+                    "simulator on a host of its own (veth, real TCP); they still share this "
+                    "machine's cores",
+                    flush=True,
+                )
+        for n in ns:
+            base = None
+            for arm in arms:
+                on = hosts if arm.hosts == "netns" else None
+                if on is not None and on.delay_ms != arm.delay_ms:
+                    on.set_delay(arm.delay_ms)
+                row = run_once(
+                    n,
+                    args.episodes_per_sim,
+                    args.manager,
+                    not args.no_acl,
+                    log_dir,
+                    args.batch,
+                    arm=arm,
+                    hosts=on,
+                    sim_args=sim_args,
+                )
+                base = base or row
+                if base is not row and base["episodes_per_s"]:
+                    row["vs_loopback"] = round(row["episodes_per_s"] / base["episodes_per_s"], 3)
+                rows.append(row)
+                if not args.json:
+                    print(_line(row, base), flush=True)
+    finally:
+        if hosts is not None:
+            hosts.close()
+    return rows
+
+
 def main(argv: list[str] | None = None) -> int:
-    ap = ProgramParser(prog="hybrid-bench scale", description=__doc__)
+    ap = ProgramParser(prog=PROG, description=__doc__)
     ap.add_argument("--sims", default="1,2,4", help="comma list of simulator counts")
     ap.add_argument(
         "--episodes-per-sim", type=positive(int), default=90, help="a multiple of 3 (tasks)"
@@ -91,23 +264,57 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-acl", action="store_true", help="an open router, no credentials")
     ap.add_argument("--json", action="store_true", help="print the rows as JSON")
     ap.add_argument("--batch", action="store_true", help="the manager decides in batches")
+    ap.add_argument(
+        "--hosts",
+        choices=("loopback", "netns"),
+        default="loopback",
+        help="netns: also every program on its own network-namespace host (root), against "
+        "loopback in the same run",
+    )
+    ap.add_argument(
+        "--delay-ms",
+        default="0",
+        help="with --hosts netns: comma list of one-way link delays (tc netem), one arm each",
+    )
+    ap.add_argument(
+        "--sim-arg",
+        action="append",
+        default=[],
+        metavar="ARGS",
+        help="arguments for every sim-server, shell-split (repeatable)",
+    )
     args = ap.parse_args(argv)
-    rows = []
-    with tempfile.TemporaryDirectory(prefix="scale") as tmp:
-        for n in (int(x) for x in args.sims.split(",")):
-            rows.append(
-                run_once(
-                    n, args.episodes_per_sim, args.manager, not args.no_acl, Path(tmp), args.batch
-                )
-            )
-            if not args.json:
-                r = rows[-1]
-                print(
-                    f"N={r['sims']}: {r['episodes_per_s']:7.2f} episodes/s, "
-                    f"{r['decisions_per_s']:7.1f} decisions/s ({r['episodes']} episodes in "
-                    f"{r['seconds']} s, reconciled={r['reconciled']})",
-                    flush=True,
-                )
+    try:
+        ns = _counts(args.sims)
+        delays = _delays(args.delay_ms)
+    except ValueError as exc:
+        ap.error(str(exc))
+    if args.hosts == "loopback" and delays != [0.0]:
+        ap.error("--delay-ms needs --hosts netns (loopback has no link to delay)")
+    missing = [
+        sid for sid in sim_roles(max(ns)) if not args.no_acl and not client_config(sid).exists()
+    ]
+    if missing:
+        ap.error(
+            f"no ACL identity for {missing[0]} in deploy/clients (deploy/generate.py --sims "
+            f"{max(ns)}), or use --no-acl"
+        )
+    arms = [Arm()] + ([Arm("netns", d) for d in delays] if args.hosts == "netns" else [])
+    old_term = signal.signal(signal.SIGTERM, _interrupt)
+    try:
+        with tempfile.TemporaryDirectory(prefix="scale") as tmp:
+            rows = measure(args, ns, arms, Path(tmp))
+    except NetnsUnavailable as exc:
+        print(f"{PROG}: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted; its processes and namespaces are removed", file=sys.stderr)
+        return 130
+    except RuntimeError as exc:
+        print(f"{PROG}: {' '.join(str(exc).split())}", file=sys.stderr)
+        return 1
+    finally:
+        signal.signal(signal.SIGTERM, old_term)
     if args.json:
         print(json.dumps(rows, indent=2))
     return 0 if all(r["reconciled"] for r in rows) else 1

@@ -123,7 +123,9 @@ class Stack:
     program authenticates with its identity's client config; otherwise an open router.
     ``deploy``: the deployment folder (default: the checked-in ``deploy/``); ``proto``: its
     endpoints' protocol (``tls`` for one that ``deploy/generate.py --tls`` wrote).
-    ``wrap``: a command prefix per role (``ip netns exec NS``), for the network-namespace test.
+    ``wrap``: a command prefix (``ip netns exec NS``) per program name (``sim-3``) or per role
+    (``router``, ``manager``, ``sim``; a name's entry wins): the programs on network hosts
+    (``experiments/netns.py``).
     """
 
     def __init__(
@@ -156,7 +158,8 @@ class Stack:
         return f"{self.proto}/{host or self.host}:{self.port}"
 
     def start(self, name: str, argv: list[str], role: str | None = None) -> Proc:
-        proc = Proc(name, [*self.wrap.get(role or name, ()), *argv], self.log_dir, self.env)
+        prefix = self.wrap.get(name, self.wrap.get(role or name, ()))
+        proc = Proc(name, [*prefix, *argv], self.log_dir, self.env)
         self.procs.append(proc)
         return proc
 

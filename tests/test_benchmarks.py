@@ -6,8 +6,11 @@ anything is: the figures live in docs/benchmarks.md, measured with the full comm
 from __future__ import annotations
 
 import json
+import os
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -80,3 +83,82 @@ def test_sac_latency_times_decide_against_a_bare_forward():
 )
 def test_the_other_benchmarks_run(args):
     assert _run(*args).strip()
+
+
+def _netns_or_skip() -> None:
+    from experiments.netns import unavailable_reason
+
+    reason = unavailable_reason()
+    if reason:
+        pytest.skip(f"scale --hosts netns: {reason}")
+
+
+def _veths() -> set[str]:
+    """The veth devices of the root namespace (the hosts must add none)."""
+    done = subprocess.run(["ip", "-o", "link", "show", "type", "veth"], capture_output=True)
+    return {line.split(b":")[1].strip().decode() for line in done.stdout.splitlines()}
+
+
+def _children_of_run(pid: int) -> list[int]:
+    """Live processes a benchmark run started: their argv holds its stacks' key prefix."""
+    mark = f"stack{pid}p".encode()
+    found = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit() and int(entry.name) != os.getpid():
+            try:
+                if mark in (entry / "cmdline").read_bytes():
+                    found.append(int(entry.name))
+            except OSError:
+                continue
+    return found
+
+
+def test_scale_on_netns_hosts_reconciles_and_leaves_nothing_behind():
+    """Simulators and manager on network-namespace hosts, against loopback in the same run:
+    both arms reconcile exactly, and no namespace, veth or process outlives the run, neither
+    after a clean end nor after a Ctrl-C in the middle of the netns arm."""
+    from experiments.netns import owned_by
+
+    _netns_or_skip()
+    veths = _veths()
+    args = [BENCH, "scale", "--sims", "2", "--episodes-per-sim", "3", "--hosts", "netns"]
+    done = subprocess.Popen(
+        [*args, "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+    out, err = done.communicate(timeout=120)
+    if done.returncode == 2 and "namespace" in err:
+        pytest.skip(f"scale --hosts netns: {err.strip()}")
+    assert done.returncode == 0, err[-2000:]
+    assert owned_by(done.pid) == [] and _children_of_run(done.pid) == []
+    rows = json.loads(out)
+    assert [(r["sims"], r["hosts"]) for r in rows] == [(2, "loopback"), (2, "netns")]
+    for r in rows:
+        assert r["reconciled"] and not r["mismatches"] and r["episodes"] == 6, r
+        assert r["decisions"] > 0 and r["ms_per_decision"] > 0
+    assert rows[1]["vs_loopback"] > 0
+
+    # Interrupted while its programs run on the hosts: everything is removed all the same.
+    run = subprocess.Popen(
+        [*args[:5], "30", *args[6:]], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+    try:
+        assert run.stdout is not None
+        while "N=2 loopback" not in (line := run.stdout.readline()):
+            assert line, run.stderr.read() if run.stderr else ""
+        deadline = time.monotonic() + 30
+        while not any(
+            subprocess.run(["ip", "netns", "pids", ns], capture_output=True).stdout
+            for ns in owned_by(run.pid)
+            if not ns.endswith("hub")
+        ):
+            assert time.monotonic() < deadline, "no program started on a netns host"
+            time.sleep(0.05)
+        run.send_signal(signal.SIGINT)
+        assert run.wait(60) == 130
+    finally:
+        if run.poll() is None:
+            run.kill()
+            run.wait()
+    assert "interrupted" in (run.stderr.read() if run.stderr else "")
+    assert owned_by(run.pid) == [] and _children_of_run(run.pid) == []
+    assert _veths() <= veths
