@@ -1,7 +1,8 @@
 """Scale: episodes/s of N simulators against one manager through one router.
 
     hybrid-bench scale [--sims 1,2,4] [--episodes-per-sim 90] [--manager random] [--no-acl]
-                       [--hosts loopback|netns] [--delay-ms 0,2] [--sim-arg ARGS] [--json]
+                       [--hosts loopback|netns] [--delay-ms 0,2] [--delay-by netem|relay]
+                       [--sim-arg ARGS] [--json]
 
 For each N the deployment topology runs as local processes (``deploy/router.py`` with the
 ACL config, one ``manager-agent``, N ``sim-server`` in client mode, each its own seeds). The
@@ -16,6 +17,9 @@ with a veth pair to the hub, real TCP across them, no other route. For each N th
 case runs first, in the same run, as the baseline; ``--delay-ms`` adds ``tc netem`` delays
 (one-way, every link; a decision crosses four links) where the kernel has netem. The
 namespaces separate the network, not the CPU: every process still shares this machine's cores.
+``--delay-by relay`` makes the delays with a user-space TCP relay on the hub instead
+(``experiments/delay_relay.py``), for kernels without netem; its arms are compared with its own
+0 ms arm (``--delay-ms 0,2``) as well as with the direct netns and loopback arms.
 ``--sim-arg`` passes arguments through to every ``sim-server`` (e.g. ``--sim-arg
 "--concurrent 4"``). The namespaces are named after this process and removed on every exit
 (Ctrl-C, SIGTERM, an error); those of a killed earlier run are removed at the next start.
@@ -37,10 +41,10 @@ import signal
 import sys
 import tempfile
 import time
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from benchmarks.scale_rows import LOOPBACK, Arm, line, rates, schedule, summary
 from experiments.netns import Hosts, NetnsUnavailable, sweep_stale
 from experiments.processes import count_episodes
 from experiments.soak import reconcile
@@ -49,19 +53,6 @@ from protocol.program import ProgramParser, positive
 
 TASKS = "left,right,straight"
 PROG = "hybrid-bench scale"
-
-
-@dataclass(frozen=True)
-class Arm:
-    """Where one measurement's programs run: all on loopback, or each on its own netns host
-    (with a one-way delay on every link)."""
-
-    hosts: str = "loopback"
-    delay_ms: float = 0.0
-
-    @property
-    def label(self) -> str:
-        return "loopback" if self.hosts == "loopback" else f"netns {self.delay_ms:g} ms"
 
 
 def sim_roles(n: int) -> list[str]:
@@ -77,21 +68,13 @@ def wraps(hosts: Hosts | None, n: int) -> dict[str, list[str]]:
     }
 
 
-def rates(
-    total: int, decisions: int, n: int, first: tuple[float, int], end: float
-) -> dict[str, float]:
-    """Steady rates of a run: episodes and decisions per second after the first recorded
-    episode, and each simulator's wall time per decision (pure)."""
-    t0, done0 = first
-    seconds = end - t0
-    eps = (total - done0) / seconds if seconds > 0 else float("nan")
-    dps = eps * decisions / max(total, 1)
-    return {
-        "seconds": round(seconds, 3),
-        "episodes_per_s": round(eps, 2),
-        "decisions_per_s": round(dps, 1),
-        "ms_per_decision": round(1000 * n / dps, 3) if dps > 0 else float("nan"),
-    }
+def start_relay(stack: Stack, hosts: Hosts, n: int, delay_ms: float) -> None:
+    """The delay relay on the hub, on every host's link at the stack's port, in front of the
+    router (which then listens on the hub's loopback only); returns once it listens."""
+    listen = [f"{hosts.hub_address(r)}:{stack.port}" for r in ["manager", *sim_roles(n)]]
+    argv = [sys.executable, "-m", "experiments.delay_relay", "--to", f"127.0.0.1:{stack.port}"]
+    argv += [a for addr in listen for a in ("--listen", addr)] + ["--delay-ms", str(delay_ms)]
+    stack.start("relay", argv, role="router").wait_text("relay: ready", 20.0)
 
 
 def run_once(
@@ -102,18 +85,23 @@ def run_once(
     log_dir: Path,
     batch: bool = False,
     *,
-    arm: Arm = Arm(),
+    arm: Arm = LOOPBACK,
     hosts: Hosts | None = None,
     sim_args: tuple[str, ...] = (),
+    round_: int = 0,
 ) -> dict[str, object]:
     """One measurement with ``n`` simulators of ``per_sim`` episodes each, on ``hosts`` (the
     netns hosts, whose delay is already set) or on loopback (None)."""
     seeds_per_sim = per_sim // len(TASKS.split(","))
-    name = f"n{n}-{arm.label.replace(' ', '')}"
+    name = f"n{n}-r{round_}-{arm.label.replace(' ', '')}"
     results = [log_dir / f"{name}-sim-{i}.jsonl" for i in range(n)]
     on_hosts = hosts is not None
     with Stack(log_dir / name, acl=acl, wrap=wraps(hosts, n)) as stack:
-        stack.router(listen_host="0.0.0.0" if on_hosts else None)
+        if hosts is not None and arm.relay:
+            stack.router(listen_host="127.0.0.1")
+            start_relay(stack, hosts, n, arm.delay_ms)
+        else:
+            stack.router(listen_host="0.0.0.0" if on_hosts else None)
         mgr = stack.manager(
             manager,
             "--seed",
@@ -158,27 +146,13 @@ def run_once(
         "sims": n,
         "hosts": arm.hosts,
         "delay_ms": arm.delay_ms,
+        "relay": arm.relay,
         "episodes": total,
         "decisions": counts["decisions (manager)"],
         **rates(total, counts["decisions (manager)"], n, first, end),
         "reconciled": not bad and not any(codes),
         "mismatches": bad,
     }
-
-
-def _line(r: dict[str, Any], base: dict[str, Any] | None) -> str:
-    arm = Arm(str(r["hosts"]), float(r["delay_ms"])).label
-    versus = ""
-    if base is not None and base is not r:
-        versus = (
-            f" [{r['episodes_per_s'] / base['episodes_per_s']:.2f}x episodes/s, "
-            f"{r['ms_per_decision'] - base['ms_per_decision']:+.3f} ms/decision vs loopback]"
-        )
-    return (
-        f"N={r['sims']} {arm:13s}: {r['episodes_per_s']:7.2f} episodes/s, "
-        f"{r['decisions_per_s']:7.1f} decisions/s, {r['ms_per_decision']:6.3f} ms/decision "
-        f"({r['episodes']} episodes in {r['seconds']} s, reconciled={r['reconciled']})" + versus
-    )
 
 
 def _counts(text: str) -> list[int]:
@@ -206,17 +180,19 @@ def _interrupt(_signum: int, _frame: object) -> None:
 
 
 def measure(args: Any, ns: list[int], arms: list[Arm], log_dir: Path) -> list[dict[str, Any]]:
-    """Every (N, arm) run, loopback first for each N; the netns hosts are made once for the
-    largest N and removed however this ends."""
+    """Every (N, round, arm) run (``schedule``); the netns hosts are made once for the largest
+    N and removed however this ends. Each row's ``vs_loopback``: its episodes/s over the
+    loopback row of the same N and round."""
     sim_args = tuple(a for text in args.sim_arg for a in shlex.split(text))
     rows: list[dict[str, Any]] = []
+    bases: dict[tuple[int, int], dict[str, Any]] = {}
     hosts = None
     try:
         if any(a.hosts == "netns" for a in arms):
             for stale in sweep_stale():
                 print(f"{PROG}: removed namespace {stale} of an earlier run", file=sys.stderr)
             hosts = Hosts(["manager", *sim_roles(max(ns))]).open()
-            if any(a.delay_ms > 0 for a in arms):
+            if any(a.delay_ms > 0 and not a.relay for a in arms):
                 hosts.set_delay(max(a.delay_ms for a in arms))  # fails early without netem
             if not args.json:
                 print(
@@ -225,29 +201,31 @@ def measure(args: Any, ns: list[int], arms: list[Arm], log_dir: Path) -> list[di
                     "machine's cores",
                     flush=True,
                 )
-        for n in ns:
-            base = None
-            for arm in arms:
-                on = hosts if arm.hosts == "netns" else None
-                if on is not None and on.delay_ms != arm.delay_ms:
-                    on.set_delay(arm.delay_ms)
-                row = run_once(
-                    n,
-                    args.episodes_per_sim,
-                    args.manager,
-                    not args.no_acl,
-                    log_dir,
-                    args.batch,
-                    arm=arm,
-                    hosts=on,
-                    sim_args=sim_args,
-                )
-                base = base or row
-                if base is not row and base["episodes_per_s"]:
-                    row["vs_loopback"] = round(row["episodes_per_s"] / base["episodes_per_s"], 3)
-                rows.append(row)
-                if not args.json:
-                    print(_line(row, base), flush=True)
+        for n, round_, arm in schedule(ns, arms, args.rounds):
+            on = hosts if arm.hosts == "netns" else None
+            netem = 0.0 if arm.relay else arm.delay_ms
+            if on is not None and on.delay_ms != netem:
+                on.set_delay(netem)
+            row = run_once(
+                n,
+                args.episodes_per_sim,
+                args.manager,
+                not args.no_acl,
+                log_dir,
+                args.batch,
+                arm=arm,
+                hosts=on,
+                sim_args=sim_args,
+                round_=round_,
+            )
+            row["round"] = round_
+            base = row if arm.hosts == "loopback" else bases[(n, round_)]
+            bases[(n, round_)] = base
+            if base is not row and base["episodes_per_s"]:
+                row["vs_loopback"] = round(row["episodes_per_s"] / base["episodes_per_s"], 3)
+            rows.append(row)
+            if not args.json:
+                print(line(row, base), flush=True)
     finally:
         if hosts is not None:
             hosts.close()
@@ -274,7 +252,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--delay-ms",
         default="0",
-        help="with --hosts netns: comma list of one-way link delays (tc netem), one arm each",
+        help="with --hosts netns: comma list of one-way link delays, one arm each",
+    )
+    ap.add_argument(
+        "--delay-by",
+        choices=("netem", "relay"),
+        default="netem",
+        help="how a delay is made: tc netem (the kernel's), or a user-space TCP relay on the "
+        "hub (where the kernel has no netem; its 0 ms arm is the baseline)",
+    )
+    ap.add_argument(
+        "--rounds", type=positive(int), default=1, help="repetitions of every arm, interleaved"
     )
     ap.add_argument(
         "--sim-arg",
@@ -299,7 +287,11 @@ def main(argv: list[str] | None = None) -> int:
             f"no ACL identity for {missing[0]} in deploy/clients (deploy/generate.py --sims "
             f"{max(ns)}), or use --no-acl"
         )
-    arms = [Arm()] + ([Arm("netns", d) for d in delays] if args.hosts == "netns" else [])
+    arms = [LOOPBACK]
+    if args.hosts == "netns" and args.delay_by == "relay":
+        arms += [Arm("netns")] + [Arm("netns", d, relay=True) for d in delays]
+    elif args.hosts == "netns":
+        arms += [Arm("netns", d) for d in delays]
     old_term = signal.signal(signal.SIGTERM, _interrupt)
     try:
         with tempfile.TemporaryDirectory(prefix="scale") as tmp:
@@ -317,6 +309,15 @@ def main(argv: list[str] | None = None) -> int:
         signal.signal(signal.SIGTERM, old_term)
     if args.json:
         print(json.dumps(rows, indent=2))
+    elif args.rounds > 1 or len(arms) > 1:
+        print("medians over rounds (ratio: the median of each round's arm / loopback):")
+        for m in summary(rows):
+            ratio = "" if m["vs_loopback"] is None else f", {m['vs_loopback']:.3f}x loopback"
+            print(
+                f"  N={m['sims']} {m['arm']:19s}: {m['episodes_per_s']:7.2f} episodes/s, "
+                f"{m['ms_per_decision']:6.3f} ms/decision{ratio} ({m['rounds']} rounds, "
+                f"reconciled={m['reconciled']})"
+            )
     return 0 if all(r["reconciled"] for r in rows) else 1
 
 
