@@ -162,3 +162,47 @@ def test_scale_on_netns_hosts_reconciles_and_leaves_nothing_behind():
     assert "interrupted" in (run.stderr.read() if run.stderr else "")
     assert owned_by(run.pid) == [] and _children_of_run(run.pid) == []
     assert _veths() <= veths
+
+
+def test_the_delay_relay_delays_each_way_and_keeps_every_byte_in_order():
+    """experiments/delay_relay.py (scale --delay-by relay): what goes through comes back whole
+    and in order, never sooner than the delay each way (a lower bound: no speed is timed)."""
+    import socket
+    import threading
+
+    from experiments.processes import free_port
+
+    def echo(server: socket.socket) -> None:
+        conn, _ = server.accept()
+        with conn:
+            while data := conn.recv(65536):
+                conn.sendall(data)
+
+    with socket.create_server(("127.0.0.1", 0)) as server:
+        threading.Thread(target=echo, args=(server,), daemon=True).start()
+        port = free_port()
+        to = f"127.0.0.1:{server.getsockname()[1]}"
+        relay_args = ["--listen", f"127.0.0.1:{port}", "--to", to, "--delay-ms", "40"]
+        relay = subprocess.Popen(
+            [sys.executable, "-m", "experiments.delay_relay", *relay_args],
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        try:
+            assert relay.stderr is not None and "relay: ready" in relay.stderr.readline()
+            with socket.create_connection(("127.0.0.1", port), timeout=10) as conn:
+                sent = bytes(range(256)) * 40
+                t0 = time.monotonic()
+                for k in range(0, len(sent), 1000):
+                    conn.sendall(sent[k : k + 1000])
+                got = b""
+                while len(got) < len(sent):
+                    got += conn.recv(65536)
+                assert time.monotonic() - t0 >= 0.08
+            assert got == sent
+            relay.send_signal(signal.SIGINT)
+            assert relay.wait(10) == 0
+        finally:
+            if relay.poll() is None:
+                relay.kill()
+                relay.wait()
