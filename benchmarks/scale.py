@@ -44,9 +44,10 @@ import time
 from pathlib import Path
 from typing import Any
 
+from benchmarks import tcp_rtt
 from benchmarks.scale_rows import LOOPBACK, Arm, line, rates, schedule, summary
 from experiments.netns import Hosts, NetnsUnavailable, sweep_stale
-from experiments.processes import count_episodes
+from experiments.processes import count_episodes, free_port
 from experiments.soak import reconcile
 from experiments.topology import Stack, client_config, manager_summary, parse_stats
 from protocol.program import ProgramParser, positive
@@ -179,6 +180,18 @@ def _interrupt(_signum: int, _frame: object) -> None:
     raise KeyboardInterrupt
 
 
+def probe(hosts: Hosts) -> str:
+    """The bare TCP round trip on loopback and from a simulator's host to the hub (veth), as
+    one line: the network path's own share of a decision."""
+    loop = tcp_rtt.measure([], [], "127.0.0.1", free_port())
+    veth = tcp_rtt.measure(hosts.wrap(), hosts.wrap("sim-0"), hosts.hub_address("sim-0"), 7000)
+    return (
+        f"{PROG}: bare TCP round trip (600 B / 100 B): loopback p50 {loop[0]:.0f} us "
+        f"(p99 {loop[1]:.0f}), simulator host -> hub p50 {veth[0]:.0f} us (p99 {veth[1]:.0f}); "
+        "a decision crosses two such links"
+    )
+
+
 def measure(args: Any, ns: list[int], arms: list[Arm], log_dir: Path) -> list[dict[str, Any]]:
     """Every (N, round, arm) run (``schedule``); the netns hosts are made once for the largest
     N and removed however this ends. Each row's ``vs_loopback``: its episodes/s over the
@@ -192,6 +205,8 @@ def measure(args: Any, ns: list[int], arms: list[Arm], log_dir: Path) -> list[di
             for stale in sweep_stale():
                 print(f"{PROG}: removed namespace {stale} of an earlier run", file=sys.stderr)
             hosts = Hosts(["manager", *sim_roles(max(ns))]).open()
+            if not args.json:
+                print(probe(hosts), flush=True)
             if any(a.delay_ms > 0 and not a.relay for a in arms):
                 hosts.set_delay(max(a.delay_ms for a in arms))  # fails early without netem
             if not args.json:
