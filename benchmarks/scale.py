@@ -45,7 +45,7 @@ from pathlib import Path
 from typing import Any
 
 from benchmarks import tcp_rtt
-from benchmarks.scale_rows import LOOPBACK, Arm, line, rates, schedule, summary
+from benchmarks.scale_rows import LOOPBACK, Arm, against_relay_0, line, rates, schedule, summary
 from experiments.netns import Hosts, NetnsUnavailable, sweep_stale
 from experiments.processes import count_episodes, free_port
 from experiments.soak import reconcile
@@ -244,7 +244,7 @@ def measure(args: Any, ns: list[int], arms: list[Arm], log_dir: Path) -> list[di
     finally:
         if hosts is not None:
             hosts.close()
-    return rows
+    return against_relay_0(rows)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -325,9 +325,16 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         print(json.dumps(rows, indent=2))
     elif args.rounds > 1 or len(arms) > 1:
-        print("medians over rounds (ratio: the median of each round's arm / loopback):")
+        print("medians over rounds (ratio: each round's arm / its loopback run, median):")
         for m in summary(rows):
             ratio = "" if m["vs_loopback"] is None else f", {m['vs_loopback']:.3f}x loopback"
+            if m["vs_loopback_ci"]:
+                ratio += " (mean's 95 % CI {:.2f}-{:.2f})".format(*m["vs_loopback_ci"])
+            if m["vs_relay_0"] is not None:
+                ratio += (
+                    f", {m['vs_relay_0']:.3f}x relay 0 ms, "
+                    f"{m['added_ms_per_decision']:+.2f} ms/decision"
+                )
             print(
                 f"  N={m['sims']} {m['arm']:19s}: {m['episodes_per_s']:7.2f} episodes/s, "
                 f"{m['ms_per_decision']:6.3f} ms/decision{ratio} ({m['rounds']} rounds, "

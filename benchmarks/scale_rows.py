@@ -8,6 +8,8 @@ import statistics
 from dataclasses import dataclass
 from typing import Any
 
+from experiments.stats import mean_ci
+
 
 @dataclass(frozen=True)
 class Arm:
@@ -60,9 +62,31 @@ def schedule(ns: list[int], arms: list[Arm], rounds: int) -> list[tuple[int, int
     return out
 
 
+def against_relay_0(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Each delayed relay row gains ``vs_relay_0`` (its episodes/s over the relay's 0 ms row of
+    the same N and round) and ``added_ms_per_decision``: the latency alone, without the relay's
+    own forwarding cost (pure: new rows)."""
+    zero = {(r["sims"], r["round"]): r for r in rows if r["relay"] and not r["delay_ms"]}
+    out = []
+    for r in rows:
+        z = zero.get((r["sims"], r["round"]))
+        if r["relay"] and r["delay_ms"] and z is not None and z["episodes_per_s"]:
+            r = r | {
+                "vs_relay_0": round(r["episodes_per_s"] / z["episodes_per_s"], 3),
+                "added_ms_per_decision": round(r["ms_per_decision"] - z["ms_per_decision"], 3),
+            }
+        out.append(r)
+    return out
+
+
+def _median(rows: list[dict[str, Any]], key: str) -> float | None:
+    values = [r[key] for r in rows if key in r]
+    return statistics.median(values) if values else None
+
+
 def summary(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Per (N, arm): the median over rounds of episodes/s and ms/decision, and the median of
-    the per-round ratios to loopback (pure)."""
+    """Per (N, arm): the median over rounds of episodes/s and ms/decision, the median of the
+    per-round ratios to loopback and the 95 % t interval of their mean (pure)."""
     groups: dict[tuple[Any, ...], list[dict[str, Any]]] = {}
     for r in rows:
         groups.setdefault((r["sims"], r["hosts"], r["delay_ms"], r["relay"]), []).append(r)
@@ -77,6 +101,9 @@ def summary(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
                 "episodes_per_s": statistics.median(r["episodes_per_s"] for r in rs),
                 "ms_per_decision": statistics.median(r["ms_per_decision"] for r in rs),
                 "vs_loopback": statistics.median(ratios) if ratios else None,
+                "vs_loopback_ci": list(mean_ci(ratios)) if len(ratios) > 1 else None,
+                "vs_relay_0": _median(rs, "vs_relay_0"),
+                "added_ms_per_decision": _median(rs, "added_ms_per_decision"),
                 "reconciled": all(r["reconciled"] for r in rs),
             }
         )
