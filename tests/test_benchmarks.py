@@ -139,7 +139,7 @@ def test_scale_on_netns_hosts_reconciles_and_leaves_nothing_behind():
 
     # Interrupted while its programs run on the hosts: everything is removed all the same.
     run = subprocess.Popen(
-        [*args[:5], "30", *args[6:]], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+        [*args[:5], "9", *args[6:]], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
     )
     try:
         assert run.stdout is not None
