@@ -29,6 +29,7 @@ import secrets
 import shutil
 import signal
 import subprocess
+import threading
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 
@@ -53,8 +54,9 @@ class Link:
     ip: str
 
 
-def plan(hub: str, roles: Sequence[str], net: int, tag: str) -> list[Link]:
-    """The links of a star of ``roles`` around ``hub`` (pure: names and addresses only)."""
+def plan(roles: Sequence[str], net: int, tag: str) -> list[Link]:
+    """The links of a star of ``roles`` around the hub (pure: names and addresses only): the
+    k-th role's namespace ``<tag>h<k>``, its subnet ``10.<net>.<k>.0/24``."""
     if not 0 < len(roles) <= 250:
         raise ValueError(f"between 1 and 250 hosts, not {len(roles)}")
     if len(set(roles)) != len(roles):
@@ -143,8 +145,6 @@ def _no_interrupts() -> Iterator[None]:
     """Hold SIGINT/SIGTERM off while namespaces are made or removed (main thread only), so
     that a Ctrl-C never leaves one half-made or unrecorded; a signal that came is re-raised
     as KeyboardInterrupt afterwards."""
-    import threading
-
     if threading.current_thread() is not threading.main_thread():
         yield
         return
@@ -167,7 +167,7 @@ class Hosts:
     def __init__(self, roles: Sequence[str], *, net: int = 77) -> None:
         self.tag = f"{PREFIX}{os.getpid()}x{secrets.token_hex(3)}"
         self.hub = f"{self.tag}hub"
-        self.links = {ln.role: ln for ln in plan(self.hub, roles, net, self.tag)}
+        self.links = {ln.role: ln for ln in plan(roles, net, self.tag)}
         self.created: list[str] = []
         self.delay_ms = 0.0
 
@@ -251,22 +251,10 @@ class Hosts:
         self.delay_ms = delay_ms
 
 
-def netem_reason() -> str | None:
-    """Why ``tc netem`` cannot delay a link here (None: it can): tried on a throwaway pair of
-    namespaces, removed at once."""
-    with Hosts(["probe"]) as hosts:
-        try:
-            hosts.set_delay(1.0)
-        except NetnsUnavailable as exc:
-            return str(exc)
-    return None
-
-
 __all__ = [
     "Hosts",
     "Link",
     "NetnsUnavailable",
-    "netem_reason",
     "owned_by",
     "plan",
     "setup_commands",

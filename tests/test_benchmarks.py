@@ -206,3 +206,35 @@ def test_the_delay_relay_delays_each_way_and_keeps_every_byte_in_order():
             if relay.poll() is None:
                 relay.kill()
                 relay.wait()
+
+
+def test_scale_runs_loopback_first_in_every_round_and_pairs_relay_arms_by_round():
+    from benchmarks.scale_rows import LOOPBACK, Arm, against_relay_0, schedule
+    from experiments.netns import plan
+
+    arms = [LOOPBACK, Arm("netns"), Arm("netns", 0, relay=True), Arm("netns", 5, relay=True)]
+    order = schedule([1, 4], arms, 3)
+    assert len(order) == 2 * 3 * 4
+    for k in range(0, len(order), 4):
+        n, r, arm = order[k]
+        assert arm == LOOPBACK and {a for _, _, a in order[k : k + 4]} == set(arms)
+        assert all((m, q) == (n, r) for m, q, _ in order[k : k + 4])
+    assert len({order[k + 1][2] for k in range(0, 12, 4)}) == 3  # the others rotate
+
+    def row(r: int, delay: float, eps: float) -> dict:
+        return {"sims": 1, "round": r, "relay": True, "delay_ms": delay, "episodes_per_s": eps} | {
+            "ms_per_decision": 60 / eps
+        }
+
+    out = against_relay_0([row(0, 5, 2.0), row(0, 0, 10.0), row(1, 0, 5.0), row(1, 5, 2.0)])
+    assert [r.get("vs_relay_0") for r in out] == [0.2, None, None, 0.4]
+    assert out[0]["added_ms_per_decision"] == 24.0
+
+    links = plan(["manager", *(f"sim-{i}" for i in range(249))], 77, "hbns4194304xabcdef")
+    assert len({ln.ip for ln in links} | {ln.hub_ip for ln in links}) == 2 * 250
+    assert len({ln.hub_dev for ln in links}) == len({ln.netns for ln in links}) == 250
+    assert all(len(ln.hub_dev) <= 15 and len(ln.dev) <= 15 for ln in links)  # IFNAMSIZ
+    with pytest.raises(ValueError, match="distinct"):
+        plan(["sim-0", "sim-0"], 77, "t")
+    with pytest.raises(ValueError, match="between 1 and 250"):
+        plan([f"sim-{i}" for i in range(251)], 77, "t")
