@@ -2,7 +2,7 @@
 
     hybrid-bench scale [--sims 1,2,4] [--episodes-per-sim 90] [--manager random] [--no-acl]
                        [--hosts loopback|netns] [--delay-ms 0,2] [--delay-by netem|relay]
-                       [--sim-arg ARGS] [--json]
+                       [--rounds 3] [--sim-arg ARGS] [--json]
 
 For each N the deployment topology runs as local processes (``deploy/router.py`` with the
 ACL config, one ``manager-agent``, N ``sim-server`` in client mode, each its own seeds). The
