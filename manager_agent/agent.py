@@ -1,7 +1,8 @@
 """The manager agent: a Manager behind a ManagerLink, with the bookkeeping the Manager should not
 have to do (which episode an event belongs to, the episodic reward, dropped episodes).
 
-It serves every simulator under its key prefix (or one), each with its own open episodes.
+It serves every simulator under its key prefix (or one), each with its own open episodes (a
+simulator may run several at once: ``hello.episodes_at_once``).
 """
 
 from __future__ import annotations
@@ -56,26 +57,36 @@ class Agent:
         return driver
 
     def handle_batch(self, items: list[tuple[Hello, Intervention]]) -> list[str | None]:
-        """The batched handler: the bookkeeping of every event in arrival order (an episode's
-        end before the next one's start), then one ``decide_batch`` for all that need a driver."""
+        """The batched handler: the events in arrival order, one ``decide_batch`` for the
+        events that need a driver up to each episode's end. An end (where a learning manager
+        learns) is booked after the decisions for the events that came before it and before
+        those for the events after it, as ``handle`` one event at a time would: so the answers
+        do not depend on how the events were split into batches (several episodes of one
+        simulator in flight, README "Concurrent episodes")."""
         answers: list[str | None] = [None] * len(items)
         asked: list[tuple[int, _Open, Decision]] = []
         for i, (hello, event) in enumerate(items):
+            if event.terminal and asked:
+                self._decide(asked, answers)
+                asked = []
             ep = self._track(hello, event)
             if ep is not None:
                 asked.append((i, ep, Decision(hello, event)))
-        if not asked:
-            return answers
+        if asked:
+            self._decide(asked, answers)
+        return answers
+
+    def _decide(self, asked: list[tuple[int, _Open, Decision]], answers: list[str | None]) -> None:
+        """One ``decide_batch`` for ``asked``, written into ``answers`` by position."""
         try:
             drivers = self.manager.decide_batch([d for _, _, d in asked])
         except Exception as exc:  # a user's manager must not take the agent down
             self._manager_failed(exc, len(asked))
-            return answers
+            return
         for (i, ep, _), driver in zip(asked, drivers, strict=True):
             answers[i] = driver
             ep.tally.decisions += 1
             self.stats.decisions += 1
-        return answers
 
     def _manager_failed(self, exc: Exception, n: int) -> None:
         self.stats.manager_errors += n
@@ -87,7 +98,10 @@ class Agent:
         """Book one event into its episode; the episode if it needs a decision, else None."""
         key = (event.sim_id, event.episode)
         if event.seq == 0:
-            for old in [k for k in self._open if k[0] == event.sim_id]:
+            # A simulator runs at most episodes_at_once episodes: beyond, the oldest open ones
+            # (in the order they opened) lost their terminal event.
+            mine = [k for k in self._open if k[0] == event.sim_id]
+            for old in mine[: max(0, len(mine) + 1 - hello.episodes_at_once)]:
                 self._drop(old, "the simulator started another episode")
             self._open[key] = _Open(EpisodeTally(), complete=True)
             self.manager.episode_start(hello, event)

@@ -25,6 +25,7 @@ from protocol.keys import DEFAULT_PREFIX, KeySpace, is_key_safe
 from protocol.link import LinkClosedError
 from protocol.manager_link import Handler, ManagerLink
 from protocol.messages import (
+    MAX_CONCURRENT,
     MAX_PAYLOAD_BYTES,
     MESSAGE_TYPES,
     Delegation,
@@ -36,6 +37,7 @@ from protocol.messages import (
 )
 from protocol.process import StopSignals
 from protocol.simulator_link import (
+    ConcurrentChannel,
     DelegationChannel,
     NoManagerError,
     SimIdInUseError,
@@ -63,12 +65,14 @@ __all__ = [
     "CUE_SPECS",
     "DEFAULT_PREFIX",
     "EVENT_CUE_ORDER",
+    "MAX_CONCURRENT",
     "MAX_PAYLOAD_BYTES",
     "MESSAGE_TYPES",
     "OUTCOMES",
     "PROTOCOL_VERSION",
     "TERMINAL_CUES",
     "VIOLATION_CUES",
+    "ConcurrentChannel",
     "Delegation",
     "DelegationChannel",
     "ErrorMessage",

@@ -17,10 +17,11 @@ class Exchange:
     touch a finished exchange, never the next one.
     """
 
-    __slots__ = ("_claim", "_done", "aborted", "key", "result")
+    __slots__ = ("_claim", "_done", "aborted", "deadline", "key", "result")
 
-    def __init__(self, key: tuple[int, int]) -> None:
+    def __init__(self, key: tuple[int, int], deadline: float = 0.0) -> None:
         self.key = key
+        self.deadline = deadline  # time.monotonic() when the simulator stops waiting
         self.result: Delegation | None = None
         self.aborted: str | None = None
         self._claim = threading.Lock()

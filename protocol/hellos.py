@@ -28,15 +28,16 @@ from protocol.errors import AUTH, ProtocolError
 from protocol.fit import HelloFit
 from protocol.keys import KeySpace
 from protocol.link import log
-from protocol.messages import Hello, Intervention
+from protocol.messages import MAX_CONCURRENT, Hello, Intervention
 
 #: After a query that got no hello, or that confirmed a hello, the same simulator is not asked
 #: again for this long: its events are dropped (or judged by the hello believed) meanwhile.
 RETRY_AFTER_S: Final = 1.0
 #: Queries in flight at most; beyond, the events of yet another unknown simulator are dropped.
 MAX_QUERIES: Final = 16
-#: Events parked per simulator while its query runs (a real simulator has one outstanding).
-MAX_PARKED: Final = 8
+#: Events parked per simulator while its query runs (a real simulator has one outstanding per
+#: episode it runs at once: at most MAX_CONCURRENT).
+MAX_PARKED: Final = 2 * MAX_CONCURRENT
 #: Simulator ids remembered at most for their retry time.
 MAX_TRACKED: Final = 1024
 
@@ -216,10 +217,18 @@ class HelloBook:
 
 class SimRecord:
     """What a manager knows about one simulator it serves: the hello it believes (and what
-    events must fit), the last (episode, seq) it handed on (and whether that event left an
-    episode open), and its delegation publisher."""
+    events must fit), which of its episodes are open and how far each got, and its delegation
+    publisher.
 
-    __slots__ = ("event_key", "fit", "hello", "in_episode", "last", "publisher", "reply_key")
+    Which events are new (README.md, "Concurrent episodes"): a simulator numbers its episodes
+    in the order it starts them and each episode's events by ``seq``, and runs at most
+    ``hello.episodes_at_once`` of them at a time. So an event is new when its episode is open
+    and its seq is past the last one handed on, or when its episode is newer than every episode
+    seen (a new one, or one joined in the middle); anything else is a replayed or reordered
+    copy. With one episode at a time this is the old rule, "(episode, seq) grows".
+    """
+
+    __slots__ = ("at_once", "event_key", "fit", "hello", "newest", "open", "publisher", "reply_key")
 
     def __init__(
         self,
@@ -227,16 +236,25 @@ class SimRecord:
         publisher: zenoh.Publisher | None,
         event_key: str,
         reply_key: str,
-        last: tuple[int, int] = (-1, -1),
-        in_episode: bool = False,
+        newest: int = -1,
+        open_episodes: dict[int, int] | None = None,
     ) -> None:
         self.hello = hello
-        self.last = last  # the (episode, seq) last handed on: a simulator's only grow
-        self.in_episode = in_episode  # that event was not terminal: its episode is open
+        self.newest = newest  # the highest episode number handed on
+        #: open episode -> the seq last handed on; at most ``at_once`` (the oldest goes first:
+        #: its terminal event was lost)
+        self.open: dict[int, int] = {} if open_episodes is None else open_episodes
+        self.at_once = hello.episodes_at_once
         self.reply_key = reply_key
         self.fit = HelloFit(hello)
         self.publisher = publisher
         self.event_key = event_key
+
+    @property
+    def in_episode(self) -> bool:
+        """Whether an episode of this simulator is open (its last event handed on was not
+        terminal)."""
+        return bool(self.open)
 
 
 def _fits_all(fit: HelloFit, events: list[Intervention]) -> bool:

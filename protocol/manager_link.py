@@ -253,12 +253,24 @@ class ManagerLink(BaseLink):
             if not (may_ask and self._hellos.ask(event)):  # asked: handed on when answered
                 self._reject(exc, sim_id)
             return
-        here = (event.episode, event.seq)
-        if here <= sim.last:  # a replayed or reordered copy: the manager saw this point
+        # New or a copy (SimRecord's docstring): inline, the hot path has no frame to spare.
+        episode, open_ = event.episode, sim.open
+        last = open_.get(episode)
+        if last is not None:
+            if event.seq <= last:  # a replayed or reordered copy: the manager saw this point
+                self._stats.replayed += 1
+                return
+        elif episode <= sim.newest:  # an episode seen before, now closed: a copy
             self._stats.replayed += 1
             return
-        sim.last = here
-        sim.in_episode = not event.terminal
+        else:  # a new episode (or one joined in the middle)
+            sim.newest = episode
+            while len(open_) >= sim.at_once:  # its oldest open one's terminal event was lost
+                del open_[min(open_)]
+        if event.terminal:
+            open_.pop(episode, None)
+        else:
+            open_[episode] = event.seq
         if self._handler is None:
             self._inbox.put(Received(sim.hello, event))
             return
@@ -299,8 +311,8 @@ class ManagerLink(BaseLink):
                     sim.publisher if sim else None,
                     key,
                     self.keys.delegation(sim_id),
-                    sim.last if same_run else (-1, -1),  # a new run numbers episodes afresh
-                    sim.in_episode if same_run else False,
+                    sim.newest if same_run else -1,  # a new run numbers episodes afresh
+                    sim.open if same_run else None,
                 )
         return sim
 

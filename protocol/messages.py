@@ -51,6 +51,9 @@ Onsets = Annotated[dict[Cue, Count], msgspec.Meta(max_length=MAX_MAP_LEN)]
 Floats = Annotated[tuple[float, ...], msgspec.Meta(max_length=MAX_ARRAY_LEN)]
 Seconds = Annotated[float, msgspec.Meta(ge=0.0)]
 Positive = Annotated[float, msgspec.Meta(gt=0.0)]
+#: The most episodes one simulator may run at once (README.md, "Concurrent episodes").
+MAX_CONCURRENT: Final = 64
+Concurrency = Annotated[int, msgspec.Meta(ge=1, le=MAX_CONCURRENT)]
 
 _TERMINAL: Final = frozenset(TERMINAL_CUES)
 _isfinite = math.isfinite
@@ -156,7 +159,10 @@ class Hello(_Message, tag="hello"):
 
     ``drivers`` are the names a delegation may carry; ``obs_names``/``obs_units`` describe
     every entry of an event's ``obs`` vector, in order; ``cues`` is the subset of CUES this
-    simulator can raise.
+    simulator can raise. ``concurrent`` (optional, added within version 1): how many episodes
+    the simulator runs at once, each with at most one exchange waiting; UNSET (absent on the
+    wire, so a simulator of one episode at a time sends what it always sent) means 1. Read it
+    as :attr:`episodes_at_once`.
     """
 
     sim_id: Id
@@ -169,6 +175,12 @@ class Hello(_Message, tag="hello"):
     asking_rule: AskingRule
     reply_timeout_s: Positive
     run: Id | None = None
+    concurrent: Concurrency | msgspec.UnsetType = msgspec.UNSET
+
+    @property
+    def episodes_at_once(self) -> int:
+        """How many episodes (so exchanges) this simulator may have in flight at once."""
+        return 1 if self.concurrent is msgspec.UNSET else self.concurrent
 
     def _check(self) -> None:
         _key_safe("hello.sim_id", self.sim_id, self)
@@ -340,8 +352,10 @@ def make_hello(
     asking_rule: str = "every_step",
     reply_timeout_s: float = 1.0,
     run: str | None = None,
+    concurrent: int = 1,
 ) -> Hello:
-    """Keyword-only construction of a hello with the usual defaults."""
+    """Keyword-only construction of a hello with the usual defaults (``concurrent`` 1 leaves
+    the field out, as a simulator of one episode at a time always did)."""
     return Hello(
         sim_id,
         team,
@@ -353,10 +367,12 @@ def make_hello(
         asking_rule,
         reply_timeout_s,
         run,
+        concurrent=msgspec.UNSET if concurrent == 1 else concurrent,
     )
 
 
 __all__ = [
+    "MAX_CONCURRENT",
     "MAX_PAYLOAD_BYTES",
     "MESSAGE_TYPES",
     "Delegation",

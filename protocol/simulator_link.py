@@ -69,6 +69,16 @@ class DelegationChannel(Protocol):
     def wait_for_manager(self, timeout_s: float, manager_id: str | None = None) -> bool: ...
 
 
+class ConcurrentChannel(DelegationChannel, Protocol):
+    """A channel with several exchanges in flight, for a runner of concurrent episodes:
+    ``post`` publishes an event without waiting, ``wait`` takes the delegation of one posted
+    (episode, seq) (``SimulatorLink`` is one)."""
+
+    def post(self, event: Intervention) -> None: ...
+
+    def wait(self, episode: int, seq: int, timeout_s: float | None = None) -> Delegation | None: ...
+
+
 class SimulatorLink(OneInstance, BaseLink):
     """The simulator's end: publishes events, waits for delegations, serves its hello.
 
@@ -121,10 +131,12 @@ class SimulatorLink(OneInstance, BaseLink):
         self._delegation_key = keys.delegation(hello.sim_id)
         self._error_key = keys.sim_error(hello.sim_id)
         self._stats_key = keys.stats(hello.sim_id)
-        # The request in flight, if any. Written only by the requesting thread; the callbacks
-        # read it and settle it. _recent: how finished exchanges ended, written before the
-        # exchange is cleared, so a callback that misses the exchange finds its record.
-        self._exchange: Exchange | None = None
+        # The exchanges in flight, by (episode, seq): at most hello.episodes_at_once. Written
+        # only by the simulator's thread; the callbacks read them and settle them. _recent: how
+        # finished exchanges ended, written before an exchange is removed, so a callback that
+        # misses the exchange finds its record.
+        self._at_once = hello.episodes_at_once
+        self._exchanges: dict[tuple[int, int], Exchange] = {}
         self._recent: dict[tuple[int, int], str] = {}
         self._managers: set[str] = set()
         self._managers_changed = threading.Condition(self._mutex)
@@ -170,32 +182,39 @@ class SimulatorLink(OneInstance, BaseLink):
 
     # --- the simulator's calls -----------------------------------------------------------------
     def request(self, event: Intervention, timeout_s: float | None = None) -> Delegation | None:
-        """Publish a non-terminal event and wait for its delegation.
+        """Publish a non-terminal event and wait for its delegation (``post`` then ``wait``).
 
         Returns the first valid delegation for (event.episode, event.seq), or None after
         ``timeout_s`` (default ``hello.reply_timeout_s``). Raises :class:`NoManagerError` at
         once when no (accepted) manager is alive, or as soon as the last one vanishes while
         waiting; the event has been published in both cases.
         """
+        if timeout_s is not None and not 0.0 <= timeout_s <= threading.TIMEOUT_MAX:
+            raise ValueError(f"timeout_s must be >= 0 and finite, got {timeout_s!r}")
+        self.post(event)
+        return self.wait(event.episode, event.seq, timeout_s)
+
+    def post(self, event: Intervention) -> None:
+        """Publish a non-terminal event and open its exchange, without waiting: its delegation
+        is taken by :meth:`wait`. At most ``hello.episodes_at_once`` exchanges are open at a
+        time (a further one raises ``RuntimeError``); the reply timeout counts from here."""
         if event.terminal:
             raise ValueError("a terminal event gets no reply: use publish()")
         if event.run is None:  # built without this process's run: stamp it (validated already)
             event = msgspec.structs.replace(event, run=self._run)
         self._check(event)
-        if timeout_s is None:
-            timeout_s = self.hello.reply_timeout_s
-        elif not 0.0 <= timeout_s <= threading.TIMEOUT_MAX:  # a negative one waits for ever
-            raise ValueError(f"timeout_s must be >= 0 and finite, got {timeout_s!r}")
         payload = event.encode()
         signer = self._signer  # None: no secret (and no tag)
         if self._closed:
             raise LinkClosedError("the simulator link is closed")
         if self._other_instance is not None:
             raise self._in_use()
-        if self._exchange is not None:
-            raise RuntimeError("request() called while another request is waiting")
         key = (event.episode, event.seq)
-        ex = self._exchange = Exchange(key)
+        open_ = self._exchanges
+        if len(open_) >= self._at_once or key in open_:
+            what = "this exchange is" if key in open_ else f"{len(open_)} exchange(s) are"
+            raise RuntimeError(f"post() of {key} while {what} waiting (hello.concurrent)")
+        ex = open_[key] = Exchange(key, time.monotonic() + self.hello.reply_timeout_s)
         # Checked after the exchange is visible, so a manager that vanishes (or a close) in
         # between is seen either here or by its callback, which settles the exchange.
         if self._closed:
@@ -204,13 +223,26 @@ class SimulatorLink(OneInstance, BaseLink):
             ex.settle(None, "no manager alive")  # nobody to answer: publish, do not wait
         self._event_pub.put(payload, attachment=signer and signer.sign(self._event_key, payload))
         self._last_publish = time.monotonic()
+        self._stats.events_published += 1
+
+    def wait(self, episode: int, seq: int, timeout_s: float | None = None) -> Delegation | None:
+        """The delegation of the posted exchange (episode, seq), waiting until its reply
+        timeout (counted from its ``post``) or ``timeout_s`` from now; None when none came. It
+        closes the exchange. Raises as ``request`` does, and ``KeyError`` for an exchange that
+        is not open. ``timeout_s=0`` gives up on an exchange at once (it counts as timed out
+        unless answered already)."""
+        key = (episode, seq)
+        ex = self._exchanges[key]
+        if timeout_s is None:
+            timeout_s = max(0.0, ex.deadline - time.monotonic())
+        elif not 0.0 <= timeout_s <= threading.TIMEOUT_MAX:  # a negative one waits for ever
+            raise ValueError(f"timeout_s must be >= 0 and finite, got {timeout_s!r}")
         ex.wait(timeout_s)
         result, aborted = ex.result, ex.aborted
         self._remember(key, "answered" if result is not None else "timeout")
-        self._exchange = None
+        del self._exchanges[key]
         st = self._stats
         st.requests += 1
-        st.events_published += 1
         if result is not None:
             st.accepted += 1
             return result
@@ -223,6 +255,10 @@ class SimulatorLink(OneInstance, BaseLink):
             raise self._in_use()
         st.no_manager += 1
         raise NoManagerError(f"{self.hello.sim_id}: {aborted} (episode {key[0]}, seq {key[1]})")
+
+    def waiting(self) -> list[tuple[int, int]]:
+        """The (episode, seq) of every exchange posted and not yet waited for, oldest first."""
+        return list(self._exchanges)
 
     def publish(self, event: Intervention) -> None:
         """Publish an event without waiting: terminal events, or events nobody must answer."""
@@ -263,8 +299,7 @@ class SimulatorLink(OneInstance, BaseLink):
             if self._closed:
                 return
             self._closed = True
-        ex = self._exchange
-        if ex is not None:
+        for ex in list(self._exchanges.values()):
             ex.settle(None, "closed")
         self._undeclare_all()
 
@@ -306,8 +341,8 @@ class SimulatorLink(OneInstance, BaseLink):
             if self.accept_from is not None and d.manager_id != self.accept_from:
                 st.foreign += 1
                 return
-            ex = self._exchange
-            if ex is not None and ex.key == (d.episode, d.seq):
+            ex = self._exchanges.get((d.episode, d.seq))
+            if ex is not None:
                 if ex.settle(d):
                     return
                 # Settled first by an abort or the waiter's timeout, or answered already.
@@ -343,17 +378,27 @@ class SimulatorLink(OneInstance, BaseLink):
         payload = _encode_map(stats_to_wire(self._own_id, self.stats))
         query.reply(self._stats_key, payload, attachment=self._tag(self._stats_key, payload))
 
+    #: ``OneInstance._clash`` settles ``_exchange`` (one exchange at a time); this link keeps
+    #: several in ``_exchanges`` and settles them all in its own ``_clash``.
+    _exchange = None
+
+    def _clash(self, other: str) -> None:
+        super()._clash(other)
+        for ex in list(self._exchanges.values()):
+            ex.settle(None, "in use")
+
     def _on_manager_alive(self, sample: zenoh.Sample) -> None:
         mid = self.keys.manager_id_of(str(sample.key_expr))
         if mid is None:
             return
         self._peer_seen(self._managers, self._managers_changed, mid, sample, "managers_lost")
-        ex = self._exchange
-        if ex is not None and not self._manager_present():
-            ex.settle(None, f"manager {mid} vanished and no other is alive")
+        if self._exchanges and not self._manager_present():
+            for ex in list(self._exchanges.values()):  # every exchange in flight
+                ex.settle(None, f"manager {mid} vanished and no other is alive")
 
 
 __all__ = [
+    "ConcurrentChannel",
     "DelegationChannel",
     "LinkClosedError",
     "NoManagerError",

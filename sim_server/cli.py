@@ -28,7 +28,15 @@ from typing import Any
 
 import zenoh
 
-from protocol import ASKING_RULES, Hello, KeySpace, SimIdInUseError, SimulatorLink, TransportConfig
+from protocol import (
+    ASKING_RULES,
+    MAX_CONCURRENT,
+    Hello,
+    KeySpace,
+    SimIdInUseError,
+    SimulatorLink,
+    TransportConfig,
+)
 from protocol.process import StopSignals
 from protocol.program import (
     ProgramParser,
@@ -70,6 +78,19 @@ def parse_seeds(text: str) -> range | list[int]:
 def seeds_text(seeds: range | list[int]) -> str | list[int]:
     """How a results header records the seeds: ``"A:B"`` for a range, else the list."""
     return f"{seeds.start}:{seeds.stop}" if isinstance(seeds, range) else list(seeds)
+
+
+def concurrency(text: str) -> int:
+    """``--concurrent``: 1 .. MAX_CONCURRENT episodes at once."""
+    try:
+        k = int(text)
+    except ValueError:
+        k = 0
+    if not 1 <= k <= MAX_CONCURRENT:
+        raise argparse.ArgumentTypeError(
+            f"expected an integer from 1 to {MAX_CONCURRENT}, got {text!r}"
+        )
+    return k
 
 
 def parse_tasks(text: str) -> list[str]:
@@ -203,6 +224,14 @@ def run_parser(prog: str = "sim-server run") -> argparse.ArgumentParser:
         help="only this manager id may answer (default: any)",
     )
     ap.add_argument(
+        "--concurrent",
+        type=concurrency,
+        default=1,
+        metavar="K",
+        help="managed: run K episodes of the plan at once, so that one steps while another "
+        "waits for its delegation (deterministic; docs/design.md); a solo run ignores it",
+    )
+    ap.add_argument(
         "--max-attempts",
         type=positive(int),
         default=5,
@@ -278,6 +307,8 @@ def run_main(argv: list[str], prog: str = "sim-server run") -> int:
         "tasks": args.tasks,
         "seeds": seeds_text(args.seeds),
     }
+    if args.concurrent > 1 and not args.solo:  # episodes then finish out of the plan's order
+        header["concurrent"] = args.concurrent
     from sim_server.results import ResultsError, ResultsWriter
 
     try:
@@ -309,6 +340,7 @@ def run_main(argv: list[str], prog: str = "sim-server run") -> int:
                 args.asking_rule,
                 args.reply_timeout,
                 observe_detections=args.observe_detections,
+                concurrent=args.concurrent,
             )
             transport = TransportConfig.from_namespace(args)
             link, endpoints = open_link(
@@ -320,8 +352,13 @@ def run_main(argv: list[str], prog: str = "sim-server run") -> int:
                 where += f"; connecting to {', '.join(transport.connect)}"
             log.info("sim-server: %s listening on %s (prefix %r)", sim_id, where, args.prefix)
             n = len(args.seeds) * len(args.tasks)
-            log.info("sim-server: %s running %d episodes of team %r", sim_id, n, team.name)
-            runner.run_managed(episodes, link, args.manager_wait, args.max_attempts)
+            at_once = f", {args.concurrent} at once" if args.concurrent > 1 else ""
+            log.info(
+                "sim-server: %s running %d episodes of team %r%s", sim_id, n, team.name, at_once
+            )
+            runner.run_managed(
+                episodes, link, args.manager_wait, args.max_attempts, args.concurrent
+            )
     except ManagerUnavailable as exc:
         log.error("sim-server: %s; stopping (%d episodes finished)", exc, runner.stats.finished)
         code = 3

@@ -28,11 +28,12 @@ Solo: one driver throughout; β is still computed, so the would-be interventions
 from __future__ import annotations
 
 import contextlib
+import itertools
 import sys
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 
-from protocol import DelegationChannel, Intervention, NoManagerError
+from protocol import ConcurrentChannel, DelegationChannel, Intervention, NoManagerError
 from sim_server.episodes import Episode, EpisodeResult, Scenario
 from sim_server.results import ResultsWriter
 from sim_server.teams import Team
@@ -112,7 +113,14 @@ class EpisodeRunner:
         link: DelegationChannel,
         manager_wait_s: float,
         max_attempts: int = 5,
+        concurrent: int = 1,
     ) -> None:
+        """Every episode of the plan, managed over ``link``; ``concurrent`` > 1 runs that many
+        at once (``ConcurrentRun``: ``link`` must then be a ``ConcurrentChannel``)."""
+        if concurrent > 1:
+            run = ConcurrentRun(self, link, manager_wait_s, max_attempts)  # type: ignore[arg-type]
+            run.run(episodes, concurrent)
+            return
         for task, seed in episodes:
             attempts = 0
             while True:
@@ -122,13 +130,7 @@ class EpisodeRunner:
                         "a manager is alive but does not answer"
                     )
                 attempts += 1
-                if not link.managers_alive():
-                    self.log(f"sim-server: no manager alive; waiting up to {manager_wait_s:g} s")
-                    if not link.wait_for_manager(manager_wait_s):
-                        raise ManagerUnavailable(
-                            f"no manager appeared within {manager_wait_s:g} s "
-                            f"(prefix {link.keys.prefix!r}, sim {link.hello.sim_id!r})"
-                        )
+                self._await_manager(link, manager_wait_s)
                 episode_id = self._next_id()
                 try:
                     result, events, terminal = self._managed_episode(task, seed, episode_id, link)
@@ -141,6 +143,17 @@ class EpisodeRunner:
                 self._record(result, "managed", episode=episode_id, events=events)
                 link.publish(terminal)  # after the record: see the module docstring
                 break
+
+    def _await_manager(self, link: DelegationChannel, manager_wait_s: float) -> None:
+        """Return once a manager is alive; ManagerUnavailable after ``manager_wait_s``."""
+        if link.managers_alive():
+            return
+        self.log(f"sim-server: no manager alive; waiting up to {manager_wait_s:g} s")
+        if not link.wait_for_manager(manager_wait_s):
+            raise ManagerUnavailable(
+                f"no manager appeared within {manager_wait_s:g} s "
+                f"(prefix {link.keys.prefix!r}, sim {link.hello.sim_id!r})"
+            )
 
     def _managed_episode(self, task: str, seed: int, episode_id: int, link: DelegationChannel):
         ep = self._episode(task, seed)
@@ -177,16 +190,139 @@ class EpisodeRunner:
         events,
         why: str,
     ):
+        self._record_abort(ep, link, event, episode_id, events, why)
+        raise Aborted(why)
+
+    def _record_abort(
+        self,
+        ep: Episode,
+        link: DelegationChannel,
+        event: Intervention,
+        episode_id: int,
+        events: list,
+        why: str,
+    ) -> None:
+        """Record an attempt as ``aborted``, then publish its aborted terminal event: the
+        unanswered ``event`` turned into the episode's end (the next seq, no new cues)."""
         aborted = ep.result(aborted=True)
         self._record(aborted, "managed", episode=episode_id, events=events, abort_reason=why)
-        # The unanswered event, turned into the episode's end: the next seq, no new cues.
         terminal = event.replace(
             seq=event.seq + 1, cues=(), onsets={}, terminal=True, outcome="aborted"
         )
         with contextlib.suppress(Exception):  # best effort: the abort is already recorded
             link.publish(terminal)
-        raise Aborted(why)
 
     def _next_id(self) -> int:
         self._episode_counter += 1
         return self._episode_counter - 1
+
+
+@dataclass
+class _Slot:
+    """One of the episodes a concurrent run has in flight: its plan item, its attempt, the
+    episode and the event of it that waits for a delegation."""
+
+    task: str
+    seed: int
+    attempts: int  # attempts of this (task, seed) so far, this one included
+    episode_id: int
+    ep: Episode
+    event: Intervention
+    events: list[list] = field(default_factory=list)
+
+
+class ConcurrentRun:
+    """K episodes of the plan at once, in a fixed order (docs/design.md, "Concurrent episodes").
+
+    The slots are visited in turn, always in the same order: take the slot's delegation
+    (posted one visit ago, answered while the other slots stepped), apply it, step the episode
+    to its next decision point and post that event at once. An episode that ends is recorded,
+    its terminal event published, and its slot takes the next (task, seed) of the plan.
+    Nothing depends on when a reply arrives, only on what it says, so the same plan, K and
+    replies give the same episodes, ids and order of events on the wire. A failure (no
+    delegation in time, no manager left) aborts every episode in flight, in slot order; each
+    runs again from its start, as in a run of one episode at a time.
+    """
+
+    def __init__(
+        self,
+        runner: EpisodeRunner,
+        link: ConcurrentChannel,
+        manager_wait_s: float,
+        max_attempts: int,
+    ) -> None:
+        self.runner, self.link = runner, link
+        self.manager_wait_s, self.max_attempts = manager_wait_s, max_attempts
+
+    def run(self, episodes: Iterable[tuple[str, int]], k: int) -> None:
+        plan = iter(episodes)
+        slots = [self._start(task, seed, 1) for task, seed in itertools.islice(plan, k)]
+        i = 0
+        while slots:
+            slot = slots[i]
+            try:
+                reply = self.link.wait(slot.episode_id, slot.event.seq)
+                why = f"no delegation within {self.link.hello.reply_timeout_s:g} s"
+            except NoManagerError as exc:
+                reply, why = None, str(exc)
+            if reply is None:
+                slots, i = self._abort_all(slots, i, why), 0
+                continue
+            if not self._step(slot, reply.driver):  # the episode goes on: its next event posted
+                i += 1
+            elif (item := next(plan, None)) is None:
+                del slots[i]
+            else:
+                slots[i] = self._start(*item, 1)
+                i += 1
+            if i >= len(slots):
+                i = 0
+
+    def _start(self, task: str, seed: int, attempts: int) -> _Slot:
+        """A new attempt of (task, seed): its start event posted."""
+        runner, link = self.runner, self.link
+        if attempts > self.max_attempts:
+            raise ManagerUnavailable(
+                f"episode (seed {seed}, {task}) aborted {attempts - 1} times in a row; "
+                "a manager is alive but does not answer"
+            )
+        runner._await_manager(link, self.manager_wait_s)
+        episode_id = runner._next_id()
+        ep = runner._episode(task, seed)
+        event = to_event(link.hello.sim_id, episode_id, ep, ep.next_point(), link.hello.run)
+        link.post(event)
+        return _Slot(task, seed, attempts, episode_id, ep, event)
+
+    def _step(self, slot: _Slot, driver: str) -> bool:
+        """Apply ``driver`` and step to the next point; True when that ended the episode (it
+        is recorded, then its terminal event published), else its next event is posted."""
+        hello = self.link.hello
+        ep, point = slot.ep, slot.event
+        ep.delegate(driver)
+        slot.events.append([point.seq, point.step, list(point.cues), driver])
+        nxt = ep.next_point()
+        event = to_event(hello.sim_id, slot.episode_id, ep, nxt, hello.run)
+        if not nxt.terminal:
+            slot.event = event
+            self.link.post(event)
+            return False
+        slot.events.append([nxt.seq, nxt.step, list(nxt.cues), None])
+        self.runner._record(ep.result(), "managed", episode=slot.episode_id, events=slot.events)
+        self.link.publish(event)  # after the record: see the module docstring
+        return True
+
+    def _abort_all(self, slots: list[_Slot], failed: int, why: str) -> list[_Slot]:
+        """Abort every episode in flight (in slot order), then start each again."""
+        runner, link = self.runner, self.link
+        for j, slot in enumerate(slots):
+            reason = why
+            if j != failed:
+                with contextlib.suppress(NoManagerError):
+                    link.wait(slot.episode_id, slot.event.seq, 0.0)  # give up on its exchange
+                reason = f"{why} (in flight with episode {slots[failed].episode_id})"
+            runner._record_abort(slot.ep, link, slot.event, slot.episode_id, slot.events, reason)
+            runner.log(
+                f"sim-server: episode {slot.episode_id} (seed {slot.seed}, {slot.task}) "
+                f"aborted: {reason}; it runs again from its start when a manager is back"
+            )
+        return [self._start(s.task, s.seed, s.attempts + 1) for s in slots]

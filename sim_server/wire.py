@@ -17,8 +17,10 @@ def hello_for(
     asking_rule: str = "every_step",
     reply_timeout_s: float = 2.0,
     observe_detections: bool = False,
+    concurrent: int = 1,
 ) -> Hello:
-    """The hello of a simulator running ``team`` in ``scenario`` (the observation's layout)."""
+    """The hello of a simulator running ``team`` in ``scenario`` (the observation's layout),
+    ``concurrent`` episodes at once."""
     observer = ObservationBuilder(scenario, team, observe_detections=observe_detections)
     return make_hello(
         sim_id,
@@ -29,6 +31,7 @@ def hello_for(
         obs_units=observer.units,
         asking_rule=asking_rule,
         reply_timeout_s=reply_timeout_s,
+        concurrent=concurrent,
     )
 
 
