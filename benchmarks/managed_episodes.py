@@ -1,10 +1,11 @@
 """What running the manager in another process costs a managed experiment.
 
     hybrid-bench managed_episodes [--seeds 0:10] [--tasks left,right,straight] [--rounds 3]
-                                  [--team night1_colorblind1] [--check] [--json]
+                                  [--concurrent 2,4,8] [--team night1_colorblind1] [--check]
+                                  [--json]
 
-Three kinds of pass over the same episodes, interleaved in rounds (the order rotates each
-round) so that machine noise hits them alike, all in one run:
+Kinds of pass over the same episodes, interleaved in rounds (the order rotates each round) so
+that machine noise hits them alike, all in one run:
 
 ``inproc``
     sim_server's managed run loop (``EpisodeRunner.run_managed``) with the random manager called
@@ -20,44 +21,52 @@ round) so that machine noise hits them alike, all in one run:
     ``drivers[0]``: the protocol without ``manager_agent``), in an order that rotates from one
     decision to the next. All three see the same conditions (just after the simulator
     stepped), so remote / bare is the cost of the whole stack per decision.
+``remote-kK`` (one per ``--concurrent`` K)
+    like ``remote``, with the simulator running K episodes of the plan at once
+    (``sim-server --concurrent K``, ``sim_server.server.ConcurrentRun``): while one episode
+    waits for its delegation the others step. Also records how long the simulator is blocked
+    in each wait (the part of the round trip the stepping did not hide).
 
-Every pass starts from a fresh random manager with the same seed (the remote one is a new
-process per pass), so every pass plays *identical* episodes: the benchmark checks it, and a
-difference in speed cannot come from different episodes. Target: p50 of a remote decision
-<= 1.5x p50 of the bare round trip. ``--check`` makes a missed target the exit status (1).
+Every pass starts from a fresh manager with the same seed (the remote one is a new process per
+pass). The default manager draws from the event alone (``benchmarks.event_random``), so every
+pass, whatever K, plays *identical* episodes: the benchmark checks it (K > 1 finishes them in
+another order), and a difference in speed cannot come from different episodes. Targets: p50 of
+a remote decision <= 1.5x p50 of the bare round trip; remote episodes/s with concurrent
+episodes >= 1.0x in-process (reported). ``--check`` makes a missed round-trip target the exit
+status (1).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import shutil
 import signal
-import statistics
 import subprocess
 import sys
 import tempfile
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from benchmarks.bare import BareRequester
 from benchmarks.managed_links import (
     InProcessLink,
-    Played,
     References,
     TimedLink,
+    WaitTimedLink,
     _Collect,
     _quiet,
     _serve_reference,
 )
-from benchmarks.protocol_roundtrip import _pct
+from benchmarks.managed_report import Totals, print_report, report
 from experiments.processes import free_port
 from manager_agent.agent import Agent
 from manager_agent.managers import load_manager
 from protocol import (
+    MAX_CONCURRENT,
     Delegation,
     Intervention,
     KeySpace,
@@ -73,7 +82,7 @@ from sim_server.server import EpisodeRunner
 from sim_server.teams import load_team
 from sim_server.wire import to_event
 
-TARGET_RATIO = 1.5
+MANAGER = "benchmarks.event_random:EventRandomManager"
 SIM_ID = "bench-sim"
 PROTOCOL_ONLY_ID = "bench-protocol-only-sim"
 WARMUP = [("left", 100_000)]  # one episode before each timed pass, outside the timing
@@ -81,27 +90,6 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 # --- the benchmark ---------------------------------------------------------------------------------
-
-
-@dataclass
-class Totals:
-    """One mode's sums over every timed pass."""
-
-    seconds: float = 0.0
-    episodes: int = 0
-    decisions: int = 0
-    steps: int = 0
-    remote_s: list[float] = field(default_factory=list)
-    bare_s: list[float] = field(default_factory=list)
-    protocol_s: list[float] = field(default_factory=list)
-    played: list[list[Played]] = field(default_factory=list)
-
-    def add(self, seconds: float, played: list[Played]) -> None:
-        self.seconds += seconds
-        self.episodes += len(played)
-        self.decisions += sum(len(p.decisions) for p in played)
-        self.steps += sum(p.steps for p in played)
-        self.played.append(played)
 
 
 class _Bench:
@@ -126,30 +114,40 @@ class _Bench:
         self.logs = Path(tempfile.mkdtemp(prefix="managed_episodes-"))
         self.n_managers = 0
 
-    def _run(self, link: InProcessLink | TimedLink, totals: Totals) -> None:
-        """One pass: the warm-up episode, then the timed episodes, through sim_server's loop."""
+    def _run(
+        self, link: InProcessLink | TimedLink | WaitTimedLink, totals: Totals, k: int = 1
+    ) -> None:
+        """One pass: the warm-up episode, then the timed episodes, through sim_server's loop
+        (``k`` episodes at once)."""
         collect = _Collect()
         runner = EpisodeRunner(self.scenario, self.team, collect, log=_quiet)  # type: ignore[arg-type]
-        runner.run_managed(WARMUP, link, 5.0)  # type: ignore[arg-type]
+        runner.run_managed(WARMUP, link, 5.0, concurrent=k)  # type: ignore[arg-type]
         del collect.played[:]
         if isinstance(link, TimedLink):
             for samples in (link.remote_s, link.bare_s, link.protocol_s):
                 samples.clear()
+        if isinstance(link, WaitTimedLink):
+            link.wait_s.clear()
         t0 = time.perf_counter()
-        runner.run_managed(self.episodes, link, 5.0)  # type: ignore[arg-type]
+        runner.run_managed(self.episodes, link, 5.0, concurrent=k)  # type: ignore[arg-type]
         totals.add(time.perf_counter() - t0, collect.played)
         if isinstance(link, TimedLink):
             totals.remote_s += link.remote_s
             totals.bare_s += link.bare_s
             totals.protocol_s += link.protocol_s
+        if isinstance(link, WaitTimedLink):
+            totals.wait_s += link.wait_s
 
     def inproc(self, totals: Totals) -> None:
         """One pass with a fresh manager (same seed) called in this process."""
         agent = Agent(load_manager(self.args.manager, seed=self.args.seed), log=_quiet)
         self._run(InProcessLink(self.hello, agent), totals)
 
-    def remote(self, link: SimulatorLink, refs: References | None, totals: Totals) -> None:
-        """One pass against a fresh manager-agent process (a fresh random stream)."""
+    def remote(
+        self, link: SimulatorLink, refs: References | None, totals: Totals, k: int = 1
+    ) -> None:
+        """One pass against a fresh manager-agent process (a fresh random stream); ``k``
+        episodes at once."""
         self.n_managers += 1
         manager_id = f"bench-manager-{self.n_managers}"
         err = open(self.logs / f"{manager_id}.err", "wb")  # noqa: SIM115 - closed below
@@ -167,7 +165,7 @@ class _Bench:
                 "--manager-id",
                 manager_id,
                 "--sims",
-                SIM_ID,
+                link.hello.sim_id,
             ],
             stdin=subprocess.DEVNULL,
             stdout=subprocess.DEVNULL,
@@ -176,7 +174,8 @@ class _Bench:
         try:
             if not link.wait_for_manager(30.0, manager_id):
                 raise RuntimeError(f"{manager_id} did not come up (log in {self.logs})")
-            self._run(TimedLink(link, refs), totals)
+            timed = TimedLink(link, refs) if k == 1 else WaitTimedLink(link)
+            self._run(timed, totals, k)
         finally:
             proc.send_signal(signal.SIGINT)
             try:
@@ -196,7 +195,9 @@ class _Bench:
         reply_size = len(
             Delegation.answer(self._sample_event(), "human", "bench-manager-1").encode()
         )
+        ks = self.args.concurrent
         modes = {"inproc": Totals(), "remote": Totals(), "paired": Totals()}
+        modes |= {f"remote-k{k}": Totals() for k in ks}
         session = open_session(TransportConfig(listen=(self.endpoint,)))
         echo = subprocess.Popen(
             [
@@ -223,23 +224,42 @@ class _Bench:
                 if time.monotonic() > deadline:
                     raise RuntimeError("the bare responder does not answer")
             twin_hello = self.hello.replace(sim_id=PROTOCOL_ONLY_ID)
-            with (
-                SimulatorLink(session, KeySpace(self.prefix), self.hello) as link,
-                SimulatorLink(session, KeySpace(self.ref_prefix), twin_hello) as twin,
-            ):
+            with contextlib.ExitStack() as stack:
+                link = stack.enter_context(
+                    SimulatorLink(session, KeySpace(self.prefix), self.hello)
+                )
+                twin = stack.enter_context(
+                    SimulatorLink(session, KeySpace(self.ref_prefix), twin_hello)
+                )
+                # One simulator per K (its hello announces K), each served by its own manager.
+                klinks = {
+                    k: stack.enter_context(
+                        SimulatorLink(
+                            session,
+                            KeySpace(self.prefix),
+                            self.hello.replace(sim_id=f"{SIM_ID}-k{k}", concurrent=k),
+                        )
+                    )
+                    for k in ks
+                }
                 if not twin.wait_for_manager(30.0):
                     raise RuntimeError("the protocol-only responder did not come up")
                 refs = References(bare, twin)
                 for r in range(args.rounds):
-                    order = ["inproc", "remote", "paired"]
-                    order = order[r % 3 :] + order[: r % 3]
+                    order = list(modes)
+                    order = order[r % len(order) :] + order[: r % len(order)]
                     for mode in order:
                         if mode == "inproc":
                             self.inproc(modes[mode])
+                        elif mode.startswith("remote-k"):
+                            k = int(mode.removeprefix("remote-k"))
+                            self.remote(klinks[k], None, modes[mode], k)
                         else:
                             self.remote(link, refs if mode == "paired" else None, modes[mode])
                     print(f"  round {r + 1}/{args.rounds} done", file=sys.stderr, flush=True)
                 link_stats = link.stats
+                for k, klink in klinks.items():
+                    modes[f"remote-k{k}"].link = klink.stats
             session.put(f"{self.ref_prefix}/bare/stop", b"")
             echo.wait(10)
         finally:
@@ -248,96 +268,32 @@ class _Bench:
                 echo.wait()
             session.close()
         shutil.rmtree(self.logs, ignore_errors=True)  # kept only when a pass failed
-        return self._report(modes, link_stats, event_size, reply_size)
+        return report(
+            modes,
+            link_stats,
+            (event_size, reply_size),
+            team=self.team.name,
+            episodes_per_pass=len(self.episodes),
+            rounds=args.rounds,
+            ks=ks,
+        )
 
     def _sample_event(self) -> Intervention:
         """A start event of this team: the payload size of the bare round trip's check."""
         ep = Episode(self.scenario, self.team, "left", 0)
         return to_event(SIM_ID, 0, ep, ep.next_point())
 
-    def _report(
-        self, modes: dict[str, Totals], link_stats: Any, event_size: int, reply_size: int
-    ) -> dict[str, Any]:
-        reference = modes["inproc"].played[0]
-        identical = all(p == reference for t in modes.values() for p in t.played)
-        us = 1e6
-        paired = modes["paired"]
-        res: dict[str, Any] = {
-            "team": self.team.name,
-            "episodes_per_pass": len(self.episodes),
-            "rounds": self.args.rounds,
-            "event_bytes": event_size,
-            "reply_bytes": reply_size,
-            "identical_episodes": identical,
-            "link": {
-                "accepted": link_stats.accepted,
-                "timeouts": link_stats.timeouts,
-                "no_manager": link_stats.no_manager,
-                "rejected": link_stats.rejected,
-            },
-        }
-        for name, t in modes.items():
-            res[f"{name}_episodes_per_s"] = t.episodes / t.seconds
-            res[f"{name}_decisions"] = t.decisions
-            res[f"{name}_ms_per_episode"] = 1e3 * t.seconds / t.episodes
-        res["episodes_per_s_ratio"] = res["remote_episodes_per_s"] / res["inproc_episodes_per_s"]
-        remote, inproc = modes["remote"], modes["inproc"]
-        res["throughput_cost_per_decision_us"] = (
-            us * (remote.seconds - inproc.seconds) / remote.decisions
-        )
-        res["remote_decision_p50_us"] = _pct(remote.remote_s, 0.5) * us
-        res["paired_remote_p50_us"] = _pct(paired.remote_s, 0.5) * us
-        res["paired_remote_p99_us"] = _pct(paired.remote_s, 0.99) * us
-        res["paired_remote_mean_us"] = statistics.fmean(paired.remote_s) * us
-        res["paired_bare_p50_us"] = _pct(paired.bare_s, 0.5) * us
-        res["paired_bare_p99_us"] = _pct(paired.bare_s, 0.99) * us
-        res["paired_bare_mean_us"] = statistics.fmean(paired.bare_s) * us
-        res["paired_protocol_only_p50_us"] = _pct(paired.protocol_s, 0.5) * us
-        res["paired_protocol_only_mean_us"] = statistics.fmean(paired.protocol_s) * us
-        res["decision_p50_ratio"] = res["paired_remote_p50_us"] / res["paired_bare_p50_us"]
-        res["decision_mean_ratio"] = res["paired_remote_mean_us"] / res["paired_bare_mean_us"]
-        res["protocol_only_p50_ratio"] = (
-            res["paired_protocol_only_p50_us"] / res["paired_bare_p50_us"]
-        )
-        res["target_met"] = res["decision_p50_ratio"] <= TARGET_RATIO
-        return res
 
-
-def _print(res: dict[str, Any]) -> None:
-    n = res["episodes_per_pass"]
-    print(
-        f"managed_episodes: team {res['team']}, {n} episodes per pass, {res['rounds']} rounds "
-        f"of inproc/remote/paired (event {res['event_bytes']} B, reply {res['reply_bytes']} B)"
-    )
-    print(f"  identical episodes in every pass: {'yes' if res['identical_episodes'] else 'NO'}")
-    for mode in ("inproc", "remote", "paired"):
-        print(
-            f"  {mode:<7}: {res[f'{mode}_episodes_per_s']:7.1f} episodes/s "
-            f"({res[f'{mode}_ms_per_episode']:6.2f} ms/episode, "
-            f"{res[f'{mode}_decisions']} decisions)"
+def _ks(text: str) -> list[int]:
+    try:
+        ks = [int(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        ks = [0]
+    if any(not 1 <= k <= MAX_CONCURRENT for k in ks):
+        raise argparse.ArgumentTypeError(
+            f"expected a comma list of integers from 1 to {MAX_CONCURRENT}, got {text!r}"
         )
-    print(
-        f"  episodes/s remote / in-process: {res['episodes_per_s_ratio']:.3f} "
-        f"(throughput cost {res['throughput_cost_per_decision_us']:.0f} us per remote decision)"
-    )
-    print(
-        f"  per decision, paired: remote p50 {res['paired_remote_p50_us']:6.1f} us "
-        f"(p99 {res['paired_remote_p99_us']:6.1f}, mean {res['paired_remote_mean_us']:6.1f})"
-    )
-    print(
-        f"                        bare   p50 {res['paired_bare_p50_us']:6.1f} us "
-        f"(p99 {res['paired_bare_p99_us']:6.1f}, mean {res['paired_bare_mean_us']:6.1f})"
-    )
-    print(
-        f"               protocol-only   p50 {res['paired_protocol_only_p50_us']:6.1f} us "
-        f"(mean {res['paired_protocol_only_mean_us']:6.1f}; ratio to bare "
-        f"{res['protocol_only_p50_ratio']:.3f}: the links without manager_agent)"
-    )
-    print(
-        f"  remote decision / bare round trip: p50 {res['decision_p50_ratio']:.3f}, "
-        f"mean {res['decision_mean_ratio']:.3f} (target p50 <= {TARGET_RATIO}: "
-        f"{'met' if res['target_met'] else 'MISSED'}); link {res['link']}"
-    )
+    return sorted(set(ks))
 
 
 def main(argv: list[str]) -> int:
@@ -348,7 +304,19 @@ def main(argv: list[str]) -> int:
     parser.add_argument(
         "--rounds", type=positive(int), default=3, help="rounds of the three passes"
     )
-    parser.add_argument("--manager", default="random", help="the manager on both sides")
+    parser.add_argument(
+        "--concurrent",
+        type=_ks,
+        default="2,4,8",
+        metavar="K,K,...",
+        help="the remote arms with K episodes at once (empty: none)",
+    )
+    parser.add_argument(
+        "--manager",
+        default=MANAGER,
+        help="the manager on both sides (the default draws from the event alone: every K "
+        "plays the same episodes)",
+    )
     parser.add_argument("--seed", type=int, default=0, help="the manager's seed")
     parser.add_argument("--check", action="store_true", help="exit 1 when the target is missed")
     parser.add_argument("--json", action="store_true", help="also print a JSON line")
@@ -363,7 +331,7 @@ def main(argv: list[str]) -> int:
         prefix, connect, size = args.serve_reference
         return _serve_reference(prefix, connect, int(size))
     res = _Bench(args).run()
-    _print(res)
+    print_report(res)
     if args.json:
         print(json.dumps(res))
     if not res["identical_episodes"]:

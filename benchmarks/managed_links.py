@@ -166,3 +166,37 @@ class _Collect:
     def episode(self, result: EpisodeResult, **_extra: Any) -> None:
         r = result
         self.played.append(Played(r.seed, r.task, r.outcome, r.steps, tuple(r.decisions)))
+
+
+class WaitTimedLink:
+    """A ``SimulatorLink`` for a run of several episodes at once (``post``/``wait``): it records
+    how long the simulator is blocked in each ``wait``, the part of a round trip that the other
+    episodes' stepping did not hide."""
+
+    def __init__(self, link: SimulatorLink) -> None:
+        self.link = link
+        self.hello = link.hello
+        self.keys = link.keys
+        self.wait_s: list[float] = []
+
+    def post(self, event: Intervention) -> None:
+        self.link.post(event)
+
+    def wait(self, episode: int, seq: int, timeout_s: float | None = None) -> Delegation | None:
+        t0 = time.perf_counter()
+        reply = self.link.wait(episode, seq, timeout_s)
+        self.wait_s.append(time.perf_counter() - t0)
+        return reply
+
+    def request(self, event: Intervention, timeout_s: float | None = None) -> Delegation | None:
+        self.post(event)
+        return self.wait(event.episode, event.seq, timeout_s)
+
+    def publish(self, event: Intervention) -> None:
+        self.link.publish(event)
+
+    def managers_alive(self) -> set[str]:
+        return self.link.managers_alive()
+
+    def wait_for_manager(self, timeout_s: float, manager_id: str | None = None) -> bool:
+        return self.link.wait_for_manager(timeout_s, manager_id)
