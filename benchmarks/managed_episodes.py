@@ -144,10 +144,10 @@ class _Bench:
         self._run(InProcessLink(self.hello, agent), totals)
 
     def remote(
-        self, link: SimulatorLink, refs: References | None, totals: Totals, k: int = 1
+        self, link: SimulatorLink, refs: References | None, totals: Totals, k: int | None = None
     ) -> None:
-        """One pass against a fresh manager-agent process (a fresh random stream); ``k``
-        episodes at once."""
+        """One pass against a fresh manager-agent process (a fresh random stream); ``k``: an arm
+        of k episodes at once (None: the remote or paired arm, one at a time)."""
         self.n_managers += 1
         manager_id = f"bench-manager-{self.n_managers}"
         err = open(self.logs / f"{manager_id}.err", "wb")  # noqa: SIM115 - closed below
@@ -174,8 +174,10 @@ class _Bench:
         try:
             if not link.wait_for_manager(30.0, manager_id):
                 raise RuntimeError(f"{manager_id} did not come up (log in {self.logs})")
-            timed = TimedLink(link, refs) if k == 1 else WaitTimedLink(link)
-            self._run(timed, totals, k)
+            if k is None:  # the remote and paired arms
+                self._run(TimedLink(link, refs), totals)
+            else:
+                self._run(WaitTimedLink(link), totals, k)
         finally:
             proc.send_signal(signal.SIGINT)
             try:
