@@ -28,15 +28,8 @@ from typing import Any
 
 import zenoh
 
-from protocol import (
-    ASKING_RULES,
-    MAX_CONCURRENT,
-    Hello,
-    KeySpace,
-    SimIdInUseError,
-    SimulatorLink,
-    TransportConfig,
-)
+from protocol import ASKING_RULES, Hello, KeySpace, SimIdInUseError, SimulatorLink, TransportConfig
+from protocol.messages import MAX_CONCURRENT
 from protocol.process import StopSignals
 from protocol.program import (
     ProgramParser,
@@ -82,15 +75,11 @@ def seeds_text(seeds: range | list[int]) -> str | list[int]:
 
 def concurrency(text: str) -> int:
     """``--concurrent``: 1 .. MAX_CONCURRENT episodes at once."""
-    try:
-        k = int(text)
-    except ValueError:
-        k = 0
-    if not 1 <= k <= MAX_CONCURRENT:
-        raise argparse.ArgumentTypeError(
-            f"expected an integer from 1 to {MAX_CONCURRENT}, got {text!r}"
-        )
-    return k
+    if text.strip().isdigit() and 1 <= int(text) <= MAX_CONCURRENT:
+        return int(text)
+    raise argparse.ArgumentTypeError(
+        f"expected an integer from 1 to {MAX_CONCURRENT}, got {text!r}"
+    )
 
 
 def parse_tasks(text: str) -> list[str]:
