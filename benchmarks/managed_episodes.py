@@ -128,10 +128,11 @@ class _Bench:
                 samples.clear()
         if isinstance(link, WaitTimedLink):
             link.wait_s.clear()
-        t0, c0 = time.perf_counter(), time.process_time()
+        t0, c0, m0 = time.perf_counter(), time.process_time(), time.thread_time()
         runner.run_managed(self.episodes, link, 5.0, concurrent=k)  # type: ignore[arg-type]
         totals.add(time.perf_counter() - t0, collect.played)
         totals.cpu_s += time.process_time() - c0  # this process, Zenoh's threads included
+        totals.main_s += time.thread_time() - m0  # the run loop's thread alone
         if isinstance(link, TimedLink):
             totals.remote_s += link.remote_s
             totals.bare_s += link.bare_s

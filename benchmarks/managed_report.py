@@ -20,6 +20,7 @@ class Totals:
 
     seconds: float = 0.0
     cpu_s: float = 0.0  # the simulator process's CPU time (all its threads)
+    main_s: float = 0.0  # the CPU time of its run loop's thread
     episodes: int = 0
     decisions: int = 0
     steps: int = 0
@@ -77,6 +78,7 @@ def report(
         res[f"{name}_decisions"] = t.decisions
         res[f"{name}_ms_per_episode"] = 1e3 * t.seconds / t.episodes
         res[f"{name}_cpu_ms_per_episode"] = 1e3 * t.cpu_s / t.episodes
+        res[f"{name}_main_cpu_ms_per_episode"] = 1e3 * t.main_s / t.episodes
     res["episodes_per_s_ratio"] = res["remote_episodes_per_s"] / res["inproc_episodes_per_s"]
     remote, inproc = modes["remote"], modes["inproc"]
     res["throughput_cost_per_decision_us"] = (
@@ -103,6 +105,7 @@ def report(
             "ratio_to_inproc": t.episodes / t.seconds / res["inproc_episodes_per_s"],
             "ms_per_episode": 1e3 * t.seconds / t.episodes,
             "cpu_ms_per_episode": 1e3 * t.cpu_s / t.episodes,
+            "main_cpu_ms_per_episode": 1e3 * t.main_s / t.episodes,
             "decisions": t.decisions,
             "blocked_per_decision_mean_us": statistics.fmean(t.wait_s) * us,
             "blocked_per_decision_p50_us": _pct(t.wait_s, 0.5) * us,
@@ -124,8 +127,9 @@ def print_report(res: dict[str, Any]) -> None:
     for mode in ("inproc", "remote", "paired"):
         print(
             f"  {mode:<7}: {res[f'{mode}_episodes_per_s']:7.1f} episodes/s "
-            f"({res[f'{mode}_ms_per_episode']:6.2f} ms/episode, simulator CPU "
-            f"{res[f'{mode}_cpu_ms_per_episode']:6.2f} ms/episode, "
+            f"({res[f'{mode}_ms_per_episode']:6.2f} ms/episode; CPU "
+            f"{res[f'{mode}_cpu_ms_per_episode']:6.2f}, run loop "
+            f"{res[f'{mode}_main_cpu_ms_per_episode']:6.2f} ms/episode; "
             f"{res[f'{mode}_decisions']} decisions)"
         )
     print(
@@ -154,7 +158,7 @@ def print_report(res: dict[str, Any]) -> None:
         print(
             f"  K = {k:<2} at once: {c['episodes_per_s']:7.1f} episodes/s "
             f"({c['ratio_to_inproc']:.3f} of in-process; {c['ms_per_episode']:6.2f} ms/episode, "
-            f"simulator CPU {c['cpu_ms_per_episode']:6.2f} ms/episode), "
+            f"CPU {c['cpu_ms_per_episode']:6.2f}, run loop {c['main_cpu_ms_per_episode']:6.2f}), "
             f"blocked in wait per decision: mean {c['blocked_per_decision_mean_us']:6.1f} us, "
             f"p50 {c['blocked_per_decision_p50_us']:6.1f} us"
         )
