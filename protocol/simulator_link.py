@@ -82,9 +82,11 @@ class ConcurrentChannel(DelegationChannel, Protocol):
 class SimulatorLink(OneInstance, BaseLink):
     """The simulator's end: publishes events, waits for delegations, serves its hello.
 
-    ``request`` and ``publish`` are called by one thread at a time (a simulator's episode is
-    sequential); everything else is thread-safe. Rules (README.md, "Delegation rules"): the
-    first valid delegation for the pending (episode, seq) wins; later ones for it are
+    ``request``, ``post``, ``wait`` and ``publish`` are called by one thread at a time (the
+    simulator's); everything else is thread-safe. Up to ``hello.episodes_at_once`` exchanges
+    may be in flight (``post`` several, then ``wait`` for each: README.md, "Concurrent
+    episodes"); ``request`` is ``post`` then ``wait``. Rules (README.md, "Delegation rules"):
+    the first valid delegation for a pending (episode, seq) wins; later ones for it are
     duplicates; replies for other exchanges are late (their request timed out) or stale; a
     driver not in ``hello.drivers`` is rejected and reported. With ``accept_from`` only that
     manager's delegations count (others: ``foreign``). Besides the hello it serves its

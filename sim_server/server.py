@@ -22,6 +22,9 @@ delegation; the terminal one is published with its outcome and needs no reply. F
 A finished episode is written to the results file *before* its terminal event is published, so
 an interruption between the two can only leave the manager without an episode the file has,
 never the file without one the manager learned from.
+Concurrent (``--concurrent K``, :class:`ConcurrentRun`): K episodes of the plan at once, in a
+fixed order, so that one steps while another waits; the same faults end every episode in
+flight at once (each recorded ``aborted``, each run again from its start).
 Solo: one driver throughout; β is still computed, so the would-be interventions are counted.
 """
 
