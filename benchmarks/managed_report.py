@@ -29,10 +29,12 @@ class Totals:
     protocol_s: list[float] = field(default_factory=list)
     wait_s: list[float] = field(default_factory=list)
     played: list[list[Played]] = field(default_factory=list)
+    passes_s: list[float] = field(default_factory=list)  # each pass's seconds
     link: Any = None  # the concurrent arms' SimulatorStats
 
     def add(self, seconds: float, played: list[Played]) -> None:
         self.seconds += seconds
+        self.passes_s.append(seconds)
         self.episodes += len(played)
         self.decisions += sum(len(p.decisions) for p in played)
         self.steps += sum(p.steps for p in played)
@@ -78,6 +80,7 @@ def report(
         res[f"{name}_decisions"] = t.decisions
         res[f"{name}_ms_per_episode"] = 1e3 * t.seconds / t.episodes
         res[f"{name}_cpu_ms_per_episode"] = 1e3 * t.cpu_s / t.episodes
+        res[f"{name}_best_pass_episodes_per_s"] = len(t.played[0]) / min(t.passes_s)
         res[f"{name}_main_cpu_ms_per_episode"] = 1e3 * t.main_s / t.episodes
     res["episodes_per_s_ratio"] = res["remote_episodes_per_s"] / res["inproc_episodes_per_s"]
     remote, inproc = modes["remote"], modes["inproc"]
@@ -105,6 +108,9 @@ def report(
             "ratio_to_inproc": t.episodes / t.seconds / res["inproc_episodes_per_s"],
             "ms_per_episode": 1e3 * t.seconds / t.episodes,
             "cpu_ms_per_episode": 1e3 * t.cpu_s / t.episodes,
+            "best_pass_ratio_to_inproc": len(t.played[0])
+            / min(t.passes_s)
+            / res["inproc_best_pass_episodes_per_s"],
             "main_cpu_ms_per_episode": 1e3 * t.main_s / t.episodes,
             "decisions": t.decisions,
             "blocked_per_decision_mean_us": statistics.fmean(t.wait_s) * us,
@@ -157,7 +163,8 @@ def print_report(res: dict[str, Any]) -> None:
     for k, c in res["concurrent"].items():
         print(
             f"  K = {k:<2} at once: {c['episodes_per_s']:7.1f} episodes/s "
-            f"({c['ratio_to_inproc']:.3f} of in-process; {c['ms_per_episode']:6.2f} ms/episode, "
+            f"({c['ratio_to_inproc']:.3f} of in-process, best passes "
+            f"{c['best_pass_ratio_to_inproc']:.3f}; {c['ms_per_episode']:6.2f} ms/episode, "
             f"CPU {c['cpu_ms_per_episode']:6.2f}, run loop {c['main_cpu_ms_per_episode']:6.2f}), "
             f"blocked in wait per decision: mean {c['blocked_per_decision_mean_us']:6.1f} us, "
             f"p50 {c['blocked_per_decision_p50_us']:6.1f} us"
