@@ -72,6 +72,8 @@ def test_k_episodes_at_once_record_the_episodes_of_one_at_a_time(lab):
                 connect=[endpoint, stream.endpoint],
                 results=lab.tmp / f"{name}-{run}.jsonl",
                 seeds="0:4",
+                reply_timeout=30.0,  # a loaded machine must not abort (and so renumber) one
+                manager_wait=30.0,
             )
     for sim in sims.values():
         assert sim.wait(60) == 0, sim.tail()
