@@ -178,6 +178,13 @@ class RemoteManagerEnv(gym.Env[np.ndarray, np.int64]):
             self.hello = fetch_hello(
                 self._session, self.keys, sim_id, hello_timeout_s, self._signer
             )
+            at_once = self.hello.episodes_at_once
+            if at_once > 1:  # a Gymnasium env steps one episode at a time
+                raise ValueError(
+                    f"simulator {self.hello.sim_id!r} runs {at_once} episodes at once "
+                    f"(sim-server --concurrent {at_once}); the remote env plays one at a time: "
+                    "start the simulator without --concurrent"
+                )
         except BaseException:
             self._finalizer()
             raise

@@ -20,7 +20,8 @@ class SimIdInUseError(RuntimeError):
 
 class OneInstance:
     """The instance check of :class:`~protocol.simulator_link.SimulatorLink` (a mixin: it uses
-    the link's session, keys, hello, signer and pending exchange)."""
+    the link's session, keys, hello and signer, and ends its exchanges in flight through
+    ``_end_exchanges``)."""
 
     _other_instance: str | None = None
 
@@ -79,9 +80,11 @@ class OneInstance:
     def _clash(self, other: str) -> None:
         self._other_instance = other
         log.error("%s: another simulator uses this sim id (instance %s)", self._own_id, other)
-        ex = self._exchange
-        if ex is not None:
-            ex.settle(None, "in use")
+        self._end_exchanges("in use")
+
+    def _end_exchanges(self, why: str) -> None:
+        """Settle every exchange in flight with ``why`` (the link defines it)."""
+        raise NotImplementedError
 
 
 __all__ = ["OneInstance", "SimIdInUseError"]

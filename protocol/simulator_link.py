@@ -301,8 +301,7 @@ class SimulatorLink(OneInstance, BaseLink):
             if self._closed:
                 return
             self._closed = True
-        for ex in list(self._exchanges.values()):
-            ex.settle(None, "closed")
+        self._end_exchanges("closed")
         self._undeclare_all()
 
     def _remember(self, key: tuple[int, int], state: str) -> None:
@@ -380,14 +379,10 @@ class SimulatorLink(OneInstance, BaseLink):
         payload = _encode_map(stats_to_wire(self._own_id, self.stats))
         query.reply(self._stats_key, payload, attachment=self._tag(self._stats_key, payload))
 
-    #: ``OneInstance._clash`` settles ``_exchange`` (one exchange at a time); this link keeps
-    #: several in ``_exchanges`` and settles them all in its own ``_clash``.
-    _exchange = None
-
-    def _clash(self, other: str) -> None:
-        super()._clash(other)
+    def _end_exchanges(self, why: str) -> None:
+        """Settle every exchange in flight: a close, a sim-id clash, the last manager gone."""
         for ex in list(self._exchanges.values()):
-            ex.settle(None, "in use")
+            ex.settle(None, why)
 
     def _on_manager_alive(self, sample: zenoh.Sample) -> None:
         mid = self.keys.manager_id_of(str(sample.key_expr))
@@ -395,8 +390,7 @@ class SimulatorLink(OneInstance, BaseLink):
             return
         self._peer_seen(self._managers, self._managers_changed, mid, sample, "managers_lost")
         if self._exchanges and not self._manager_present():
-            for ex in list(self._exchanges.values()):  # every exchange in flight
-                ex.settle(None, f"manager {mid} vanished and no other is alive")
+            self._end_exchanges(f"manager {mid} vanished and no other is alive")
 
 
 __all__ = [

@@ -63,12 +63,13 @@ class Procs:
         sim_id: str = "sim-a",
         reply_timeout: float = 10.0,
         manager_wait: float = 20.0,
+        extra: tuple[str, ...] = (),
     ) -> subprocess.Popen:
-        """A managed ``sim-server`` listening on ``listen``."""
+        """A managed ``sim-server`` listening on ``listen`` (``extra``: more of its options)."""
         argv = [str(BIN / "sim-server"), "--team", team, "--prefix", prefix, "--sim-id", sim_id]
         argv += ["--seeds", seeds, "--tasks", tasks, "--results", str(results)]
         argv += ["--reply-timeout", str(reply_timeout), "--manager-wait", str(manager_wait)]
-        argv += ["--lease-ms", "1000", f"--listen={listen}"]
+        argv += ["--lease-ms", "1000", f"--listen={listen}", *extra]
         return self.start(sim_id, argv)
 
     def err(self, name: str) -> str:

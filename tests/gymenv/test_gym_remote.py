@@ -146,6 +146,21 @@ def test_a_slow_step_is_an_aborted_truncation_and_the_simulator_reruns_the_seed(
     assert all((r["seed"], r["task"]) == (5, "left") for r in records)
 
 
+def test_a_simulator_with_concurrent_episodes_is_refused_in_one_line(procs, tmp_path):
+    prefix, listen = unique_prefix(), endpoint()
+    procs.sim(
+        prefix,
+        listen,
+        tmp_path / "run.jsonl",
+        team=TEAM,
+        seeds="0:4",
+        tasks="left",
+        extra=("--concurrent", "2"),
+    )
+    with pytest.raises(ValueError, match=r"runs 2 episodes at once \(sim-server --concurrent 2\)"):
+        RemoteManagerEnv(prefix=prefix, connect=[listen], hello_timeout_s=10.0)
+
+
 def test_no_simulator_is_a_clear_error():
     with pytest.raises(SimulatorUnavailable, match="no hello"):
         RemoteManagerEnv(prefix=unique_prefix(), connect=[endpoint()], hello_timeout_s=0.5)
