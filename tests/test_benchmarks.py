@@ -56,7 +56,7 @@ def test_the_bare_reference_reads_what_it_receives():
 
 
 def test_managed_episodes_plays_identical_episodes_in_every_pass():
-    out = _run("managed_episodes", "--seeds", "0:2", "--rounds", "1", "--json")
+    out = _run("managed_episodes", "--seeds", "0:2", "--rounds", "1", "--concurrent", "2", "--json")
     res = json.loads(out.splitlines()[-1])
     assert res["identical_episodes"] is True
     assert res["link"]["timeouts"] == 0 and res["link"]["accepted"] > 0
