@@ -138,6 +138,8 @@ def run_cell(
     quiet: bool = False,
     on_output: Callable[[str], None] | None = None,
     fail_fast: bool = False,
+    cwd: Path | None = None,
+    stop_event: threading.Event | None = None,
 ) -> int:
     """Run ``sim-server`` over ``seeds`` x ``tasks`` into ``results`` (appended): solo when
     ``solo`` names a driver, else managed by a ``manager-agent`` started for the purpose.
@@ -146,7 +148,14 @@ def run_cell(
     ``on_output`` receives every line the children print (instead of this process's stderr).
     ``fail_fast``: a manager that exits before the simulator is done stops the simulator at
     once and raises :class:`ManagerExited`, instead of letting it wait ``--manager-wait`` for
-    a manager that will not come back."""
+    a manager that will not come back.
+
+    ``cwd``: the children's working directory (relative paths in the arguments and in a
+    manager config are relative to it, so that a cell reads the same wherever it runs).
+    ``stop_event``: set from another thread, it stops the simulator (SIGINT) as a Ctrl-C
+    would; the call then returns its exit code (the cell is unfinished).
+    Both processes carry fixed ids (``cell-sim``, ``cell-manager``), so that the same cell
+    writes the same results header wherever and whenever it runs."""
     port = free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
     prefix = f"cell{os.getpid()}p{port}"
@@ -167,6 +176,8 @@ def run_cell(
         "--results",
         str(results),
         *extra_sim_args,
+        "--sim-id",
+        "cell-sim",
     ]
     mgr = None
     if solo:
@@ -188,22 +199,26 @@ def run_cell(
         if manager_config:
             mgr_cmd += ["--manager-config", str(manager_config)]
         env = {**os.environ, PARENT_ENV: str(os.getpid())}  # it stops if this process dies
-        mgr = subprocess.Popen(mgr_cmd, stdout=out, stderr=err, env=env)
+        mgr = subprocess.Popen(mgr_cmd, stdout=out, stderr=err, env=env, cwd=cwd)
         if piped:
             relays.append(_Relay(mgr.stdout, on_output))
-        sim_cmd += ["--prefix", prefix, "--connect", endpoint, "--sim-id", "cell-sim"]
-    sim = subprocess.Popen(sim_cmd, stdout=out, stderr=err)
+        sim_cmd += ["--prefix", prefix, "--connect", endpoint]
+    sim = subprocess.Popen(sim_cmd, stdout=out, stderr=err, cwd=cwd)
     if piped:
         relays.append(_Relay(sim.stdout, on_output))
     manager_gone: int | None = None
     try:
-        done = count_episodes(results)
+        counted = results if cwd is None else Path(cwd) / results
+        done = count_episodes(counted)
         while sim.poll() is None:
             time.sleep(0.1 if fail_fast else 0.2)
             if on_progress is not None:
-                n = count_episodes(results)
+                n = count_episodes(counted)
                 on_progress(n - done)
                 done = n
+            if stop_event is not None and stop_event.is_set():
+                sim.send_signal(signal.SIGINT)
+                break
             if fail_fast and mgr is not None and sim.poll() is None and mgr.poll() is not None:
                 manager_gone = mgr.returncode
                 if piped:  # its way out (maybe a traceback, if still importing) is not news
@@ -211,7 +226,7 @@ def run_cell(
                 sim.send_signal(signal.SIGINT)  # no manager will answer it: stop now
                 break
         if on_progress is not None:
-            on_progress(count_episodes(results) - done)
+            on_progress(count_episodes(counted) - done)
     except KeyboardInterrupt:
         if sim.poll() is None:  # a Ctrl-C at the terminal has reached it too: harmless
             sim.send_signal(signal.SIGINT)

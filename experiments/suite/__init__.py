@@ -12,25 +12,36 @@ with Wilson intervals, paired McNemar tests, target verdicts, switches within ep
 ``figures/``. Resumable: a finished cell (a results file with every test episode) is not run
 again; an unfinished one is run again from scratch.
 
-The package: ``spec`` (the suite file), ``cells`` (running them), ``analysis``, ``report``.
+Cells that do not depend on each other run at the same time (``--workers``, default every
+core), or as tasks on a Ray cluster (``--ray ADDRESS``); either can resume the other's folder.
+
+The package: ``spec`` (the suite file), ``plan`` (its cells), ``work`` (running one),
+``executors`` (running them all; ``ray_executor``), ``cells`` (what they are made of),
+``analysis``, ``report``, ``profile`` (where the time went).
 """
 
 from __future__ import annotations
 
+import argparse
 import hashlib
 import json
 import logging
 import time
 from pathlib import Path
+from typing import Any
 
 from tqdm import tqdm
 
 from experiments.processes import TqdmLogHandler
 from experiments.suite.analysis import analyse_team
-from experiments.suite.cells import add_wall_time, claim_scenario, run_team, scenario_arguments
+from experiments.suite.cells import add_wall_time, claim_scenario
+from experiments.suite.executors import LocalExecutor, run_cells
 from experiments.suite.figures import figures
+from experiments.suite.plan import plan
+from experiments.suite.profile import time_profile
 from experiments.suite.report import VERDICT_WORDS, markdown
 from experiments.suite.spec import Suite
+from experiments.suite.work import CellFailed
 from protocol.process import StopSignals
 from protocol.program import ProgramParser, add_common_options, quiet_broken_pipe, setup_logging
 from sim_server.results import provenance
@@ -55,6 +66,21 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--quick", action="store_true", help="the smoke suite (suites/quick.toml)")
     ap.add_argument("--out", default=None, help="output folder (default: results/<suite name>)")
+    ap.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        metavar="N",
+        help="cells at once on this machine (default: the suite's [executor] workers, else "
+        "every core); an in-process reference takes all of them",
+    )
+    ap.add_argument(
+        "--ray",
+        default=None,
+        metavar="ADDRESS",
+        help='run every cell as a task on the Ray cluster at ADDRESS ("auto": the one this '
+        "machine belongs to); needs the ray extra",
+    )
     args = ap.parse_args(argv)
     setup_logging(args, TqdmLogHandler())
     path = QUICK if args.quick else Path(args.suite or HERE / "suites" / "paper.toml")
@@ -77,31 +103,23 @@ def main(argv: list[str] | None = None) -> int:
         log.error("hybrid-suite: %s", problem)
         return 2
 
-    def episodes_of(team: str) -> int:  # for the progress bar
-        n_cells = (
-            len(load_team(team).drivers) * ("solo" in suite.controls)
-            + sum(c in suite.controls for c in ("task-best", "random", "lookahead", "oracle"))
-            + len(suite.training_seeds)
-            * sum(c in suite.controls for c in ("sac", "sac-first", "sb3"))
-        )
-        n_train = suite.training_episodes
-        return (
-            suite.n_test * n_cells + ("sac" in suite.controls) * len(suite.training_seeds) * n_train
-        )
-
+    try:
+        executor = make_executor(args, suite)
+        cells = plan(suite)
+    except (ValueError, OSError) as exc:
+        log.error("hybrid-suite: %s", exc)
+        return 2
     t0 = time.perf_counter()
     StopSignals().arm()  # SIGTERM too unwinds, so a running cell stops its processes
     with tqdm(
-        total=sum(map(episodes_of, suite.teams)),
+        total=sum(c.episodes for c in cells),
         desc=f"suite {suite.name}",
         unit="ep",
         disable=True if args.quiet else None,  # a bar only on a terminal, and not with -q
     ) as bar:
-        scenario_args = scenario_arguments(suite, out)
         try:
-            for team in suite.teams:
-                run_team(suite, team, out, bar, scenario_args)
-        except RuntimeError as exc:  # a cell failed (its manager died, ...): finished cells stay
+            run_cells(cells, out, executor, bar)
+        except CellFailed as exc:  # a cell failed (its manager died, ...): finished cells stay
             log.error("hybrid-suite: %s; the finished cells are kept, run again to resume", exc)
             return 1
         except ValueError as exc:  # e.g. a cell folder of an older release (its checkpoints)
@@ -130,7 +148,9 @@ def main(argv: list[str] | None = None) -> int:
             "scenario": suite.build_scenario().config.to_mapping(),
         },
         "provenance": provenance(),
+        "executor": {"kind": executor.name, "slots": executor.slots},
         **add_wall_time(out, time.perf_counter() - t0),
+        "time_profile": time_profile(out, [load_team(t).name for t in suite.teams]),
         "teams": [analyse_team(suite, team, out) for team in suite.teams],
     }
     (out / "results.json").write_text(json.dumps(report, indent=1), encoding="utf-8")
@@ -141,6 +161,21 @@ def main(argv: list[str] | None = None) -> int:
         for sac, v in t["targets"].items():
             print(f"  {t['team']} {sac}: target {VERDICT_WORDS[v['verdict']]}")
     return 0
+
+
+def make_executor(args: argparse.Namespace, suite: Suite) -> Any:
+    """``--ray`` or the suite's ``[executor]`` table; else this machine, ``--workers`` cells
+    at once. Ray is imported only for a Ray executor."""
+    table = suite.executor
+    address = args.ray or (table.get("address", "auto") if table.get("kind") == "ray" else None)
+    if address is not None:
+        from experiments.suite.ray_executor import RayExecutor
+
+        return RayExecutor(address)
+    workers = args.workers if args.workers is not None else table.get("workers", 0)
+    if workers < 0:
+        raise ValueError(f"--workers must be >= 0, got {workers}")
+    return LocalExecutor(workers)
 
 
 if __name__ == "__main__":

@@ -86,28 +86,14 @@ def evaluate_curve(
 ) -> dict[str, Any]:
     """Evaluate (or reuse) every snapshot of ``sac-s<k>`` and its final model; the curve's
     record, also written to ``sac-s<k>.curve.json``."""
-    from manager_agent.learning.checkpoints import snapshots
     from manager_agent.policies.sac_manager import SACManager
     from sim_server.teams import load_team
 
     first, end = validation_seeds(suite)
-    settings = {
-        "validation_seeds": [first, end],
-        "tasks": list(suite.tasks),
-        "asking_rule": suite.asking_rule,
-        "observe_detections": suite.observe_detections,
-    }
+    settings = curve_settings(suite)
     path = cells / f"sac-s{k}{CURVE_SUFFIX}"
-    kept = json.loads(path.read_text(encoding="utf-8")) if path.exists() else {}
-    done = (
-        {p["episodes"]: p for p in kept.get("points", [])}
-        if kept.get("settings") == settings
-        else {}
-    )
-    models = dict(snapshots(cells / f"sac-s{k}.checkpoints"))
-    final = cells / f"sac-s{k}.pt"
-    if final.exists():
-        models.setdefault(suite.training_episodes, final)
+    done = _kept_points(path, settings)
+    models = curve_models(suite, cells, k)
     team, scenario = load_team(team_name), suite.build_scenario()
     rules = Rules(suite.asking_rule, suite.observe_detections)
     hello = hello_for(team, scenario, rules)
@@ -129,6 +115,41 @@ def evaluate_curve(
         _write_json(path, record)  # after every point: an interrupted suite keeps them
     _write_json(path, record)
     return record
+
+
+def curve_settings(suite: Suite) -> dict[str, Any]:
+    """What a cached curve was drawn with: a change draws it again."""
+    first, end = validation_seeds(suite)
+    return {
+        "validation_seeds": [first, end],
+        "tasks": list(suite.tasks),
+        "asking_rule": suite.asking_rule,
+        "observe_detections": suite.observe_detections,
+    }
+
+
+def curve_models(suite: Suite, cells: Path, k: int) -> dict[int, Path]:
+    """The policies a curve evaluates, by training episodes: the snapshots and the final model."""
+    from manager_agent.learning.checkpoints import snapshots
+
+    models = dict(snapshots(cells / f"sac-s{k}.checkpoints"))
+    final = cells / f"sac-s{k}.pt"
+    if final.exists():
+        models.setdefault(suite.training_episodes, final)
+    return models
+
+
+def curve_complete(suite: Suite, cells: Path, k: int) -> bool:
+    """Whether ``sac-s<k>.curve.json`` holds every point, of these settings."""
+    done = _kept_points(cells / f"sac-s{k}{CURVE_SUFFIX}", curve_settings(suite))
+    return bool(done) and set(done) == set(curve_models(suite, cells, k))
+
+
+def _kept_points(path: Path, settings: dict[str, Any]) -> dict[int, dict[str, Any]]:
+    kept = json.loads(path.read_text(encoding="utf-8")) if path.exists() else {}
+    if kept.get("settings") != settings:
+        return {}
+    return {p["episodes"]: p for p in kept.get("points", [])}
 
 
 def learn_from(suite: Suite, team: Any) -> int:

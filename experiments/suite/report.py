@@ -9,6 +9,7 @@ from typing import Any
 
 from experiments.stats import CONFIDENCE
 from experiments.suite.curves import curve_lines
+from experiments.suite.profile import profile_lines
 from protocol import CUE_COSTS
 from sim_server.episodes import ScenarioConfig
 
@@ -91,6 +92,7 @@ def markdown(report: dict[str, Any]) -> str:
         if t.get("curves"):
             lines.append(f"![learning curve]({'figures/' + t['team'] + '-curve.png'})")
         lines.append("")
+    lines += profile_lines(report)
     return "\n".join(lines)
 
 

@@ -63,6 +63,18 @@ def resolve_paths(raw: dict[str, Any], base: Path) -> dict[str, Any]:
     return out
 
 
+def _executor_ok(table: object) -> bool:
+    if not isinstance(table, dict):
+        return False
+    kind = table.get("kind", "local")
+    allowed = {"local": {"kind", "workers"}, "ray": {"kind", "address"}}.get(kind)
+    if allowed is None or not set(table) <= allowed:
+        return False
+    if kind == "local":
+        return is_int(table.get("workers", 0))
+    return isinstance(table.get("address", "auto"), str)
+
+
 @dataclass
 class Suite:
     name: str
@@ -90,6 +102,12 @@ class Suite:
     curve_per_task: int = CURVE_PER_TASK  # validation episodes per task and curve point
     # ScenarioConfig keys, a built-in scenario's name ("grid") or a scenario file; {}: the paper's
     scenario: dict[str, Any] | str = field(default_factory=dict)
+    # arguments added to every cell's sim-server command line (not recorded by resuming: a
+    # setting that changes episodes needs its own --out)
+    sim_args: list[str] = field(default_factory=list)
+    # how the cells run: kind = "local" (workers = cells at once, 0: every core) or "ray"
+    # (address = a Ray cluster's, "auto": the one this machine belongs to)
+    executor: dict[str, Any] = field(default_factory=dict)
     source: str = ""
 
     def __post_init__(self) -> None:
@@ -145,6 +163,14 @@ class Suite:
             "sac": (isinstance(self.sac, dict), "a table"),
             "sb3_algo": (isinstance(self.sb3_algo, str), "a string"),
             "sb3_timesteps": (is_int(self.sb3_timesteps, 1), "an integer >= 1"),
+            "sim_args": (
+                isinstance(self.sim_args, list) and all(isinstance(a, str) for a in self.sim_args),
+                "a list of strings (sim-server arguments)",
+            ),
+            "executor": (
+                _executor_ok(self.executor),
+                'a table: kind = "local" (workers = N >= 0) or "ray" (address = "auto" or host:port)',
+            ),
             "scenario": (
                 isinstance(self.scenario, dict | str),
                 "a table of ScenarioConfig keys, a built-in scenario's name or a .toml file",
