@@ -9,6 +9,7 @@ bar (:class:`TqdmLogHandler`) instead of through it.
 from __future__ import annotations
 
 import collections
+import contextlib
 import logging
 import os
 import signal
@@ -17,7 +18,7 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import IO
 
@@ -89,6 +90,19 @@ class _Relay:
         return next((line for line in reversed(self.tail) if line.strip()), None)
 
 
+@contextlib.contextmanager
+def _signals_unblocked() -> Iterator[None]:
+    """SIGINT and SIGTERM unblocked in this thread while it starts children: a blocked signal
+    is inherited across exec, and a host that blocks SIGINT (a Ray worker does) would give
+    children that ignore the SIGINT that stops them cleanly (a SAC manager saves on it)."""
+    wanted = {signal.SIGINT, signal.SIGTERM}
+    before = signal.pthread_sigmask(signal.SIG_UNBLOCK, wanted)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, before)
+
+
 def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -140,6 +154,7 @@ def run_cell(
     fail_fast: bool = False,
     cwd: Path | None = None,
     stop_event: threading.Event | None = None,
+    env: Mapping[str, str] | None = None,
 ) -> int:
     """Run ``sim-server`` over ``seeds`` x ``tasks`` into ``results`` (appended): solo when
     ``solo`` names a driver, else managed by a ``manager-agent`` started for the purpose.
@@ -152,6 +167,7 @@ def run_cell(
 
     ``cwd``: the children's working directory (relative paths in the arguments and in a
     manager config are relative to it, so that a cell reads the same wherever it runs).
+    ``env``: variables added to both children's environment.
     ``stop_event``: set from another thread, it stops the simulator (SIGINT) as a Ctrl-C
     would; the call then returns its exit code (the cell is unfinished).
     Both processes carry fixed ids (``cell-sim``, ``cell-manager``), so that the same cell
@@ -165,6 +181,7 @@ def run_cell(
         out = subprocess.PIPE
     err = subprocess.STDOUT if piped else out
     relays: list[_Relay] = []
+    child_env = {**os.environ, **(env or {})}
     sim_cmd = [
         program("sim-server"),
         "--team",
@@ -198,12 +215,14 @@ def run_cell(
         ]
         if manager_config:
             mgr_cmd += ["--manager-config", str(manager_config)]
-        env = {**os.environ, PARENT_ENV: str(os.getpid())}  # it stops if this process dies
-        mgr = subprocess.Popen(mgr_cmd, stdout=out, stderr=err, env=env, cwd=cwd)
+        mgr_env = {**child_env, PARENT_ENV: str(os.getpid())}  # it stops if this process dies
+        with _signals_unblocked():
+            mgr = subprocess.Popen(mgr_cmd, stdout=out, stderr=err, env=mgr_env, cwd=cwd)
         if piped:
             relays.append(_Relay(mgr.stdout, on_output))
         sim_cmd += ["--prefix", prefix, "--connect", endpoint]
-    sim = subprocess.Popen(sim_cmd, stdout=out, stderr=err, cwd=cwd)
+    with _signals_unblocked():
+        sim = subprocess.Popen(sim_cmd, stdout=out, stderr=err, cwd=cwd, env=child_env)
     if piped:
         relays.append(_Relay(sim.stdout, on_output))
     manager_gone: int | None = None

@@ -113,7 +113,9 @@ def plan_team(suite: Suite, portable: Suite, team_name: str) -> list[Cell]:
 
     def sim(name: str, case: str, job: dict[str, Any], **kw: Any) -> None:
         job = {"seeds": suite.seeds_arg, "results": f"{name}.jsonl", **job}
-        add(name, "sim", case, episodes=suite.n_test, job=job, outputs=(job["results"],), **kw)
+        config = (job["config"]["name"],) if "config" in job else ()
+        outputs = (*config, job["results"])
+        add(name, "sim", case, episodes=suite.n_test, job=job, outputs=outputs, **kw)
 
     solos = [f"solo-{d}" for d in team.driver_names]
     if "solo" in controls:

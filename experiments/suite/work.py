@@ -40,6 +40,10 @@ Progress = Callable[[int], None] | None
 #: that timed out would change the episode. A manager that dies ends the cell at once anyway
 #: (``fail_fast``). The suite's own ``sim_args`` come after, so they can override these.
 MANAGED_ARGS = ("--manager-wait", "300", "--reply-timeout", "60")
+#: One torch thread in every cell: the same cell computes the same numbers on a machine of
+#: any core count (a reduction over two threads sums in another order than over one, and a
+#: Ray worker would run its children on one), and cells side by side do not oversubscribe.
+CELL_THREADS = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
 
 class CellFailed(RuntimeError):
@@ -67,8 +71,11 @@ def execute(
             assert choice is not None  # planned after it
             compose_task_best(cell.suite, team, folder, choice)
         elif cell.kind == "curve":
+            import torch
+
             from experiments.suite.curves import evaluate_curve
 
+            torch.set_num_threads(int(CELL_THREADS["OMP_NUM_THREADS"]))
             evaluate_curve(cell.suite, team, folder, cell.job["k"])
         elif cell.kind == "reference":
             _reference(cell, folder, team, workers, on_progress)
@@ -134,6 +141,7 @@ def _sim(
         fail_fast=True,  # a manager that dies ends the cell at once, not after a wait
         cwd=folder,
         stop_event=stop,
+        env=CELL_THREADS,
     )
     if code != 0 or not cell_complete(part, cell.episodes):
         raise CellFailed(f"cell {cell.key} failed (sim-server exit code {code})")

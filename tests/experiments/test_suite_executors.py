@@ -1,0 +1,32 @@
+"""The suite's cells run side by side: the same cells, file for file, whether one cell runs
+at a time or two, and a failing cell is one line."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from conftest import cell_files
+
+from experiments.suite import main
+
+
+def test_one_worker_and_two_give_the_same_cells(small_suite: Path, tmp_path: Path) -> None:
+    one, two = tmp_path / "one", tmp_path / "two"
+    assert main([str(small_suite), "--out", str(one), "--workers", "1", "-q"]) == 0
+    assert main([str(small_suite), "--out", str(two), "--workers", "2", "-q"]) == 0
+    a, b = cell_files(one), cell_files(two)
+    assert sorted(a) == sorted(b)
+    assert "night1_colorblind1/sac-s0.pt" in a and "night1_colorblind1/oracle.jsonl" in a
+    for name in a:
+        assert a[name] == b[name], name
+    # every cell that ran has its time, and the report its profile
+    report = json.loads((two / "results.json").read_text())
+    assert report["executor"] == {"kind": "local", "slots": 2}
+    cases = report["time_profile"]["cases"]
+    assert set(cases) == {
+        *("solo", "task-best (calibration)", "task-best", "random", "SAC training"),
+        *("SAC curve evaluation", "SAC evaluation", "sac-first", "lookahead", "oracle"),
+    }
+    assert cases["solo"]["cells"] == 2 and all(c["wall_s"] > 0 for c in cases.values())
+    assert "## Where the time went" in (two / "results.md").read_text()

@@ -1,0 +1,77 @@
+"""The suite on a real Ray cluster on this machine (``ray.cluster_utils.Cluster``: a head that
+takes no cell and two worker nodes of one CPU each): the same cells as a local run, brought
+back into the suite folder, and a suite resumed across executors either way."""
+
+from __future__ import annotations
+
+import shutil
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+from conftest import SMALL, cell_files
+
+from experiments.suite import main
+
+ray = pytest.importorskip("ray")
+from ray.cluster_utils import Cluster  # noqa: E402
+
+TEAM = "night1_colorblind1"
+# one team, a few seeds: solo, random, a SAC training with its evaluation and curve, the oracle
+RAY_SUITE = SMALL.replace(
+    '["solo", "task-best", "random", "sac", "sac-first", "lookahead", "oracle"]',
+    '["solo", "random", "sac", "oracle"]',
+).replace("curve_points = 2", "curve_points = 1")
+
+
+@pytest.fixture(scope="module")
+def cluster() -> Iterator[str]:
+    c = Cluster(
+        initialize_head=True,
+        head_node_args={"num_cpus": 0, "object_store_memory": 100 * 2**20},
+    )
+    for _ in range(2):
+        c.add_node(num_cpus=1, object_store_memory=100 * 2**20)
+    c.wait_for_nodes()
+    ray.init(address=c.address, log_to_driver=False)
+    try:
+        yield c.address
+    finally:
+        ray.shutdown()
+        c.shutdown()
+
+
+@pytest.fixture(scope="module")
+def runs(cluster: str, tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    base = tmp_path_factory.mktemp("ray-suite")
+    suite = base / "small.toml"
+    suite.write_text(RAY_SUITE)
+    local, on_ray = base / "local", base / "ray"
+    assert main([str(suite), "--out", str(local), "-q"]) == 0
+    assert main([str(suite), "--out", str(on_ray), "--ray", cluster, "-q"]) == 0
+    return {"suite": suite, "local": local, "ray": on_ray}
+
+
+def test_a_suite_on_ray_gives_the_cells_of_a_local_run(runs: dict[str, Path]) -> None:
+    local, on_ray = cell_files(runs["local"]), cell_files(runs["ray"])
+    assert sorted(local) == sorted(on_ray)
+    assert f"{TEAM}/sac-s0.checkpoints/episode-000012.pt" in local
+    for name in local:
+        assert on_ray[name] == local[name], name
+    times = sorted((runs["ray"] / "cells" / TEAM).glob("*.time.json"))
+    assert {p.name.split(".time")[0] for p in times} >= {"solo-ai", "sac-s0.train", "oracle"}
+    assert '"executor": "ray"' in times[0].read_text()
+
+
+def test_a_suite_resumes_across_executors(runs: dict[str, Path], cluster: str) -> None:
+    suite, want = runs["suite"], cell_files(runs["local"])
+    for first, then in (("local", ["--ray", cluster]), ("ray", [])):
+        out = runs["suite"].parent / f"resumed-{first}"
+        shutil.copytree(runs[first], out)
+        cells = out / "cells" / TEAM
+        for gone in ("random.jsonl", "sac-s0.jsonl", "sac-s0.curve.json"):
+            (cells / gone).unlink()
+        kept = (cells / "solo-ai.jsonl").stat().st_mtime_ns
+        assert main([str(suite), "--out", str(out), "-q", *then]) == 0
+        assert cell_files(out) == want
+        assert (cells / "solo-ai.jsonl").stat().st_mtime_ns == kept  # not run again
