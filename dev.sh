@@ -15,7 +15,7 @@ if [ ! -f "$stamp" ]; then
     echo "dev.sh: setting up $VENV (first run, or pyproject.toml changed)"
     [ -x "$VENV/bin/python" ] || "$PY" -m venv "$VENV"
     "$VENV/bin/python" -m pip install -q --disable-pip-version-check torch==2.13.0
-    "$VENV/bin/python" -m pip install -q --disable-pip-version-check -e '.[dev,manager,gym,sb3,tensorboard,render,plots,window]' --config-settings editable_mode=compat
+    "$VENV/bin/python" -m pip install -q --disable-pip-version-check -e '.[dev,manager,gym,sb3,tensorboard,render,plots,window,ray]' --config-settings editable_mode=compat
     rm -f "$VENV"/.installed-*
     touch "$stamp"
 fi
