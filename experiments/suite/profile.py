@@ -45,8 +45,10 @@ def time_profile(out: Path, teams: list[str]) -> dict[str, Any]:
     order = {c: i for i, c in enumerate(CASES)}
     cases = dict(sorted(by_case.items(), key=lambda kv: order.get(kv[0], len(order))))
     return {
-        "cases": {k: {x: round(v, 3) if isinstance(v, float) else v for x, v in c.items()}
-                  for k, c in cases.items()},
+        "cases": {
+            k: {x: round(v, 3) if isinstance(v, float) else v for x, v in c.items()}
+            for k, c in cases.items()
+        },
         "cell_s": round(sum(c["wall_s"] for c in cases.values()), 3),
     }
 

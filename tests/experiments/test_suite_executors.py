@@ -4,11 +4,14 @@ at a time or two, and a failing cell is one line."""
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 from conftest import cell_files
 
 from experiments.suite import main
+from experiments.suite.ray_executor import MISSING_RAY
 
 
 def test_one_worker_and_two_give_the_same_cells(small_suite: Path, tmp_path: Path) -> None:
@@ -50,3 +53,15 @@ def test_a_failing_cell_is_one_line_and_the_finished_cells_stay(
     assert "run again to resume" in err[0]
     cells = out / "cells" / "night1_colorblind1"
     assert not (cells / "sac-s0.pt").exists() and not list(cells.glob("*.part"))
+
+
+def test_the_local_executor_needs_no_ray_and_ray_missing_is_one_line(
+    small_suite: Path, tmp_path: Path, capsys, monkeypatch
+) -> None:
+    code = "import sys, experiments.suite; assert 'ray' not in sys.modules, 'ray imported'"
+    subprocess.run([sys.executable, "-c", code], check=True)
+    monkeypatch.setitem(sys.modules, "ray", None)  # as if not installed: import ray fails
+    assert main([str(small_suite), "--out", str(tmp_path / "out"), "--ray", "auto"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["hybrid-suite: " + MISSING_RAY]
+    assert "'hybrid-delegation[ray]'" in MISSING_RAY
