@@ -192,9 +192,9 @@ def run_cell(
         tasks,
         "--results",
         str(results),
-        *extra_sim_args,
         "--sim-id",
         "cell-sim",
+        *extra_sim_args,  # after: a caller's own --sim-id wins
     ]
     mgr = None
     if solo:

@@ -3,8 +3,8 @@ many at once as the executor has cores, and the local executor (this machine).
 
 The scheduler is the same for every executor: it reads from the suite folder whether a cell
 is done (when the cells it needs are), starts the ready cells in the plan's order of priority
-(SAC and SB3 trainings first, as the longest chains; an in-process reference, which takes
-every core of its pool, last, once its cores are free), writes each finished cell's
+(SAC and SB3 trainings first, as the longest chains; an in-process reference last, on the
+cores then free, up to its pool's size: its episodes do not depend on it), writes each finished cell's
 ``<cell>.time.json`` and stops the others at the first failure (their cells stay unfinished:
 run again to resume). ``experiments.suite.ray_executor`` runs the same cells on a Ray cluster.
 
@@ -45,7 +45,7 @@ class Executor(Protocol):
     def cores(self, cell: Cell) -> int: ...
 
     def submit(
-        self, cell: Cell, folder: Path, on_progress: Callable[[int], None]
+        self, cell: Cell, folder: Path, on_progress: Callable[[int], None], cores: int
     ) -> cf.Future[dict[str, Any]]: ...
 
     def finish(self, cell: Cell, folder: Path, info: dict[str, Any]) -> None: ...
@@ -70,7 +70,7 @@ class LocalExecutor:
         return min(cell.job["workers"] or default_workers(), self.slots) if cell.wide else 1
 
     def submit(
-        self, cell: Cell, folder: Path, on_progress: Callable[[int], None]
+        self, cell: Cell, folder: Path, on_progress: Callable[[int], None], cores: int
     ) -> cf.Future[dict[str, Any]]:
         if cell.kind in IN_PROCESS:
             if self._pool is None:
@@ -81,8 +81,7 @@ class LocalExecutor:
                     initargs=(os.getpid(),),
                 )
             return self._pool.submit(execute, cell, folder)  # no episodes on the bar
-        workers = cell.job["workers"] or default_workers() if cell.wide else 1
-        return _in_thread(execute, cell, folder, on_progress, self._stop, workers)
+        return _in_thread(execute, cell, folder, on_progress, self._stop, cores)
 
     def finish(self, cell: Cell, folder: Path, info: dict[str, Any]) -> None:
         """Nothing to bring back: the cell ran in its folder."""
@@ -142,13 +141,16 @@ def run_cells(cells: list[Cell], out: Path, executor: Executor, bar: tqdm) -> No
                     done.add(cell.key)
                     progress(cell.episodes)
                     continue
-                need = min(executor.cores(cell), executor.slots)
+                # a reference takes the cores that are free, up to its pool's size (its
+                # episodes are the same on any number of processes)
+                most = min(executor.cores(cell), executor.slots)
+                need = max(1, min(most, free)) if cell.wide else most
                 if need > free:
                     continue
                 pending.remove(cell)
                 prepare(cell, folder)
                 bar.set_postfix_str(cell.key)
-                running[executor.submit(cell, folder, progress)] = (cell, need)
+                running[executor.submit(cell, folder, progress, need)] = (cell, need)
                 free -= need
             if not running:
                 break

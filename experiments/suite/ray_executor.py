@@ -59,8 +59,9 @@ class RayExecutor:
             return 1
         return min(cell.job["workers"] or self.node_cpus, self.node_cpus)
 
-    def submit(self, cell: Cell, folder: Path, on_progress: Any) -> cf.Future[dict[str, Any]]:
-        cores = self.cores(cell)
+    def submit(
+        self, cell: Cell, folder: Path, on_progress: Any, cores: int
+    ) -> cf.Future[dict[str, Any]]:
         ref = self._task.options(num_cpus=cores).remote(cell, pack(folder, cell.inputs), cores)
         self._refs.append(ref)
         out: cf.Future[dict[str, Any]] = cf.Future()
