@@ -232,6 +232,8 @@ def test_a_suite_on_another_map_with_a_three_driver_team_file(tmp_path, capsys):
         ("oracle_budget = 300", "", r"missing key\(s\) \['oracle_budget'\]"),
         ('"solo", ', "", "controls: 'task-best' needs 'solo'"),
         ("workers = 2", 'asking_rule = "sometimes"', "asking_rule must be one of"),
+        ("sb3_timesteps = 300", '[executor]\nkind = "slurm"', "executor must be a table"),
+        ("workers = 2", 'sim_args = "--concurrent 4"', "sim_args must be a list of strings"),
         (
             "calibration_seeds = [900_000, 900_010]",
             "calibration_seeds = [0, 10]",

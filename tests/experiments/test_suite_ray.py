@@ -69,7 +69,7 @@ def test_a_suite_resumes_across_executors(runs: dict[str, Path], cluster: str) -
         out = runs["suite"].parent / f"resumed-{first}"
         shutil.copytree(runs[first], out)
         cells = out / "cells" / TEAM
-        for gone in ("random.jsonl", "sac-s0.jsonl", "sac-s0.curve.json"):
+        for gone in ("random.jsonl", "solo-human.jsonl"):
             (cells / gone).unlink()
         kept = (cells / "solo-ai.jsonl").stat().st_mtime_ns
         assert main([str(suite), "--out", str(out), "-q", *then]) == 0
