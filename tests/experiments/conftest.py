@@ -46,6 +46,21 @@ def small_suite(tmp_path: Path) -> Path:
     return path
 
 
+@pytest.fixture(scope="session")
+def local_runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    """The small suite run locally with one worker and with two (shared by the executor
+    tests and the Ray tests, which compare a Ray run with the two-worker one)."""
+    from experiments.suite import main
+
+    base = tmp_path_factory.mktemp("small-suite")
+    suite = base / "small.toml"
+    suite.write_text(SMALL)
+    runs = {"suite": suite, "one": base / "one", "two": base / "two"}
+    for workers, out in (("1", runs["one"]), ("2", runs["two"])):
+        assert main([str(suite), "--out", str(out), "--workers", workers, "-q"]) == 0
+    return runs
+
+
 def cell_files(out: Path) -> dict[str, Any]:
     """Every file under ``out/cells`` (each file of a folder too) by relative path, read back
     without the fields of :data:`BY_NATURE`; the ``*.time.json`` records (where and how long

@@ -14,10 +14,8 @@ from experiments.suite import main
 from experiments.suite.ray_executor import MISSING_RAY
 
 
-def test_one_worker_and_two_give_the_same_cells(small_suite: Path, tmp_path: Path) -> None:
-    one, two = tmp_path / "one", tmp_path / "two"
-    assert main([str(small_suite), "--out", str(one), "--workers", "1", "-q"]) == 0
-    assert main([str(small_suite), "--out", str(two), "--workers", "2", "-q"]) == 0
+def test_one_worker_and_two_give_the_same_cells(local_runs: dict[str, Path]) -> None:
+    one, two = local_runs["one"], local_runs["two"]
     a, b = cell_files(one), cell_files(two)
     assert sorted(a) == sorted(b)
     assert "night1_colorblind1/sac-s0.pt" in a and "night1_colorblind1/oracle.jsonl" in a

@@ -9,19 +9,14 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from conftest import SMALL, cell_files
+from conftest import cell_files
 
 from experiments.suite import main
 
 ray = pytest.importorskip("ray")
 from ray.cluster_utils import Cluster  # noqa: E402
 
-TEAM = "night1_colorblind1"
-# one team, a few seeds: solo, random, a SAC training with its evaluation and curve, the oracle
-RAY_SUITE = SMALL.replace(
-    '["solo", "task-best", "random", "sac", "sac-first", "lookahead", "oracle"]',
-    '["solo", "random", "sac", "oracle"]',
-).replace("curve_points = 2", "curve_points = 1")
+TEAM = "night1_colorblind1"  # the small suite's one team (tests/experiments/conftest.py)
 
 
 @pytest.fixture(scope="module")
@@ -42,20 +37,19 @@ def cluster() -> Iterator[str]:
 
 
 @pytest.fixture(scope="module")
-def runs(cluster: str, tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    base = tmp_path_factory.mktemp("ray-suite")
-    suite = base / "small.toml"
-    suite.write_text(RAY_SUITE)
-    local, on_ray = base / "local", base / "ray"
-    assert main([str(suite), "--out", str(local), "-q"]) == 0
-    assert main([str(suite), "--out", str(on_ray), "--ray", cluster, "-q"]) == 0
-    return {"suite": suite, "local": local, "ray": on_ray}
+def runs(cluster: str, local_runs: dict[str, Path]) -> dict[str, Path]:
+    """The small suite (every control case, one team, 3 seeds per task) on Ray, beside its
+    local run with two workers."""
+    on_ray = local_runs["suite"].parent / "ray"
+    assert main([str(local_runs["suite"]), "--out", str(on_ray), "--ray", cluster, "-q"]) == 0
+    return {"suite": local_runs["suite"], "local": local_runs["two"], "ray": on_ray}
 
 
 def test_a_suite_on_ray_gives_the_cells_of_a_local_run(runs: dict[str, Path]) -> None:
     local, on_ray = cell_files(runs["local"]), cell_files(runs["ray"])
     assert sorted(local) == sorted(on_ray)
     assert f"{TEAM}/sac-s0.checkpoints/episode-000012.pt" in local
+    assert f"{TEAM}/lookahead.jsonl" in local and f"{TEAM}/task-best.jsonl" in local
     for name in local:
         assert on_ray[name] == local[name], name
     times = sorted((runs["ray"] / "cells" / TEAM).glob("*.time.json"))
