@@ -122,6 +122,9 @@ def main(argv: list[str] | None = None) -> int:
         except CellFailed as exc:  # a cell failed (its manager died, ...): finished cells stay
             log.error("hybrid-suite: %s; the finished cells are kept, run again to resume", exc)
             return 1
+        except KeyboardInterrupt:  # Ctrl-C or SIGTERM: the running cells were stopped
+            log.error("hybrid-suite: interrupted; the finished cells are kept, run again to resume")
+            return 130
         except ValueError as exc:  # e.g. a cell folder of an older release (its checkpoints)
             log.error("hybrid-suite: %s: %s", out, exc)
             return 2
