@@ -9,6 +9,7 @@ bar (:class:`TqdmLogHandler`) instead of through it.
 from __future__ import annotations
 
 import collections
+import contextlib
 import logging
 import os
 import signal
@@ -17,7 +18,7 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import IO
 
@@ -89,6 +90,19 @@ class _Relay:
         return next((line for line in reversed(self.tail) if line.strip()), None)
 
 
+@contextlib.contextmanager
+def _signals_unblocked() -> Iterator[None]:
+    """SIGINT and SIGTERM unblocked in this thread while it starts children: a blocked signal
+    is inherited across exec, and a host that blocks SIGINT (a Ray worker does) would give
+    children that ignore the SIGINT that stops them cleanly (a SAC manager saves on it)."""
+    wanted = {signal.SIGINT, signal.SIGTERM}
+    before = signal.pthread_sigmask(signal.SIG_UNBLOCK, wanted)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, before)
+
+
 def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -138,6 +152,9 @@ def run_cell(
     quiet: bool = False,
     on_output: Callable[[str], None] | None = None,
     fail_fast: bool = False,
+    cwd: Path | None = None,
+    stop_event: threading.Event | None = None,
+    env: Mapping[str, str] | None = None,
 ) -> int:
     """Run ``sim-server`` over ``seeds`` x ``tasks`` into ``results`` (appended): solo when
     ``solo`` names a driver, else managed by a ``manager-agent`` started for the purpose.
@@ -146,7 +163,15 @@ def run_cell(
     ``on_output`` receives every line the children print (instead of this process's stderr).
     ``fail_fast``: a manager that exits before the simulator is done stops the simulator at
     once and raises :class:`ManagerExited`, instead of letting it wait ``--manager-wait`` for
-    a manager that will not come back."""
+    a manager that will not come back.
+
+    ``cwd``: the children's working directory (relative paths in the arguments and in a
+    manager config are relative to it, so that a cell reads the same wherever it runs).
+    ``env``: variables added to both children's environment.
+    ``stop_event``: set from another thread, it stops the simulator (SIGINT) as a Ctrl-C
+    would; the call then returns its exit code (the cell is unfinished).
+    Both processes carry fixed ids (``cell-sim``, ``cell-manager``), so that the same cell
+    writes the same results header wherever and whenever it runs."""
     port = free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
     prefix = f"cell{os.getpid()}p{port}"
@@ -156,6 +181,7 @@ def run_cell(
         out = subprocess.PIPE
     err = subprocess.STDOUT if piped else out
     relays: list[_Relay] = []
+    child_env = {**os.environ, **(env or {})}
     sim_cmd = [
         program("sim-server"),
         "--team",
@@ -166,7 +192,9 @@ def run_cell(
         tasks,
         "--results",
         str(results),
-        *extra_sim_args,
+        "--sim-id",
+        "cell-sim",
+        *extra_sim_args,  # after: a caller's own --sim-id wins
     ]
     mgr = None
     if solo:
@@ -187,23 +215,29 @@ def run_cell(
         ]
         if manager_config:
             mgr_cmd += ["--manager-config", str(manager_config)]
-        env = {**os.environ, PARENT_ENV: str(os.getpid())}  # it stops if this process dies
-        mgr = subprocess.Popen(mgr_cmd, stdout=out, stderr=err, env=env)
+        mgr_env = {**child_env, PARENT_ENV: str(os.getpid())}  # it stops if this process dies
+        with _signals_unblocked():
+            mgr = subprocess.Popen(mgr_cmd, stdout=out, stderr=err, env=mgr_env, cwd=cwd)
         if piped:
             relays.append(_Relay(mgr.stdout, on_output))
-        sim_cmd += ["--prefix", prefix, "--connect", endpoint, "--sim-id", "cell-sim"]
-    sim = subprocess.Popen(sim_cmd, stdout=out, stderr=err)
+        sim_cmd += ["--prefix", prefix, "--connect", endpoint]
+    with _signals_unblocked():
+        sim = subprocess.Popen(sim_cmd, stdout=out, stderr=err, cwd=cwd, env=child_env)
     if piped:
         relays.append(_Relay(sim.stdout, on_output))
     manager_gone: int | None = None
     try:
-        done = count_episodes(results)
+        counted = results if cwd is None else Path(cwd) / results
+        done = count_episodes(counted)
         while sim.poll() is None:
             time.sleep(0.1 if fail_fast else 0.2)
             if on_progress is not None:
-                n = count_episodes(results)
+                n = count_episodes(counted)
                 on_progress(n - done)
                 done = n
+            if stop_event is not None and stop_event.is_set():
+                sim.send_signal(signal.SIGINT)
+                break
             if fail_fast and mgr is not None and sim.poll() is None and mgr.poll() is not None:
                 manager_gone = mgr.returncode
                 if piped:  # its way out (maybe a traceback, if still importing) is not news
@@ -211,7 +245,7 @@ def run_cell(
                 sim.send_signal(signal.SIGINT)  # no manager will answer it: stop now
                 break
         if on_progress is not None:
-            on_progress(count_episodes(results) - done)
+            on_progress(count_episodes(counted) - done)
     except KeyboardInterrupt:
         if sim.poll() is None:  # a Ctrl-C at the terminal has reached it too: harmless
             sim.send_signal(signal.SIGINT)

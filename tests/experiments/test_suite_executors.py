@@ -1,0 +1,65 @@
+"""The suite's cells run side by side: the same cells, file for file, whether one cell runs
+at a time or two, and a failing cell is one line."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+from conftest import cell_files
+
+from experiments.suite import main
+from experiments.suite.ray_executor import MISSING_RAY
+
+
+def test_one_worker_and_two_give_the_same_cells(local_runs: dict[str, Path]) -> None:
+    one, two = local_runs["one"], local_runs["two"]
+    a, b = cell_files(one), cell_files(two)
+    assert sorted(a) == sorted(b)
+    assert "night1_colorblind1/sac-s0.pt" in a and "night1_colorblind1/oracle.jsonl" in a
+    for name in a:
+        assert a[name] == b[name], name
+    # every cell that ran has its time, and the report its profile
+    report = json.loads((two / "results.json").read_text())
+    assert report["executor"] == {"kind": "local", "slots": 2}
+    cases = report["time_profile"]["cases"]
+    assert set(cases) == {
+        *("solo", "task-best (calibration)", "task-best", "random", "SAC training"),
+        *("SAC curve evaluation", "SAC evaluation", "sac-first", "lookahead", "oracle"),
+    }
+    assert cases["solo"]["cells"] == 2 and all(c["wall_s"] > 0 for c in cases.values())
+    assert "## Where the time went" in (two / "results.md").read_text()
+
+
+def test_a_failing_cell_is_one_line_and_the_finished_cells_stay(
+    small_suite: Path, tmp_path: Path, capsys
+) -> None:
+    """A SAC manager that cannot start (an unknown setting) fails its cell at once; the
+    cells beside it finish or stop, the finished ones are kept, nothing half-written."""
+    text = small_suite.read_text().replace(
+        '["solo", "task-best", "random", "sac", "sac-first", "lookahead", "oracle"]',
+        '["solo", "sac"]',
+    )
+    small_suite.write_text(text + "no_such_setting = 1\n")
+    out = tmp_path / "out"
+    assert main([str(small_suite), "--out", str(out), "--workers", "2", "-q"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    assert err[0].startswith("hybrid-suite: cell night1_colorblind1/sac-s0.train failed")
+    assert "run again to resume" in err[0]
+    cells = out / "cells" / "night1_colorblind1"
+    assert not (cells / "sac-s0.pt").exists() and not list(cells.glob("*.part"))
+
+
+def test_the_local_executor_needs_no_ray_and_ray_missing_is_one_line(
+    small_suite: Path, tmp_path: Path, capsys, monkeypatch
+) -> None:
+    code = "import sys, experiments.suite; assert 'ray' not in sys.modules, 'ray imported'"
+    subprocess.run([sys.executable, "-c", code], check=True)
+    monkeypatch.setitem(sys.modules, "ray", None)  # as if not installed: import ray fails
+    assert main([str(small_suite), "--out", str(tmp_path / "out"), "--ray", "auto"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["hybrid-suite: " + MISSING_RAY]
+    assert "'hybrid-delegation[ray]'" in MISSING_RAY
