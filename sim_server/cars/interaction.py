@@ -51,9 +51,11 @@ def meetings_between(a: Route, b: Route) -> tuple[Meeting, ...]:
     return tuple(sorted(out, key=lambda meeting: meeting.a0))
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class Contact:
-    """The current interaction of car i with car j at one meeting.
+    """The current interaction of car i with car j at one meeting (a value: never changed
+    once made; not frozen only because a frozen dataclass costs a call per field to build,
+    and one is built for every pair of cars several times a step).
 
     ``leader`` is True when j is ahead of i on a shared lane (i must keep its distance);
     ``follower`` is True when j is behind i on it (j's problem, but still close for the cue).

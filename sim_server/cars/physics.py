@@ -12,9 +12,11 @@ from __future__ import annotations
 
 import weakref
 
-from Box2D import b2World
+from Box2D import _Box2D, b2World
 
 from sim_server.cars.car import Car
+
+_set_transform = _Box2D.b2Body___SetTransform  # what ``body.transform = ...`` calls
 
 # pybox2d leaks about 1 KiB of native memory per world (and per body) created and destroyed, which
 # a long training run notices. Worlds with their bodies are therefore pooled, keyed by the car
@@ -46,19 +48,38 @@ class CarBodies:
         for car, body in zip(cars, self._bodies, strict=True):
             body.userData = car.id
         self._cars = cars
+        self._placed: list[tuple[float, float, float] | None] = [None] * len(cars)
         weakref.finalize(self, _release, key, self.world, self._bodies)
 
-    def place(self) -> None:
-        """Move every body to its car's pose on the path."""
-        for car, body in zip(self._cars, self._bodies, strict=True):
-            x, y, h = car.path.pose(car.s)
-            body.transform = ((x, y), h)
+    def place(self, poses: list[tuple[float, float, float]] | None = None) -> None:
+        """Move every body to its car's pose on the path (``poses``: those poses, computed by
+        the caller). A body already at its pose is left alone: ``SetTransform`` to the same
+        pose leaves its fixtures' boxes where they are, so it registers nothing new (a
+        stopped or parked car costs no Box2D call)."""
+        if poses is None:
+            poses = [car.path.pose(car.s) for car in self._cars]
+        placed = self._placed
+        for k, pose in enumerate(poses):
+            if pose != placed[k]:
+                x, y, h = pose
+                _set_transform(self._bodies[k], (x, y), h)
+                placed[k] = pose
+
+    def move(self, k: int, pose: tuple[float, float, float]) -> None:
+        """Move body ``k`` (car ``k`` of the list) to ``pose``, which differs from where it
+        is: for a caller that knows which cars moved (:meth:`place` compares every pose)."""
+        x, y, h = pose
+        _set_transform(self._bodies[k], (x, y), h)
+        self._placed[k] = pose
 
     def step(self, dt: float) -> list[tuple[int, int]]:
         """Advance Box2D and return the touching pairs of car ids, lower id first."""
-        self.world.Step(dt, 1, 1)
+        world = self.world
+        world.Step(dt, 1, 1)
+        if not world.contactCount:  # no two boxes' AABBs overlap: nothing can touch
+            return []
         touching = []
-        for c in self.world.contacts:
+        for c in world.contacts:
             if c.touching:
                 a, b = c.fixtureA.body.userData, c.fixtureB.body.userData
                 touching.append((a, b) if a < b else (b, a))

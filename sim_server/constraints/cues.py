@@ -21,9 +21,10 @@ from sim_server.cars.interaction import Meeting, closest_contact
 from sim_server.parameters import DrivingParams
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class Situation:
-    """What the cues are judged on at one step of an episode."""
+    """What the cues are judged on at one step of an episode (a value, built once a step:
+    not frozen, which would cost a call per field)."""
 
     team: Car
     others: Sequence[tuple[Car, tuple[Meeting, ...]]]  # active cars, where they meet the team
@@ -84,11 +85,18 @@ if tuple(VIOLATIONS) != VIOLATION_CUES or tuple(TERMINALS) != TERMINAL_CUES:
     )
 
 
+_NO_CUES: frozenset[str] = frozenset()
+
+
 def violations_of(x: Situation) -> frozenset[str]:
     """The violation cues that fire at this step."""
-    return frozenset(cue for cue, fires in VIOLATIONS.items() if fires(x))
+    fired = [cue for cue, fires in VIOLATIONS.items() if fires(x)]
+    return frozenset(fired) if fired else _NO_CUES
 
 
 def outcome_of(x: Situation) -> str | None:
     """The terminal cue that ends the episode at this step, if any."""
-    return next((cue for cue, fires in TERMINALS.items() if fires(x)), None)
+    for cue, fires in TERMINALS.items():
+        if fires(x):
+            return cue
+    return None

@@ -40,4 +40,8 @@ class Driver:
 
     def sees(self, me: CarView, other: CarView, seed: int, step: int) -> bool:
         p = self.context.detection_probability(me, other)
+        if p >= 1.0:  # certain either way: no draw (as in detects, without the call)
+            return True
+        if p <= 0.0:
+            return False
         return detects(p, seed, step, self.uid, other.id, self.glance_steps)

@@ -27,6 +27,7 @@ from sim_server.cars.interaction import (
 )
 from sim_server.drivers.driver import Neighbour
 from sim_server.drivers.registry import register_policy
+from sim_server.drivers.speed_plan import speed_plan
 from sim_server.parameters import DrivingParams
 
 
@@ -84,7 +85,9 @@ class RuleBasedPolicy:
         self.conflict_zone = conflict_zone
 
     def act(self, me: Car, neighbours: list[Neighbour], p: DrivingParams) -> float:
-        action = speed_keeping_action(me.path, me.s, me.v, p)
+        hit = me.path.memo.get(id(p))  # speed_plan(me.path, p), without the call
+        plan = hit[1] if hit is not None and hit[0] is p else speed_plan(me.path, p)
+        action = plan.action(me.s, me.v)  # = speed_keeping_action(me.path, me.s, me.v, p)
         key_t = INF
         key_action = action
         d_safe, horizon = p.min_safe_distance, p.horizon

@@ -69,16 +69,26 @@ class Episode:
         )
         self._background_sight = make_context({"kind": "none"})
         self._team_meetings = [(c, self.meetings[(0, c.id)]) for c in self.cars[1:]]
+        # The team driver's possible neighbours, built once (a Neighbour is immutable): each
+        # step passes the ones it detects.
+        self._team_neighbours = [
+            (c, Neighbour(c, meetings, False, False)) for c, meetings in self._team_meetings
+        ]
         # background car i's neighbours: other background cars (they give way to each other by
         # arrival) and the team car, followed only (background cars ignore it otherwise)
         self._bg_neighbours = {
             c.id: [
-                (o, self.meetings[(c.id, o.id)], not o.is_team, o.is_team)
+                (o, Neighbour(o, self.meetings[(c.id, o.id)], not o.is_team, o.is_team))
                 for o in self.cars
                 if o.id != c.id
             ]
             for c in self.cars[1:]
         }
+        # every car's view at its current position, rebuilt only for a car that moved
+        self._active_for: tuple[bool, ...] = ()
+        self._others: list[tuple[Car, tuple[Meeting, ...]]] = []
+        self._views_now: list[CarView] = []
+        self._view_s: list[float | None] = [None] * len(self.cars)
         self._touch(0.0)
 
     # ------------------------------------------------------------------ public API
@@ -137,7 +147,7 @@ class Episode:
         """For each driver and each of the first ``n_cars`` background cars, 1.0 when that
         driver detects it at this step (0.0 when it does not or the car has gone)."""
         st = self._state
-        views = self._views()
+        views = self._views_now
         out = []
         for driver in self.team.drivers:
             seed = self._draw_seed(driver.glance_steps)
@@ -219,7 +229,7 @@ class Episode:
         for car, s, v in zip(self.cars, st.s, st.v, strict=True):
             car.s, car.v = s, v
         self._park()
-        self.bodies.place()  # Box2D re-evaluates contacts from these poses at the next step
+        self._place()  # Box2D re-evaluates contacts from these poses at the next step
 
     # ------------------------------------------------------------------ internals
     def _where(self) -> dict:
@@ -242,13 +252,22 @@ class Episode:
         st = self._state
         return Situation(
             team=self.team_car,
-            others=[(c, m) for c, m in self._team_meetings if st.active[c.id]],
-            team_contact=any(0 in pair for pair in st.contacts),
+            others=self._active_meetings(),
+            team_contact=bool(st.contacts),  # only the team car's contacts are kept
             s_goal=self.s_goal,
             step=st.step,
             max_steps=self.max_steps,
             params=self.params,
         )
+
+    def _active_meetings(self) -> list[tuple[Car, tuple[Meeting, ...]]]:
+        """The active background cars with their meetings with the team: the same list
+        until a car leaves (kept with the activity it was made for)."""
+        active = tuple(self._state.active)
+        if active != self._active_for:
+            self._active_for = active
+            self._others = [(c, m) for c, m in self._team_meetings if active[c.id]]
+        return self._others
 
     def _evaluate(self) -> DecisionPoint | None:
         st, p = self._state, self.params
@@ -258,12 +277,14 @@ class Episode:
         for cue in violations:
             st.cue_steps[cue] = st.cue_steps.get(cue, 0) + 1
         outcome = outcome_of(situation)
+        start = st.seq == 0 and st.step == 0
+        if outcome is None and not ask and not start and self.on_step is None:
+            return None  # nothing to record: no onset (an onset asks), no point
         fired = set(violations)
         new = set(onsets)
         if outcome is not None:
             fired.add(outcome)
             new.add(outcome)
-        start = st.seq == 0 and st.step == 0
         if start:
             fired.add("start")
             new.add("start")
@@ -300,43 +321,63 @@ class Episode:
         vehicle number), then all actions apply and Box2D reports contacts."""
         st, p = self._state, self.params
         cars = self.cars
-        views = self._views()
+        active = st.active
+        views = self._views_now
         actions = [0.0] * len(cars)
         team = self.team_car
         driver = self.team.drivers[st.ctrl]
         me = views[0]
         seed = self._draw_seed(driver.glance_steps)
+        step = st.step
+        sees = driver.sees
         neighbours = [
-            Neighbour(car, meetings, False, False)
-            for car, meetings in self._team_meetings
-            if st.active[car.id] and driver.sees(me, views[car.id], seed, st.step)
+            nb
+            for car, nb in self._team_neighbours
+            if active[car.id] and sees(me, views[car.id], seed, step)
         ]
         actions[0] = driver.policy.act(team, neighbours, p)
-        bg_ctx = self._background_sight
+        bg_sight = self._background_sight.detection_probability
+        bg_act = _BG_POLICY.act
         for car in cars[1:]:
-            if not st.active[car.id]:
+            if not active[car.id]:
                 continue
             mine = views[car.id]
             nbs = [
-                Neighbour(o, meetings, gives_way, follow_only)
-                for o, meetings, gives_way, follow_only in self._bg_neighbours[car.id]
-                if st.active[o.id] and bg_ctx.detection_probability(mine, views[o.id]) > 0.0
+                nb
+                for o, nb in self._bg_neighbours[car.id]
+                if active[o.id] and bg_sight(mine, views[o.id]) > 0.0
             ]
-            actions[car.id] = _BG_POLICY.act(car, nbs, p)
+            actions[car.id] = bg_act(car, nbs, p)
+        dt = p.dt
         for car, a in zip(cars, actions, strict=True):
-            if st.active[car.id]:
-                car.advance(a, p.dt)
+            if active[car.id]:
+                car.advance(a, dt)
                 if not car.is_team and car.s >= car.path.length:
-                    st.active[car.id] = False
+                    active[car.id] = False
         st.driver_steps[st.ctrl] += 1
         st.step += 1
         for i, car in enumerate(cars):
             st.s[i], st.v[i] = car.s, car.v
         self._park()
-        self._touch(p.dt)
+        self._touch(dt)
 
     def _views(self) -> list[CarView]:
+        """Every car's view at this step (the definition: built afresh from each pose)."""
         return [CarView(*c.path.pose(c.s), c.length, c.width, c.color, c.id) for c in self.cars]
+
+    def _place(self) -> None:
+        """Bring the views and the Box2D bodies to the cars' positions: a car that has not
+        moved since (stopped, parked) keeps its view and its body, which are the same."""
+        views, view_s, move = self._views_now, self._view_s, self.bodies.move
+        if not views:
+            views[:] = [None] * len(self.cars)  # type: ignore[list-item]
+        for i, c in enumerate(self.cars):
+            s = c.s
+            if s != view_s[i]:
+                x, y, h = pose = c.path.pose(s)
+                views[i] = CarView(x, y, h, c.length, c.width, c.color, c.id)
+                view_s[i] = s
+                move(i, pose)
 
     def _draw_seed(self, glance_steps: int) -> int:
         """The seed of this step's draws for a driver of this glance length."""
@@ -351,7 +392,7 @@ class Episode:
         """Place the bodies and let Box2D report contacts: the team car's end the episode,
         those between background cars are only counted."""
         st = self._state
-        self.bodies.place()
+        self._place()
         contacts = self.bodies.step(dt)
         st.contacts = tuple(c for c in contacts if 0 in c)
         st.bg_collisions += len(contacts) - len(st.contacts)

@@ -24,6 +24,7 @@ from sim_server.cars.interaction import meetings_between
 from sim_server.config import import_plugins
 from sim_server.drivers.driver import Neighbour
 from sim_server.drivers.rule_based import RuleBasedPolicy, speed_keeping_action
+from sim_server.drivers.speed_plan import speed_plan
 from sim_server.episodes.scenario_config import ScenarioConfig
 from sim_server.parameters import DrivingParams
 from sim_server.perception import CarView, make_context
@@ -56,7 +57,11 @@ class Layout:
 
 
 def free_flow_time(path: Route, s0: float, v0: float, s_target: float, p: DrivingParams) -> float:
-    """Seconds a car alone needs from (s0, v0) to s_target under the speed-keeping rule."""
+    """Seconds a car alone needs from (s0, v0) to s_target under the speed-keeping rule.
+
+    The definition; the layout runs :meth:`SpeedPlan.free_flow_time
+    <sim_server.drivers.speed_plan.SpeedPlan.free_flow_time>`, the same loop on precomputed
+    section changes, bit-identical (tests/sim/test_speed_plan.py)."""
     s, v, t = s0, v0, 0.0
     limit = 10_000
     while s < s_target and limit:
@@ -76,13 +81,14 @@ def _start_for_arrival(
     arrive early from its path's start starts there, or with ``late_entry`` behind it (s < 0:
     on the road beyond the map's boundary, entering the map later)."""
     lo, hi = 0.0, max(0.0, s_conflict - 1.0)
-    if free_flow_time(path, lo, v0, s_conflict, p) <= target_t:
+    flow = speed_plan(path, p).free_flow_time
+    if flow(lo, v0, s_conflict) <= target_t:
         if not late_entry:
             return lo
         lo, hi = min(0.0, s_conflict - max(v0, p.v_max_straight) * target_t - 1.0), 0.0
     for _ in range(12):
         mid = 0.5 * (lo + hi)
-        if free_flow_time(path, mid, v0, s_conflict, p) > target_t:
+        if flow(mid, v0, s_conflict) > target_t:
             lo = mid
         else:
             hi = mid
@@ -117,7 +123,8 @@ def _team_arrivals(team: Car, others: list[Car], goals: list[float], p) -> list[
                 arrivals[g] = step * p.dt
         if len(arrivals) == len(set(goals)):
             break
-    return [arrivals.get(g, free_flow_time(team.path, team.s, team.v, g, p)) for g in goals]
+    flow = speed_plan(team.path, p).free_flow_time
+    return [arrivals.get(g, flow(team.s, team.v, g)) for g in goals]
 
 
 class Scenario:
@@ -277,7 +284,8 @@ class Scenario:
             mine = [i for i in range(len(chosen)) if where[i] == k]
             goals = [chosen[i][2] for i in mine]
             if rank == 0:
-                arrivals = [free_flow_time(team_path, team.s, team.v, g, p) for g in goals]
+                flow = speed_plan(team_path, p).free_flow_time
+                arrivals = [flow(team.s, team.v, g) for g in goals]
             else:
                 arrivals = _team_arrivals(team, list(placed.values()), goals, p)
             for i, t_team in zip(mine, arrivals, strict=True):
@@ -288,7 +296,7 @@ class Scenario:
                 car = Car(i + 1, path, s0, v0, colors[i], False, p.car_length, p.car_width)
                 placed[car.id] = car
         cars = [team] + [placed[i] for i in sorted(placed)]
-        t_free = free_flow_time(team_path, team.s, team.v, s_goal, p)
+        t_free = speed_plan(team_path, p).free_flow_time(team.s, team.v, s_goal)
         if late_entry:  # several junctions to wait at: the error-free time through them
             t_free = max(t_free, _team_arrivals(team, cars[1:], [s_goal], p)[0])
         max_steps = math.ceil(c.time_limit_factor * t_free / p.dt)

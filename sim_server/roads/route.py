@@ -59,6 +59,7 @@ class Route:
         "_starts",
         "cells",
         "length",
+        "memo",
         "name",
         "segment_starts",
         "segments",
@@ -80,6 +81,10 @@ class Route:
     _ext_sections: tuple[Section, ...]
     _key: tuple[Any, ...]
     _hash: int
+    memo: dict[Any, Any]
+    """A place for data derived from this path by other modules, each under a key of its
+    own (:func:`sim_server.drivers.speed_plan.speed_plan`): the path never changes, so what
+    is derived from it once holds for as long as the path lives. Not part of its identity."""
 
     def __init__(self, segments: Iterable[Segment], name: str, cells: Iterable[Cell] = ()) -> None:
         segs = _chain(segments)
@@ -106,6 +111,7 @@ class Route:
         init(self, "_ext_sections", ext_sections)
         init(self, "_key", key)
         init(self, "_hash", hash(key))
+        init(self, "memo", {})
 
     # -- per-step queries (hot: keep them free of allocation beyond the result tuple) --------
 
@@ -140,6 +146,13 @@ class Route:
         if i < len(self._change_s):
             return (self._change_s[i], self._ext_sections[i + 1])
         return None
+
+    def section_changes(self) -> tuple[tuple[float, ...], tuple[Section, ...]]:
+        """The section change points over the whole real line and the section on each stretch
+        around them (one more section than points): what :meth:`section` and
+        :meth:`next_change` bisect into, for callers that precompute per path
+        (:class:`sim_server.drivers.speed_plan.SpeedPlan`)."""
+        return tuple(self._change_s), self._ext_sections
 
     # -- everything else ----------------------------------------------------------------------
 
