@@ -19,16 +19,24 @@ import numpy as np
 
 class SumTree:
     """A complete binary tree over ``capacity`` leaves whose internal nodes hold the sum of their
-    children: prefix-sum sampling and updates in O(log n) instead of O(n)."""
+    children: prefix-sum sampling and updates in O(log n) instead of O(n).
+
+    Every internal node is recomputed as the sum of its two children (never by adding a
+    difference), so the tree is a function of its leaves alone: no rounding drift over a long
+    run, and updating a batch of leaves at once (:meth:`set_many`, one numpy step per level)
+    gives exactly the tree that setting them one by one would. A SAC update sets and finds a
+    whole batch, so the batch forms are its hot path; the scalar ones define them."""
 
     def __init__(self, capacity: int) -> None:
         if capacity < 1:
             raise ValueError("capacity must be >= 1")
         self.capacity = int(capacity)
-        size = 1
+        size, depth = 1, 0
         while size < self.capacity:
             size *= 2
+            depth += 1
         self._leaves = size  # leaf j lives at node size + j; node 1 is the root
+        self._depth = depth
         self.nodes = np.zeros(2 * size, dtype=np.float64)
 
     @property
@@ -43,11 +51,32 @@ class SumTree:
             raise IndexError(index)
         if value < 0 or not np.isfinite(value):
             raise ValueError(f"priority must be finite and >= 0, got {value}")
+        nodes = self.nodes
         node = self._leaves + index
-        delta = value - self.nodes[node]
+        nodes[node] = value
+        node //= 2
         while node >= 1:
-            self.nodes[node] += delta
+            nodes[node] = nodes[2 * node] + nodes[2 * node + 1]
             node //= 2
+
+    def set_many(self, indices: np.ndarray, values: np.ndarray) -> None:
+        """:meth:`set` for each (index, value) in turn (a repeated index keeps its last value),
+        one level of the tree at a time."""
+        indices = np.asarray(indices, dtype=np.int64)
+        values = np.asarray(values, dtype=np.float64)
+        if indices.size == 0:
+            return
+        if indices.min() < 0 or indices.max() >= self.capacity:
+            raise IndexError(indices[(indices < 0) | (indices >= self.capacity)][0])
+        if (values < 0).any() or not np.isfinite(values).all():
+            bad = values[(values < 0) | ~np.isfinite(values)][0]
+            raise ValueError(f"priority must be finite and >= 0, got {bad}")
+        nodes = self.nodes
+        nodes[self._leaves + indices] = values  # numpy assigns in order: the last one stays
+        node = np.unique((self._leaves + indices) // 2)
+        while node[0] >= 1:
+            nodes[node] = nodes[2 * node] + nodes[2 * node + 1]
+            node = np.unique(node // 2)
 
     def find(self, mass: float) -> int:
         """The leaf whose cumulative interval [prefix, prefix + value) contains ``mass``."""
@@ -60,6 +89,19 @@ class SumTree:
                 mass -= self.nodes[left]
                 node = left + 1
         return min(node - self._leaves, self.capacity - 1)
+
+    def find_many(self, masses: np.ndarray) -> np.ndarray:
+        """:meth:`find` of each mass (the same arithmetic, element by element)."""
+        nodes = self.nodes
+        mass = np.array(masses, dtype=np.float64)
+        node = np.ones(mass.shape, dtype=np.int64)
+        for _ in range(self._depth):
+            left = 2 * node
+            value = nodes[left]
+            right = mass >= value
+            mass = np.where(right, mass - value, mass)
+            node = left + right
+        return np.minimum(node - self._leaves, self.capacity - 1)
 
 
 class PrioritizedReplay:
@@ -115,8 +157,7 @@ class PrioritizedReplay:
         total = self.tree.total
         bounds = np.linspace(0.0, total, batch_size + 1)
         masses = self.rng.uniform(bounds[:-1], bounds[1:])
-        idx = np.fromiter((self.tree.find(m) for m in masses), dtype=np.int64, count=batch_size)
-        idx = np.minimum(idx, self.size - 1)
+        idx = np.minimum(self.tree.find_many(masses), self.size - 1)
         probs = self.tree.nodes[self.tree._leaves + idx] / total
         beta = self.beta
         weights = (self.size * probs) ** (-beta)
@@ -136,8 +177,9 @@ class PrioritizedReplay:
         """New raw priority |delta| + eps for each sampled transition (eps keeps every one
         reachable)."""
         prios = np.abs(np.asarray(td_errors, dtype=np.float64)) + self.eps
-        for i, p in zip(np.asarray(idx).tolist(), prios.tolist(), strict=True):
-            self.tree.set(i, p**self.alpha)
+        if np.shape(idx) != prios.shape:
+            raise ValueError(f"{np.size(idx)} indices for {prios.size} TD errors")
+        self.tree.set_many(idx, prios**self.alpha)
         self.max_priority = max(self.max_priority, float(prios.max()))
 
     def config(self) -> dict[str, float | int]:

@@ -45,6 +45,52 @@ def test_sum_tree_invariants(case) -> None:
             assert tree.find(lo + 0.5 * v) == i
 
 
+@settings(max_examples=60, deadline=None)
+@given(
+    st.integers(1, 70).flatmap(
+        lambda cap: st.tuples(
+            st.just(cap),
+            st.lists(
+                st.lists(
+                    st.tuples(st.integers(0, cap - 1), st.floats(0.0, 1e3)), min_size=1, max_size=20
+                ),
+                min_size=1,
+                max_size=6,
+            ),
+            st.lists(st.floats(0.0, 1.0), min_size=1, max_size=30),
+        )
+    )
+)
+def test_the_batch_forms_are_the_scalar_ones_bit_for_bit(case) -> None:
+    """set_many = set in turn (repeated indices included), find_many = find, exactly: the SAC
+    update uses the batch forms, and a trained manager must not depend on which is used."""
+    cap, batches, fractions = case
+    one_by_one, at_once = SumTree(cap), SumTree(cap)
+    for batch in batches:
+        for i, v in batch:
+            one_by_one.set(i, v)
+        idx, vals = zip(*batch, strict=True)
+        at_once.set_many(np.array(idx), np.array(vals))
+        assert np.array_equal(one_by_one.nodes, at_once.nodes)
+    for node in range(1, at_once._leaves):  # every node is exactly the sum of its children
+        assert at_once.nodes[node] == at_once.nodes[2 * node] + at_once.nodes[2 * node + 1]
+    masses = np.array(fractions) * at_once.total
+    assert at_once.find_many(masses).tolist() == [at_once.find(m) for m in masses]
+
+
+def test_set_many_rejects_what_set_rejects() -> None:
+    tree = SumTree(4)
+    for idx, vals, err in (
+        ([0, 1], [1.0, -1.0], ValueError),
+        ([2], [float("inf")], ValueError),
+        ([4], [1.0], IndexError),
+        ([-1], [1.0], IndexError),
+    ):
+        with pytest.raises(err):
+            tree.set_many(np.array(idx), np.array(vals))
+    assert tree.total == 0.0  # a refused batch changes nothing
+
+
 def test_sum_tree_rejects_bad_priorities() -> None:
     tree = SumTree(4)
     with pytest.raises(ValueError):
