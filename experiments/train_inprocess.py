@@ -15,6 +15,7 @@ test, calibration or validation seed); held-out seeds start at ``VALIDATION_SEED
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 import tomllib
@@ -214,6 +215,26 @@ def comparison_line(mine: Sequence[int], theirs: Sequence[int], driver: str) -> 
     )
 
 
+def write_goals(
+    path: str,
+    seeds: Sequence[tuple[str, int]],
+    mine: Sequence[int],
+    solos: dict[str, list[int]],
+    config: dict[str, object],
+    episodes: int,
+) -> None:
+    """The held-out outcomes as JSON: seeds, the manager's and each solo driver's goals."""
+    data = {
+        "seeds": [list(s) for s in seeds],
+        "manager": list(mine),
+        "solo": solos,
+        "config": config,
+        "training_episodes": episodes,
+    }
+    with open(path, "w") as f:
+        json.dump(data, f)
+
+
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap = ProgramParser(prog="train_inprocess", description=__doc__)
     ap.add_argument("--team", default="distracted_none", help="team name or file")
@@ -276,6 +297,13 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         help="a checkpoint file or folder: continue its run where it stopped",
     )
     ap.add_argument("--save", default=None, help="checkpoint path written at the end")
+    ap.add_argument(
+        "--goals-out",
+        default=None,
+        metavar="JSON",
+        help="write the held-out outcomes, seed by seed (manager and each solo driver), for "
+        "paired comparisons of runs on the same seeds",
+    )
     ap.add_argument(
         "--scenario", default=None, metavar="SCENARIO", help="built-in scenario name or TOML file"
     )
@@ -350,9 +378,12 @@ def main(argv: list[str] | None = None) -> int:
     hello = hello_for(team, scenario, rules)
     manager.greedy = True
     mine = manager_goals(manager, hello, team, scenario, seeds, rules)
-    for driver in team.driver_names:
-        print(comparison_line(mine, solo_goals(team, scenario, driver, seeds), driver))
+    solos = {d: solo_goals(team, scenario, d, seeds) for d in team.driver_names}
+    for driver, theirs in solos.items():
+        print(comparison_line(mine, theirs, driver))
     print(f"training: {total} episodes in {wall:.1f} s")
+    if args.goals_out:
+        write_goals(args.goals_out, seeds, mine, solos, manager.cfg.to_dict(), total)
     manager.close()
     return 0
 

@@ -79,8 +79,10 @@ def save_atomically(state: dict[str, Any], path: str | Path) -> None:
         tmp.unlink(missing_ok=True)
 
 
-def read_checkpoint(path: str | Path, fmt: int) -> dict[str, Any]:
-    """The checkpoint's dict; one-line ValueErrors for a missing, foreign or old file."""
+def read_checkpoint(path: str | Path, fmt: int | tuple[int, ...]) -> dict[str, Any]:
+    """The checkpoint's dict; one-line ValueErrors for a missing, foreign or old file.
+    ``fmt``: the format, or the formats, this version reads."""
+    formats = (fmt,) if isinstance(fmt, int) else tuple(fmt)
     try:
         st = torch.load(path, weights_only=True)
     except OSError as exc:
@@ -88,11 +90,12 @@ def read_checkpoint(path: str | Path, fmt: int) -> dict[str, Any]:
     except Exception as exc:  # not a torch file, or one that is not plain data
         text = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise ValueError(f"checkpoint {path}: not a SAC checkpoint ({text})") from None
-    if not isinstance(st, dict) or st.get("format") != fmt:
+    if not isinstance(st, dict) or st.get("format") not in formats:
         found = st.get("format") if isinstance(st, dict) else type(st).__name__
         raise ValueError(
             f"checkpoint {path}: format {found!r} is not supported (this version reads format "
-            f"{fmt}): train again, or load it with the version that wrote it"
+            f"{' or '.join(map(str, formats))}): train again, or load it with the version that "
+            "wrote it"
         )
     return st
 

@@ -32,6 +32,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from manager_agent.features import FEATURE_KINDS
 from manager_agent.learning.credit import CREDITS
 
 
@@ -48,6 +49,9 @@ class SACConfig:
     #   "last":  only the last decision gets R, earlier ones get 0 and bootstrap with gamma.
     credit: str = "every"
     gamma: float = 0.99  # used only by bootstrapped transitions ("last")
+    # the network's input (manager_agent.features): "none", the obs as it is (the paper's);
+    # "detection", the obs and each driver's expected detection of each car, computed here
+    features: str = "none"
     # networks and optimisation
     hidden: int = 64
     actor_lr: float = 1e-3
@@ -100,6 +104,7 @@ class SACConfig:
         need(number(self.tau) and 0 < self.tau <= 1, "tau", "a number in (0, 1]")
         need(isinstance(self.autotune, bool), "autotune", "true or false")
         need(self.credit in CREDITS, "credit", " or ".join(map(repr, CREDITS)))
+        need(self.features in FEATURE_KINDS, "features", " or ".join(map(repr, FEATURE_KINDS)))
 
     @classmethod
     def from_dict(cls, values: Mapping[str, Any]) -> SACConfig:

@@ -37,6 +37,7 @@ from typing import Any
 
 import torch
 
+from manager_agent.features import Features, make_features
 from manager_agent.learning import checkpoints as ckpt
 from manager_agent.learning.credit import transitions
 from manager_agent.learning.logs import TrainingLog, episode_row
@@ -52,7 +53,11 @@ from manager_agent.policies.sac import (
 from manager_agent.replay.prioritized import PrioritizedReplay
 from protocol import Hello, Intervention
 
-CHECKPOINT_FORMAT = 2  # 2: the replay's contents, the random streams, seed and wall time
+#: 2: the replay's contents, the random streams, seed and wall time; 3: the network's input
+#: (``input_dim``) may differ from the obs (``obs_dim``): the ``features`` setting. Format 2
+#: files still load (their input is the obs).
+CHECKPOINT_FORMAT = 3
+READS_FORMATS = (2, 3)
 NETS = ("actor", "q1", "q2", "q1_targ", "q2_targ")
 OPTIMIZERS = ("actor_opt", "critic_opt", "alpha_opt")
 
@@ -108,6 +113,8 @@ class SACManager(Manager):
         self.save_path = Path(save_path) if save_path else None
         given = given_settings(config, sac, overrides)
         self.nets: SACNets | None = None
+        self.features: Features | None = None  # the network's input, from the first hello
+        self.obs_dim = 0  # the obs' length (the network's input may add features to it)
         self.replay: PrioritizedReplay | None = None
         self.drivers: tuple[str, ...] = ()
         self.episodes_done = 0
@@ -122,7 +129,7 @@ class SACManager(Manager):
             torch.manual_seed(self.seed)
         else:
             path = ckpt.resolve(checkpoint)
-            st = ckpt.read_checkpoint(path, CHECKPOINT_FORMAT)
+            st = ckpt.read_checkpoint(path, READS_FORMATS)
             self.cfg = resume_config(path, SACConfig.from_dict(st["config"]), given)
             if not greedy and seed is not None and int(seed) != st["seed"]:
                 raise ValueError(
@@ -140,12 +147,12 @@ class SACManager(Manager):
                 self._snapshot()
 
     # ------------------------------------------------------------------ set-up
-    def _build(self, obs_dim: int, drivers: tuple[str, ...]) -> None:
-        self.drivers = tuple(drivers)
-        self.nets = SACNets(obs_dim, len(drivers), self.cfg)
+    def _build(self, obs_dim: int, input_dim: int, drivers: tuple[str, ...]) -> None:
+        self.drivers, self.obs_dim = tuple(drivers), obs_dim
+        self.nets = SACNets(input_dim, len(drivers), self.cfg)
         self.replay = PrioritizedReplay(
             self.cfg.buffer_size,
-            obs_dim,
+            input_dim,
             alpha=self.cfg.per_alpha,
             beta0=self.cfg.per_beta0,
             beta_steps=self.cfg.per_beta_steps,
@@ -156,13 +163,32 @@ class SACManager(Manager):
     def _ensure(self, hello: Hello) -> None:
         if self.nets is None:
             self._log.check_drivers(list(hello.drivers))  # before any episode counts
-            self._build(len(hello.obs_names), hello.drivers)
-        elif tuple(hello.drivers) != self.drivers or len(hello.obs_names) != self.nets.obs_dim:
+            feats = self._features_for(hello)
+            self._build(feats.obs_dim, feats.input_dim, hello.drivers)
+        elif tuple(hello.drivers) != self.drivers or len(hello.obs_names) != self.obs_dim:
             raise ValueError(
                 f"simulator {hello.sim_id} has drivers {list(hello.drivers)} and "
                 f"{len(hello.obs_names)} observations; this manager was built for "
-                f"{list(self.drivers)} and {self.nets.obs_dim}"
+                f"{list(self.drivers)} and {self.obs_dim}"
             )
+        if self.features is None:  # a restored manager: its net's input must be these features
+            feats = self._features_for(hello)
+            if feats.input_dim != self.nets.obs_dim:
+                raise ValueError(
+                    f"simulator {hello.sim_id}: features {self.cfg.features!r} give "
+                    f"{feats.input_dim} inputs; this manager's network takes {self.nets.obs_dim}"
+                )
+
+    def _features_for(self, hello: Hello) -> Features:
+        """The network's input for this hello's layout (``SACConfig.features``)."""
+        self.features = make_features(
+            self.cfg.features, hello.drivers, hello.obs_names, hello.obs_units
+        )
+        return self.features
+
+    def _input(self, obs: Sequence[float]) -> tuple[float, ...]:
+        assert self.features is not None
+        return self.features(obs)
 
     def phase(self) -> str:
         """The schedule phase of the next episode to start."""
@@ -202,7 +228,9 @@ class SACManager(Manager):
             traces.append(trace)
             actions.append(action)
             if action is None:
-                need.append((i, decision.event.obs, trace.phase == "greedy", trace.rng))
+                need.append(
+                    (i, self._input(decision.event.obs), trace.phase == "greedy", trace.rng)
+                )
         if need:
             _, obs, greedy, rngs = zip(*need, strict=True)
             for (i, *_), a in zip(need, self.act_batch(obs, greedy, rngs), strict=True):
@@ -212,7 +240,7 @@ class SACManager(Manager):
             if trace.first is None:
                 trace.first = action
             if trace.phase != "greedy":
-                trace.obs.append(decision.event.obs)
+                trace.obs.append(self._input(decision.event.obs))
                 trace.actions.append(action)
             out.append(self.drivers[action])
         return out
@@ -268,7 +296,7 @@ class SACManager(Manager):
         trace = self._open.pop((event.sim_id, event.episode), None)
         if trace is None or trace.phase in ("greedy", "partial"):
             return
-        self._store(trace, event.obs, reward)
+        self._store(trace, self._input(event.obs), reward)
         self.episodes_done += 1
         stats: dict[str, float] = {}
         if trace.phase == "learn":
@@ -346,7 +374,8 @@ class SACManager(Manager):
             "format": CHECKPOINT_FORMAT,
             "config": self.cfg.to_dict(),
             "seed": self.seed,
-            "obs_dim": n.obs_dim,
+            "obs_dim": self.obs_dim,
+            "input_dim": n.obs_dim,
             "drivers": list(self.drivers),
             "episodes_done": self.episodes_done,
             "updates": self.updates,
@@ -377,7 +406,8 @@ class SACManager(Manager):
             ckpt.save_atomically(self.state(replay=False), path)
 
     def _restore(self, path: Path, st: dict[str, Any]) -> None:
-        self._build(int(st["obs_dim"]), tuple(st["drivers"]))
+        obs_dim = int(st["obs_dim"])
+        self._build(obs_dim, int(st.get("input_dim", obs_dim)), tuple(st["drivers"]))
         n = self.nets
         assert n is not None and self.replay is not None
         for name in (*NETS, *OPTIMIZERS):

@@ -1,70 +1,30 @@
 """The paper's perception equations as small pure functions (Sec. "Perception and Contexts").
 
-They are kept separate from the contexts so that each equation can be checked against the paper
-on its own, and so that a researcher writing a new context reuses the same definitions instead
-of re-deriving them. Contexts inline the arithmetic in their hot path; these functions are the
-reference the tests hold them to.
+They live in ``protocol.perception``, because they are also the documented meaning of the
+context features the wire carries (a manager computes a driver's expected detection from them
+without importing the simulator); this module re-exports them for the simulator's contexts
+and tests. Contexts inline the arithmetic in their hot path; these functions are the reference
+the tests hold them to.
 """
 
 from __future__ import annotations
 
-import math
+from protocol.perception import (
+    REDMEAN_MAX,
+    color_miss_probability,
+    decay_length,
+    exp_decay,
+    in_headlights,
+    redmean_distance,
+    tau_from_severity,
+)
 
-#: Largest redmean distance between two 8-bit colours, black vs white: 255·sqrt(8 + 255/256)
-#: ≈ 764.83. Used to scale colour distances to [0, 1] in the manager's features.
-REDMEAN_MAX = 255.0 * math.sqrt(8.0 + 255.0 / 256.0)
-
-
-def tau_from_severity(x_tau: float, y_tau: float) -> float:
-    """Decay length τ = -x_τ / ln(y_τ) of the paper's Eq. (alpha).
-
-    The paper states severity as a point on the decay curve rather than as τ, because "detected
-    with probability y_τ at x_τ metres" is what one can reason about when choosing a severity.
-    """
-    if not (isinstance(x_tau, (int, float)) and x_tau > 0.0 and math.isfinite(x_tau)):
-        raise ValueError(f"x_tau must be a finite distance > 0 m, got {x_tau!r}")
-    if not (isinstance(y_tau, (int, float)) and 0.0 < y_tau < 1.0):
-        raise ValueError(f"y_tau must be a probability strictly between 0 and 1, got {y_tau!r}")
-    return -x_tau / math.log(y_tau)
-
-
-def exp_decay(x: float, tau: float) -> float:
-    """Detection probability f(x) = exp(-x/τ) at distance x of the paper's Eq. (exp_decay).
-
-    τ = inf gives 1 everywhere (no decay), which is how a context without decay can share code.
-    """
-    return math.exp(-x / tau)
-
-
-def redmean_distance(c1: tuple[int, int, int], c2: tuple[int, int, int]) -> float:
-    """Weighted Euclidean "redmean" colour distance of the paper's Eq. (color_distance).
-
-    d = sqrt((2 + r̄/256)·ΔR² + 4·ΔG² + (2 + (255 - r̄)/256)·ΔB²), r̄ = (R1 + R2)/2.
-    It approximates perceived difference far better than plain RGB distance at the cost of a
-    few multiplications. Scale: 0 (same colour) to REDMEAN_MAX ≈ 765 (black vs white). Shades of
-    one hue are below ~120 (red (200,30,30) vs crimson (220,20,60): 59, vs dark red
-    (150,20,20): 86); colours one would call different are above ~135 (navy vs black 138,
-    white vs silver 147, red vs blue 393).
-    """
-    r1, g1, b1 = c1
-    r2, g2, b2 = c2
-    rbar = 0.5 * (r1 + r2)
-    dr = r1 - r2
-    dg = g1 - g2
-    db = b1 - b2
-    return math.sqrt(
-        (2.0 + rbar / 256.0) * dr * dr + 4.0 * dg * dg + (2.0 + (255.0 - rbar) / 256.0) * db * db
-    )
-
-
-def color_miss_probability(d: float, p0: float, d0: float) -> float:
-    """Probability of missing a car at colour distance d from the blindness colour.
-
-    p_miss(d) = p0 · max(0, 1 - d/d0). The paper fixes only p0 (the miss rate at exactly the
-    blindness colour, 0.35 and 0.25 for its two severities); the linear fall-off to zero at d0
-    is our choice, picked so that shades of the blindness colour are partly missed while
-    colours one would call different (d >= d0) are never affected.
-    """
-    if d >= d0:
-        return 0.0
-    return p0 * (1.0 - d / d0)
+__all__ = [
+    "REDMEAN_MAX",
+    "color_miss_probability",
+    "decay_length",
+    "exp_decay",
+    "in_headlights",
+    "redmean_distance",
+    "tau_from_severity",
+]

@@ -1,0 +1,58 @@
+"""Features the manager computes on its own side from what the hello and events carry.
+
+``make_features(kind, hello)`` gives a :class:`Features`: the network's input for an event's
+``obs`` (the obs itself, then the computed entries) and its names. Kinds (the SAC setting
+``features``):
+
+* ``"none"``: the obs as it is (the paper's manager; the default);
+* ``"detection"``: adds each driver's expected detection of each car and of the key
+  conflicting car (``manager_agent.features.detection``, from the paper's perception equations
+  in ``protocol.perception``), found by name from the hello, so it works for any team, context
+  and map the wire describes.
+
+Never imports the simulator: everything comes from the hello's names and units.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from manager_agent.features.detection import detection_features, feature_names
+from manager_agent.features.layout import Layout
+
+FEATURE_KINDS = ("none", "detection")
+
+
+@dataclass(frozen=True)
+class Features:
+    """The network's input for an obs: the obs, then ``extra_names`` computed entries."""
+
+    kind: str
+    obs_dim: int
+    extra_names: tuple[str, ...]
+    layout: Layout | None = None
+
+    @property
+    def input_dim(self) -> int:
+        return self.obs_dim + len(self.extra_names)
+
+    def __call__(self, obs: Sequence[float]) -> tuple[float, ...]:
+        if self.layout is None:
+            return tuple(obs)
+        return (*obs, *detection_features(self.layout, obs))
+
+
+def make_features(
+    kind: str, drivers: Sequence[str], obs_names: Sequence[str], obs_units: Sequence[str]
+) -> Features:
+    """The features of ``kind`` for a hello's drivers and observation layout."""
+    if kind not in FEATURE_KINDS:
+        raise ValueError(f"unknown features {kind!r}; known: {', '.join(FEATURE_KINDS)}")
+    if kind == "none":
+        return Features(kind, len(obs_names), ())
+    layout = Layout.from_hello(drivers, obs_names, obs_units)
+    return Features(kind, len(obs_names), feature_names(layout), layout)
+
+
+__all__ = ["FEATURE_KINDS", "Features", "make_features"]

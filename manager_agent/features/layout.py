@@ -1,0 +1,101 @@
+"""Where each entry the features need sits in an event's ``obs``, read from the hello.
+
+Why from the hello's names and units, never from positions or constants of the simulator: a
+manager knows only the wire (README.md, "The observation of sim_server"), and the features must
+work for any team, context and map. Entries are found by name (``car{k}.rel_x``,
+``context.{driver}.decay_tau``, ``detects.{driver}.car{k}``) and their scales read from the
+unit strings (the number after the last ``/`` of the part before ``: ``, e.g. ``m/50`` -> 50,
+``1/764.8`` -> 764.8, ``deg/180`` -> 180). A hello without an entry the features need is a
+one-line error naming it.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+#: What each car needs (the simulator's ``car{k}.*`` entries).
+CAR_FIELDS = (
+    "present",
+    "rel_x",
+    "rel_y",
+    "color_r",
+    "color_g",
+    "color_b",
+    "crosses",
+    "shares",
+    "distance",
+    "team_eta",
+    "car_eta",
+)
+#: What each driver's context estimate needs (``context.{driver}.*``).
+CONTEXT_FIELDS = (
+    "sensing_radius",
+    "decay_tau",
+    "headlight_range",
+    "headlight_half_angle",
+    "masked_front",
+    "masked_left",
+    "masked_rear",
+    "masked_right",
+    "blind_r",
+    "blind_g",
+    "blind_b",
+    "color_miss_p0",
+    "color_d0",
+)
+_CAR = re.compile(r"car(\d+)\.(\w+)")
+_SCALE = re.compile(r"/\s*([0-9]+(?:\.[0-9]*)?)\s*$")
+
+
+@dataclass(frozen=True)
+class Entry:
+    """One obs entry: its index and the factor that turns it back into its unit."""
+
+    index: int
+    scale: float = 1.0
+
+    def read(self, obs: Sequence[float]) -> float:
+        return obs[self.index] * self.scale
+
+
+def unit_scale(unit: str) -> float:
+    """The scale of a unit string: ``m/50: ...`` -> 50.0, ``bool: ...`` -> 1.0."""
+    head = unit.split(": ", 1)[0]
+    m = _SCALE.search(head)
+    return float(m.group(1)) if m else 1.0
+
+
+@dataclass(frozen=True)
+class Layout:
+    """The entries of the drivers, the cars and (if observed) the drivers' detections."""
+
+    drivers: tuple[str, ...]
+    cars: tuple[dict[str, Entry], ...]  # car k at position k - 1
+    contexts: dict[str, dict[str, Entry]]  # by driver
+    detects: dict[tuple[str, int], Entry]  # (driver, k), empty without observe_detections
+
+    @classmethod
+    def from_hello(
+        cls, drivers: Sequence[str], names: Sequence[str], units: Sequence[str]
+    ) -> Layout:
+        where = {
+            n: Entry(i, unit_scale(u)) for i, (n, u) in enumerate(zip(names, units, strict=True))
+        }
+        ks = sorted({int(m.group(1)) for n in names if (m := _CAR.fullmatch(n))})
+
+        def need(name: str) -> Entry:
+            if name not in where:
+                raise ValueError(f"detection features need obs entry {name!r}; the hello has none")
+            return where[name]
+
+        cars = tuple({f: need(f"car{k}.{f}") for f in CAR_FIELDS} for k in ks)
+        contexts = {d: {f: need(f"context.{d}.{f}") for f in CONTEXT_FIELDS} for d in drivers}
+        detects = {
+            (d, k): where[f"detects.{d}.car{k}"]
+            for d in drivers
+            for k in ks
+            if f"detects.{d}.car{k}" in where
+        }
+        return cls(tuple(drivers), cars, contexts, detects)

@@ -1,0 +1,193 @@
+"""The manager's own detection features against the simulator's perception.
+
+The features are computed from the hello and the events alone (manager_agent never imports the
+simulator); this test may import both, and holds them to the simulator's own detection
+probability of every (driver, car) pair at every decision point, and their mean to the
+frequency of the simulator's detections (the ``detects.*`` entries of observe_detections).
+"""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+
+from manager_agent.features import make_features
+from manager_agent.features.detection import expected_detection
+from manager_agent.features.layout import unit_scale
+from sim_server import wire
+from sim_server.episodes import Episode, Scenario, load_scenario
+from sim_server.perception import make_context
+from sim_server.perception.carview import CarView
+from sim_server.perception.features import context_features
+from sim_server.teams import load_team
+
+SEEDS = range(1_000_000, 1_000_006)  # validation seeds
+
+
+def _points(team_name: str, tasks=("left", "right", "straight"), seeds=SEEDS):
+    """(hello, obs, episode) at every decision point of solo-human episodes."""
+    team = load_team(team_name)
+    scenario = Scenario(load_scenario(None))
+    hello = wire.hello_for("t", team, scenario, "periodic", observe_detections=True)
+    for task in tasks:
+        for seed in seeds:
+            ep = Episode(scenario, team, task, seed, "periodic", observe_detections=True)
+            while True:
+                point = ep.next_point()
+                yield hello, point.obs, ep
+                if point.terminal:
+                    break
+                ep.delegate(team.drivers[0].name)
+
+
+def test_unit_scales_are_read_from_the_units():
+    assert unit_scale("m/50: distance") == 50.0
+    assert unit_scale("(m/s)/9.5: speed") == 9.5
+    assert unit_scale("1/764.8: colour distance") == 764.8
+    assert unit_scale("bool: a flag") == 1.0
+    assert unit_scale("deg/180: an angle") == 180.0
+
+
+@pytest.mark.parametrize("team_name", ["night_colorblind_paper", "night1_fog1"])
+def test_expected_detection_is_the_simulators_probability(team_name):
+    """At every decision point, for every driver and car, the feature equals the context's
+    own detection_probability (the team car's view of the car), to the precision of the units' scales."""
+    checked = 0
+    for hello, obs, ep in _points(team_name, seeds=SEEDS[:3]):
+        feats = make_features("detection", hello.drivers, hello.obs_names, hello.obs_units)
+        extra = feats(obs)[feats.obs_dim :]
+        views = ep._views()
+        for i, driver in enumerate(ep.team.drivers):
+            for k, car in enumerate(ep.cars[1:], 1):
+                got = extra[i * (len(ep.cars) - 1) + (k - 1)]
+                if not ep.is_active(car.id):
+                    assert got == 0.0
+                    continue
+                dx, dy = views[car.id].x - views[0].x, views[car.id].y - views[0].y
+                if math.hypot(dx, dy) >= 50.0:  # clipped in the obs: only p = 0 is exact
+                    continue
+                want = driver.context.detection_probability(views[0], views[car.id])
+                # 1e-4: the unit string rounds the colour scale (1/764.8 for REDMEAN_MAX = 764.83)
+                assert got == pytest.approx(want, abs=1e-4), (driver.name, k, ep.step_count)
+                checked += 1
+    assert checked > 50
+
+
+def test_expected_detection_matches_the_detection_frequency():
+    """Mean expected detection over many points equals the share of points at which the
+    simulator's driver detected the car (observe_detections), within a binomial interval."""
+    sums: dict[str, list[float]] = {}
+    for hello, obs, _ep in _points("night_colorblind_paper"):
+        feats = make_features("detection", hello.drivers, hello.obs_names, hello.obs_units)
+        lay = feats.layout
+        extra = feats(obs)[feats.obs_dim :]
+        for i, d in enumerate(hello.drivers):
+            for k in range(1, len(lay.cars) + 1):
+                if obs[lay.cars[k - 1]["present"].index] < 0.5:
+                    continue
+                p = extra[i * len(lay.cars) + (k - 1)]
+                if not 0.02 < p < 0.98:
+                    continue  # certain either way: nothing to check by frequency
+                seen = lay.detects[(d, k)].read(obs)
+                acc = sums.setdefault(d, [0.0, 0.0, 0.0])
+                acc[0] += p
+                acc[1] += seen
+                acc[2] += 1
+    for d, (p_sum, seen, n) in sums.items():
+        assert n >= 30, d
+        # glances hold the draw over steps, so points are not independent: a wide margin
+        sd = math.sqrt(p_sum * (1 - p_sum / n))
+        assert abs(seen - p_sum) <= 4 * sd + 0.1 * n, (d, seen, p_sum, n)
+
+
+@pytest.mark.parametrize(
+    "spec",
+    [
+        {"kind": "none"},
+        {"kind": "fog", "x_tau": 30.0, "y_tau": 0.4},
+        {"kind": "night", "x_tau": 20.0, "y_tau": 0.1, "headlight_half_angle_deg": 6.0},
+        {"kind": "color_blind", "blind_color": [200, 30, 30], "p0": 0.6},
+        {"kind": "distracted", "full": True},
+    ],
+)
+def test_expected_detection_from_context_features_alone(spec):
+    """From the wire's context features (in their units) to the context's probability, on a
+    grid of positions and colours; every built-in kind but partial distraction is exact."""
+    from sim_server.perception.features import CONTEXT_FEATURE_NAMES, CONTEXT_FEATURE_UNITS
+
+    ctx = make_context(spec)
+    raw = dict(zip(CONTEXT_FEATURE_NAMES, context_features(ctx), strict=True))
+    feats = {k: v * unit_scale(CONTEXT_FEATURE_UNITS[k]) for k, v in raw.items()}
+    me = CarView(3.0, -2.0, 0.7, id=0)
+    for ahead in (-30.0, 0.5, 8.0, 20.0, 29.0, 45.0):
+        for left in (-20.0, 0.0, 0.4, 2.0, 15.0):
+            for color in ((200, 30, 30), (185, 40, 25), (30, 30, 200)):
+                x = me.x + ahead * math.cos(me.heading) - left * math.sin(me.heading)
+                y = me.y + ahead * math.sin(me.heading) + left * math.cos(me.heading)
+                other = CarView(x, y, 0.0, color=color, id=1)
+                want = ctx.detection_probability(me, other)
+                got = expected_detection(feats, ahead, left, color)
+                assert got == pytest.approx(want, abs=1e-3), (ahead, left, color)
+
+
+def test_a_hello_without_the_entries_is_one_error():
+    with pytest.raises(ValueError, match=r"car1\.rel_x"):
+        make_features("detection", ("a",), ("car1.present",), ("bool: x",))
+    with pytest.raises(ValueError, match="unknown features"):
+        make_features("what", ("a",), (), ())
+
+
+def _sac_run(tmp_path, **kw):
+    """A tiny SAC manager trained in-process on the paper-calibrated team, detections observed."""
+    from experiments.train_inprocess import Rules, train
+    from manager_agent.policies.sac_manager import SACManager
+
+    small = {"solo_episodes": 1, "random_episodes": 1, "hidden": 16, "batch_size": 8}
+    m = SACManager(seed=3, updates_per_episode=2, **{**small, **kw})
+    team = load_team("night_colorblind_paper")
+    train(m, team, Scenario(), 5, rules=Rules("periodic", True))
+    return m, team
+
+
+def test_sac_with_detection_features_trains_saves_and_reloads(tmp_path):
+    """The network takes the obs and the features; the checkpoint (format 3) records both
+    lengths, and a greedy reload rebuilds the features from the hello and acts the same."""
+    from experiments.train_inprocess import Rules, evaluate, hello_for
+    from manager_agent.policies.sac_manager import SACManager
+
+    m, team = _sac_run(tmp_path, features="detection")
+    hello = hello_for(team, Scenario(), Rules("periodic", True))
+    assert m.nets.obs_dim == len(hello.obs_names) + len(m.features.extra_names)
+    m.save(tmp_path / "m.pt")
+    st = torch.load(tmp_path / "m.pt", weights_only=True)
+    assert (st["format"], st["obs_dim"], st["input_dim"]) == (3, m.obs_dim, m.nets.obs_dim)
+    g = SACManager(checkpoint=tmp_path / "m.pt", greedy=True)
+    seeds = [("left", 1_000_000), ("straight", 1_000_001)]
+    rules = Rules("periodic", True)
+    assert evaluate(g, team, Scenario(), seeds, rules) == evaluate(
+        m, team, Scenario(), seeds, rules
+    )
+    # another features setting on resume is refused in one line
+    with pytest.raises(ValueError, match="features = 'detection' \\(given 'none'\\)"):
+        SACManager(checkpoint=tmp_path / "m.pt", features="none")
+
+
+def test_a_format_2_checkpoint_still_loads(tmp_path):
+    """Format 2 (before ``features``): its network's input is the obs; it loads and plays."""
+    from experiments.train_inprocess import Rules, evaluate
+    from manager_agent.policies.sac_manager import SACManager
+
+    m, team = _sac_run(tmp_path)
+    st = m.state()
+    del st["input_dim"], st["config"]["features"]
+    st["format"] = 2
+    torch.save(st, tmp_path / "old.pt")
+    g = SACManager(checkpoint=tmp_path / "old.pt", greedy=True)
+    assert g.cfg.features == "none"
+    seeds = [("right", 1_000_002)]
+    rules = Rules("periodic", True)
+    assert evaluate(g, team, Scenario(), seeds, rules) == evaluate(
+        m, team, Scenario(), seeds, rules
+    )
