@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 from manager_agent.features.detection import detection_features, feature_names
 from manager_agent.features.layout import Layout
+from protocol import Hello
 
 FEATURE_KINDS = ("none", "detection")
 
@@ -55,4 +56,16 @@ def make_features(
     return Features(kind, len(obs_names), feature_names(layout), layout)
 
 
-__all__ = ["FEATURE_KINDS", "Features", "make_features"]
+def features_for(kind: str, hello: Hello, input_dim: int | None = None) -> Features:
+    """:func:`make_features` for a hello; with ``input_dim`` (a restored network's input),
+    a one-line error when the features would give another length."""
+    feats = make_features(kind, hello.drivers, hello.obs_names, hello.obs_units)
+    if input_dim is not None and feats.input_dim != input_dim:
+        raise ValueError(
+            f"simulator {hello.sim_id}: features {kind!r} give {feats.input_dim} inputs; "
+            f"this manager's network takes {input_dim}"
+        )
+    return feats
+
+
+__all__ = ["FEATURE_KINDS", "Features", "features_for", "make_features"]

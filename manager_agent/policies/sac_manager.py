@@ -37,7 +37,7 @@ from typing import Any
 
 import torch
 
-from manager_agent.features import Features, make_features
+from manager_agent.features import Features, features_for
 from manager_agent.learning import checkpoints as ckpt
 from manager_agent.learning.credit import transitions
 from manager_agent.learning.logs import TrainingLog, episode_row
@@ -171,19 +171,12 @@ class SACManager(Manager):
                 f"{len(hello.obs_names)} observations; this manager was built for "
                 f"{list(self.drivers)} and {self.obs_dim}"
             )
-        if self.features is None:  # a restored manager: its net's input must be these features
-            feats = self._features_for(hello)
-            if feats.input_dim != self.nets.obs_dim:
-                raise ValueError(
-                    f"simulator {hello.sim_id}: features {self.cfg.features!r} give "
-                    f"{feats.input_dim} inputs; this manager's network takes {self.nets.obs_dim}"
-                )
+        if self.features is None:  # a restored manager: its net's input must be these
+            self._features_for(hello, self.nets.obs_dim)
 
-    def _features_for(self, hello: Hello) -> Features:
+    def _features_for(self, hello: Hello, input_dim: int | None = None) -> Features:
         """The network's input for this hello's layout (``SACConfig.features``)."""
-        self.features = make_features(
-            self.cfg.features, hello.drivers, hello.obs_names, hello.obs_units
-        )
+        self.features = features_for(self.cfg.features, hello, input_dim)
         return self.features
 
     def _input(self, obs: Sequence[float]) -> tuple[float, ...]:

@@ -97,9 +97,11 @@ def test_expected_detection_matches_the_detection_frequency():
                 acc[2] += 1
     for d, (p_sum, seen, n) in sums.items():
         assert n >= 30, d
-        # glances hold the draw over steps, so points are not independent: a wide margin
-        sd = math.sqrt(p_sum * (1 - p_sum / n))
-        assert abs(seen - p_sum) <= 4 * sd + 0.1 * n, (d, seen, p_sum, n)
+        # glances hold the draw over steps, so points of one glance are not independent: the
+        # binomial sd times sqrt(2) (measured: ai 104 seen vs 100.4 expected of 535 points,
+        # human 123 vs 143.9 of 466)
+        sd = math.sqrt(2 * p_sum * (1 - p_sum / n))
+        assert abs(seen - p_sum) <= 3 * sd, (d, seen, p_sum, n)
 
 
 @pytest.mark.parametrize(
