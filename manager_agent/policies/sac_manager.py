@@ -147,8 +147,11 @@ class SACManager(Manager):
                 self._snapshot()
 
     # ------------------------------------------------------------------ set-up
-    def _build(self, obs_dim: int, input_dim: int, drivers: tuple[str, ...]) -> None:
+    def _build(self, obs_dim: int, drivers: tuple[str, ...], input_dim: int | None = None) -> None:
+        """Nets and replay for ``obs_dim`` observations (``input_dim`` network inputs, by
+        default the same: no features)."""
         self.drivers, self.obs_dim = tuple(drivers), obs_dim
+        input_dim = obs_dim if input_dim is None else input_dim
         self.nets = SACNets(input_dim, len(drivers), self.cfg)
         self.replay = PrioritizedReplay(
             self.cfg.buffer_size,
@@ -164,7 +167,7 @@ class SACManager(Manager):
         if self.nets is None:
             self._log.check_drivers(list(hello.drivers))  # before any episode counts
             feats = self._features_for(hello)
-            self._build(feats.obs_dim, feats.input_dim, hello.drivers)
+            self._build(feats.obs_dim, hello.drivers, feats.input_dim)
         elif tuple(hello.drivers) != self.drivers or len(hello.obs_names) != self.obs_dim:
             raise ValueError(
                 f"simulator {hello.sim_id} has drivers {list(hello.drivers)} and "
@@ -400,7 +403,7 @@ class SACManager(Manager):
 
     def _restore(self, path: Path, st: dict[str, Any]) -> None:
         obs_dim = int(st["obs_dim"])
-        self._build(obs_dim, int(st.get("input_dim", obs_dim)), tuple(st["drivers"]))
+        self._build(obs_dim, tuple(st["drivers"]), int(st.get("input_dim", obs_dim)))
         n = self.nets
         assert n is not None and self.replay is not None
         for name in (*NETS, *OPTIMIZERS):
