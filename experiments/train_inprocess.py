@@ -8,6 +8,11 @@ computes the episodic reward from the cue onsets with the manager's own reward f
 trains here trains the same way over Zenoh, only faster and reproducibly (one simulator, fixed
 seeds: the same seed gives the same manager).
 
+``--goals-out run.json`` writes the held-out outcomes seed by seed (the manager's and each solo
+driver's), so that two runs on the same held-out seeds can be compared paired
+(``experiments.stats.mcnemar``); ``--set features='"detection"'`` trains on the manager's own
+detection features (docs/manager.md).
+
 Training episode k plays seed ``TRAIN_SEED0 + k`` (the training range of experiments.seeds: never a
 test, calibration or validation seed); held-out seeds start at ``VALIDATION_SEED0``.
 """

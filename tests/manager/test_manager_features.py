@@ -193,3 +193,21 @@ def test_a_format_2_checkpoint_still_loads(tmp_path):
     assert evaluate(g, team, Scenario(), seeds, rules) == evaluate(
         m, team, Scenario(), seeds, rules
     )
+
+
+def test_train_inprocess_writes_the_held_out_outcomes(tmp_path):
+    """--goals-out: the seeds, the manager's and each solo driver's outcomes, paired."""
+    import json
+
+    from experiments.train_inprocess import main, solo_goals
+
+    out = tmp_path / "goals.json"
+    args = ["--team", "night1_colorblind1", "--solo", "1", "--random", "1", "--learn", "1"]
+    assert main([*args, "--test-per-task", "2", "--goals-out", str(out)]) == 0
+    data = json.loads(out.read_text())
+    assert len(data["seeds"]) == len(data["manager"]) == 6
+    assert set(data["solo"]) == {"human", "ai"}
+    seeds = [tuple(s) for s in data["seeds"]]
+    team = load_team("night1_colorblind1")
+    assert data["solo"]["ai"] == solo_goals(team, Scenario(), "ai", seeds)
+    assert data["config"]["features"] == "none" and data["training_episodes"] == 4
