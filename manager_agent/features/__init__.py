@@ -8,7 +8,9 @@
 * ``"detection"``: adds each driver's expected detection of each car and of the key
   conflicting car (``manager_agent.features.detection``, from the paper's perception equations
   in ``protocol.perception``), found by name from the hello, so it works for any team, context
-  and map the wire describes.
+  and map the wire describes;
+* ``"forecast"``: ``"detection"``, then each driver's chance of detecting the key car over the
+  next 3 s, its motion extrapolated (``detection.forecast_features``).
 
 Never imports the simulator: everything comes from the hello's names and units.
 """
@@ -18,11 +20,16 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from manager_agent.features.detection import detection_features, feature_names
+from manager_agent.features.detection import (
+    detection_features,
+    feature_names,
+    forecast_features,
+    forecast_names,
+)
 from manager_agent.features.layout import Layout
 from protocol import Hello
 
-FEATURE_KINDS = ("none", "detection")
+FEATURE_KINDS = ("none", "detection", "forecast")
 
 
 @dataclass(frozen=True)
@@ -41,7 +48,10 @@ class Features:
     def __call__(self, obs: Sequence[float]) -> tuple[float, ...]:
         if self.layout is None:
             return tuple(obs)
-        return (*obs, *detection_features(self.layout, obs))
+        extra = detection_features(self.layout, obs)
+        if self.kind == "forecast":
+            extra += forecast_features(self.layout, obs)
+        return (*obs, *extra)
 
 
 def make_features(
@@ -53,7 +63,10 @@ def make_features(
     if kind == "none":
         return Features(kind, len(obs_names), ())
     layout = Layout.from_hello(drivers, obs_names, obs_units)
-    return Features(kind, len(obs_names), feature_names(layout), layout)
+    names = feature_names(layout)
+    if kind == "forecast":
+        names += forecast_names(layout)
+    return Features(kind, len(obs_names), names, layout)
 
 
 def features_for(kind: str, hello: Hello, input_dim: int | None = None) -> Features:

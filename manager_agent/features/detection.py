@@ -71,6 +71,56 @@ def _read(entries: Mapping[str, Entry], obs: Sequence[float]) -> dict[str, float
     return {f: e.read(obs) for f, e in entries.items()}
 
 
+#: Seconds ahead at which ``forecast_features`` extrapolates the key car (one draw each).
+HORIZON_S = (0.5, 1.0, 1.5, 2.0, 2.5, 3.0)
+
+
+def forecast_names(layout: Layout) -> tuple[str, ...]:
+    """The names of :func:`forecast_features`' entries, in order."""
+    return tuple(f"key.forecast.{d}" for d in layout.drivers)
+
+
+def forecast_features(layout: Layout, obs: Sequence[float]) -> list[float]:
+    """For each driver, the chance of detecting the key car at least once over the next 3 s,
+    its relative motion extrapolated at constant velocities in the team car's frame, one
+    independent draw per half second (the glance lengths are not on the wire: a rough
+    horizon, not the simulator's draws). No key car: 1 (nothing to miss)."""
+    cars = [_read(c, obs) for c in layout.cars]
+    key = _key_car(cars)
+    if key is None:
+        return [1.0] * len(layout.drivers)
+    c = cars[key - 1]
+    v_team = layout.team_speed.read(obs)
+    vx = c["speed"] * c["rel_heading_cos"] - v_team
+    vy = c["speed"] * c["rel_heading_sin"]
+    rgb = (c["color_r"], c["color_g"], c["color_b"])
+    out = []
+    for d in layout.drivers:
+        ctx = _read(layout.contexts[d], obs)
+        miss = 1.0
+        for t in HORIZON_S:
+            miss *= 1.0 - expected_detection(ctx, c["rel_x"] + vx * t, c["rel_y"] + vy * t, rgb)
+        out.append(1.0 - miss)
+    return out
+
+
+def _key_car(cars: Sequence[Mapping[str, float]]) -> int | None:
+    """The present car whose path crosses or shares the team's with the smallest
+    interaction distance (its number k), or None."""
+    conflicting = _conflicting(cars)
+    return min(conflicting, key=lambda k: cars[k - 1]["distance"], default=None)
+
+
+def _conflicting(cars: Sequence[Mapping[str, float]]) -> list[int]:
+    return [
+        k
+        for k, c in enumerate(cars, 1)
+        if c["present"] > 0.5
+        and (c["crosses"] > 0.5 or c["shares"] > 0.5)
+        and c["distance"] < _NONE
+    ]
+
+
 def feature_names(layout: Layout) -> tuple[str, ...]:
     """The names of :func:`detection_features`' entries, in order."""
     ds, ks = layout.drivers, range(1, len(layout.cars) + 1)
@@ -103,14 +153,8 @@ def detection_features(layout: Layout, obs: Sequence[float]) -> list[float]:
         for k, c in enumerate(cars, 1)
     }
     out = [p[(d, k)] for d in layout.drivers for k in range(1, len(cars) + 1)]
-    conflicting = [
-        k
-        for k, c in enumerate(cars, 1)
-        if c["present"] > 0.5
-        and (c["crosses"] > 0.5 or c["shares"] > 0.5)
-        and c["distance"] < _NONE
-    ]
-    key = min(conflicting, key=lambda k: cars[k - 1]["distance"], default=None)
+    conflicting = _conflicting(cars)
+    key = _key_car(cars)
     if key is None:
         out += [0.0, 0.0] + [1.0] * (2 * len(layout.drivers))
     else:

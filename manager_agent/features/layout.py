@@ -20,6 +20,9 @@ CAR_FIELDS = (
     "present",
     "rel_x",
     "rel_y",
+    "rel_heading_cos",
+    "rel_heading_sin",
+    "speed",
     "color_r",
     "color_g",
     "color_b",
@@ -75,6 +78,7 @@ class Layout:
     cars: tuple[dict[str, Entry], ...]  # car k at position k - 1
     contexts: dict[str, dict[str, Entry]]  # by driver
     detects: dict[tuple[str, int], Entry]  # (driver, k), empty without observe_detections
+    team_speed: Entry  # the team car's speed (m/s)
 
     @classmethod
     def from_hello(
@@ -98,4 +102,4 @@ class Layout:
             for k in ks
             if f"detects.{d}.car{k}" in where
         }
-        return cls(tuple(drivers), cars, contexts, detects)
+        return cls(tuple(drivers), cars, contexts, detects, need("team.speed"))

@@ -211,3 +211,48 @@ def test_train_inprocess_writes_the_held_out_outcomes(tmp_path):
     team = load_team("night1_colorblind1")
     assert data["solo"]["ai"] == solo_goals(team, Scenario(), "ai", seeds)
     assert data["config"]["features"] == "none" and data["training_episodes"] == 4
+
+
+def test_forecast_is_the_simulators_probability_along_the_extrapolated_motion():
+    """ "forecast": for the key car, 1 - prod over the horizon of (1 - p) at the positions both
+    cars reach at constant velocity (the team car keeping its heading), p the context's own."""
+    from manager_agent.features.detection import HORIZON_S
+
+    checked = 0
+    for hello, obs, ep in _points("night_colorblind_paper", seeds=SEEDS[:2]):
+        feats = make_features("forecast", hello.drivers, hello.obs_names, hello.obs_units)
+        x = dict(zip(feats.extra_names, feats(obs)[feats.obs_dim :], strict=True))
+        if x["key.present"] < 0.5:
+            continue
+        lay = feats.layout
+        dist = {k: obs[c["distance"].index] for k, c in enumerate(lay.cars, 1)}
+        key = min(
+            (k for k, c in enumerate(lay.cars, 1) if ep.is_active(ep.cars[k].id)),
+            key=lambda k: dist[k] if dist[k] < 1.0 else 9.0,
+        )
+        views = ep._views()
+        me, car = views[0], views[ep.cars[key].id]
+        if math.hypot(car.x - me.x, car.y - me.y) >= 50.0:
+            continue
+        v0, vk = ep.cars[0].v, ep.cars[key].v
+        for driver in ep.team.drivers:
+            miss = 1.0
+            for t in HORIZON_S:
+                a = CarView(
+                    me.x + v0 * t * math.cos(me.heading),
+                    me.y + v0 * t * math.sin(me.heading),
+                    me.heading,
+                    id=0,
+                )
+                b = CarView(
+                    car.x + vk * t * math.cos(car.heading),
+                    car.y + vk * t * math.sin(car.heading),
+                    car.heading,
+                    color=car.color,
+                    id=car.id,
+                )
+                miss *= 1.0 - driver.context.detection_probability(a, b)
+            got = x[f"key.forecast.{driver.name}"]
+            assert got == pytest.approx(1.0 - miss, abs=2e-3), (driver.name, ep.step_count)
+            checked += 1
+    assert checked > 20
