@@ -4,9 +4,9 @@ Why the manager computes it itself: the observation carries each driver's contex
 severity numbers) and each car's pose and colour, but a small network must learn the paper's
 perception equations from them (an exponential decay, a ±6° headlight cone, the redmean colour
 distance) before it can tell which driver will miss the car that matters. (Measured, giving
-them did not raise n_g: docs/manager.md; SAC seems to learn what the present shows.) The equations are the documented meaning of those features (``protocol.perception``),
-so the product below is kind-agnostic: a context that fills only some of them (a new kind's
-``describe()``) gets the factors it filled.
+them did not raise n_g: docs/manager.md.) The equations are the documented meaning of those
+features (``protocol.perception``), so the product below is kind-agnostic: a context that
+fills only some of them (a new kind's ``describe()``) gets the factors it filled.
 
 p(driver, car) = [d <= R] · (1 if the car is in the headlight cone else exp(-d/τ))
                  · (1 - p_miss(redmean(colour, blind colour)))  · (1 - masked(quadrant of the car))
