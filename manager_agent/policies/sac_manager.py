@@ -60,6 +60,8 @@ CHECKPOINT_FORMAT = 3
 READS_FORMATS = (2, 3)
 NETS = ("actor", "q1", "q2", "q1_targ", "q2_targ")
 OPTIMIZERS = ("actor_opt", "critic_opt", "alpha_opt")
+#: Phases of episodes the manager never learns from, which take no place in the schedule.
+_UNCOUNTED = ("greedy", "partial")
 
 
 @dataclass
@@ -186,6 +188,13 @@ class SACManager(Manager):
         assert self.features is not None
         return self.features(obs)
 
+    def _position(self) -> int:
+        """The schedule position of the next episode to start: the episodes finished, plus
+        those in flight that will count (a simulator may run several at once, README
+        "Concurrent episodes"; with one at a time this is ``episodes_done``). An attempt the
+        simulator drops is no longer open, so its rerun takes the same position again."""
+        return self.episodes_done + sum(t.phase not in _UNCOUNTED for t in self._open.values())
+
     def phase(self) -> str:
         """The schedule phase of the next episode to start."""
         if self.greedy:
@@ -193,9 +202,10 @@ class SACManager(Manager):
         if not self.drivers:  # no hello yet: the drivers (and so the solo phases) are unknown
             return "solo" if self.cfg.solo_episodes > 0 else "random"
         n_solo = self.cfg.solo_episodes * len(self.drivers)
-        if self.episodes_done < n_solo:
-            return f"solo:{self.drivers[self.episodes_done // self.cfg.solo_episodes]}"
-        if self.episodes_done < n_solo + self.cfg.random_episodes:
+        position = self._position()
+        if position < n_solo:
+            return f"solo:{self.drivers[position // self.cfg.solo_episodes]}"
+        if position < n_solo + self.cfg.random_episodes:
             return "random"
         return "learn"
 
@@ -209,7 +219,7 @@ class SACManager(Manager):
         position and the episode's task and seed: an attempt the simulator aborts and runs
         again (a late reply under load) replays the same draws, so a dropped attempt never
         shifts the draws of every later episode (which made runs irreproducible)."""
-        return random.Random(f"{self.seed}/{self.episodes_done}/{event.task}/{event.seed}")
+        return random.Random(f"{self.seed}/{self._position()}/{event.task}/{event.seed}")
 
     def decide(self, decision: Decision) -> str:
         return self.decide_batch([decision])[0]
@@ -290,7 +300,7 @@ class SACManager(Manager):
 
     def episode_end(self, hello: Hello, event: Intervention, reward: float) -> None:
         trace = self._open.pop((event.sim_id, event.episode), None)
-        if trace is None or trace.phase in ("greedy", "partial"):
+        if trace is None or trace.phase in _UNCOUNTED:
             return
         self._store(trace, self._input(event.obs), reward)
         self.episodes_done += 1

@@ -84,6 +84,26 @@ def test_schedule_solo_then_random_then_learning(tmp_path: Path) -> None:
     assert sum(learn["shares"].values()) == pytest.approx(1.0)
 
 
+def test_episodes_in_flight_take_their_places_in_the_schedule(tmp_path: Path) -> None:
+    """A simulator with several episodes at once (sim-server --concurrent) starts them before
+    any ends: each takes the next place of the schedule, a dropped attempt gives its place
+    back, and an episode's own draws are those of its place (the same as one at a time)."""
+    log = tmp_path / "log.jsonl"
+    m = small(log_path=log)
+    m.episode_start(HELLO, event(0, 0))  # the hello arrives with the first event
+    for ep in range(1, 4):
+        m.episode_start(HELLO, event(ep, 0))
+    m.episode_dropped("sim0", 3, "aborted")  # its rerun takes the same place again
+    for ep in (3, 4, 5, 6):
+        m.episode_start(HELLO, event(ep, 0))
+    for ep in range(7):
+        m.decide(Decision(HELLO, event(ep, 0)))
+        m.episode_end(HELLO, event(ep, 1, terminal=True), 1.0)
+    m.close()
+    phases = [json.loads(line)["phase"] for line in log.read_text().splitlines()]
+    assert phases == ["solo:human"] * 2 + ["solo:ai"] * 2 + ["random"] * 2 + ["learn"]
+
+
 @pytest.mark.parametrize("credit", ["every", "last"])
 def test_credit_scheme_transitions(credit: str) -> None:
     m = small(credit=credit)
