@@ -28,7 +28,7 @@ that machine noise hits them alike, all in one run:
     in each wait (the part of the round trip the stepping did not hide).
 
 Every pass starts from a fresh manager with the same seed (the remote one is a new process per
-pass). The default manager draws from the event alone (``benchmarks.event_random``), so every
+pass). The default manager draws from the event alone (the built-in ``event-random``), so every
 pass, whatever K, plays *identical* episodes: the benchmark checks it (K > 1 finishes them in
 another order), and a difference in speed cannot come from different episodes. Targets: p50 of
 a remote decision <= 1.5x p50 of the bare round trip; remote episodes/s with concurrent
@@ -82,7 +82,7 @@ from sim_server.server import EpisodeRunner
 from sim_server.teams import load_team
 from sim_server.wire import to_event
 
-MANAGER = "benchmarks.event_random:EventRandomManager"
+MANAGER = "event-random"
 SIM_ID = "bench-sim"
 PROTOCOL_ONLY_ID = "bench-protocol-only-sim"
 WARMUP = [("left", 100_000)]  # one episode before each timed pass, outside the timing

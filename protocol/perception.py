@@ -11,6 +11,25 @@ from __future__ import annotations
 
 import math
 
+#: The severity numbers every context fills for the manager (or leaves at their neutral value),
+#: on the wire as ``context.<driver>.<name>`` (their units: ``obs_units``); their meaning is the
+#: equations below. Fixed: adding one changes the observation layout.
+SEVERITY_FEATURE_NAMES: tuple[str, ...] = (
+    "sensing_radius",
+    "decay_tau",
+    "headlight_range",
+    "headlight_half_angle",
+    "masked_front",
+    "masked_left",
+    "masked_rear",
+    "masked_right",
+    "blind_r",
+    "blind_g",
+    "blind_b",
+    "color_miss_p0",
+    "color_d0",
+)
+
 #: Largest redmean distance between two 8-bit colours, black vs white: 255·sqrt(8 + 255/256)
 #: ≈ 764.83. Used to scale colour distances to [0, 1] in the manager's features.
 REDMEAN_MAX = 255.0 * math.sqrt(8.0 + 255.0 / 256.0)

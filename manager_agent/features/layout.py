@@ -15,6 +15,8 @@ import re
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+from protocol.perception import SEVERITY_FEATURE_NAMES
+
 #: What each car needs (the simulator's ``car{k}.*`` entries).
 CAR_FIELDS = (
     "present",
@@ -32,22 +34,8 @@ CAR_FIELDS = (
     "team_eta",
     "car_eta",
 )
-#: What each driver's context estimate needs (``context.{driver}.*``).
-CONTEXT_FIELDS = (
-    "sensing_radius",
-    "decay_tau",
-    "headlight_range",
-    "headlight_half_angle",
-    "masked_front",
-    "masked_left",
-    "masked_rear",
-    "masked_right",
-    "blind_r",
-    "blind_g",
-    "blind_b",
-    "color_miss_p0",
-    "color_d0",
-)
+#: What each driver's context estimate needs (``context.{driver}.*``): every severity number.
+CONTEXT_FIELDS = SEVERITY_FEATURE_NAMES
 _CAR = re.compile(r"car(\d+)\.(\w+)")
 _SCALE = re.compile(r"/\s*([0-9]+(?:\.[0-9]*)?)\s*$")
 

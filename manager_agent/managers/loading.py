@@ -15,12 +15,15 @@ from importlib.metadata import entry_points
 from typing import Any
 
 from manager_agent.managers.base import Manager
-from manager_agent.managers.builtin import AlwaysManager, RandomManager
+from manager_agent.managers.builtin import AlwaysManager, EventRandomManager, RandomManager
 
 ENTRY_POINT_GROUP = "hybrid_delegation.managers"
 ALWAYS = "always-"
 IMPORT_PATH = "package.module:Class"
-_REGISTRY: dict[str, Callable[..., Manager]] = {"random": RandomManager}
+_REGISTRY: dict[str, Callable[..., Manager]] = {
+    "random": RandomManager,
+    "event-random": EventRandomManager,
+}
 
 
 def manager_names(drivers: Sequence[str] | None = None) -> list[str]:

@@ -21,6 +21,7 @@ Severity features (neutral value in brackets):
 
 from __future__ import annotations
 
+from protocol.perception import SEVERITY_FEATURE_NAMES
 from sim_server.perception.base import Context
 from sim_server.perception.formulas import REDMEAN_MAX
 
@@ -28,21 +29,6 @@ from sim_server.perception.formulas import REDMEAN_MAX
 #: to it changes the manager's observation layout and invalidates trained managers.
 BUILTIN_KINDS: tuple[str, ...] = ("none", "night", "fog", "distracted", "color_blind")
 
-SEVERITY_FEATURE_NAMES: tuple[str, ...] = (
-    "sensing_radius",
-    "decay_tau",
-    "headlight_range",
-    "headlight_half_angle",
-    "masked_front",
-    "masked_left",
-    "masked_rear",
-    "masked_right",
-    "blind_r",
-    "blind_g",
-    "blind_b",
-    "color_miss_p0",
-    "color_d0",
-)
 
 CONTEXT_FEATURE_NAMES: tuple[str, ...] = (
     *(f"kind_{k}" for k in BUILTIN_KINDS),

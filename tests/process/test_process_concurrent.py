@@ -54,7 +54,7 @@ def test_k_episodes_at_once_record_the_episodes_of_one_at_a_time(lab):
     the same event stream."""
     stream = Stream(lab)
     managers = {
-        "random": ["process_event_random_manager:EventRandomManager"],
+        "random": ["event-random"],
         "human": ["always-human", "--batch"],
     }
     runs = {"random": {"one": "1", "four": "4", "again": "4"}, "human": {"one": "1", "four": "4"}}
