@@ -223,7 +223,13 @@ class SimulatorLink(OneInstance, BaseLink):
             ex.settle(None, "closed")
         elif not self._manager_present():
             ex.settle(None, "no manager alive")  # nobody to answer: publish, do not wait
-        self._event_pub.put(payload, attachment=signer and signer.sign(self._event_key, payload))
+        try:
+            self._event_pub.put(
+                payload, attachment=signer and signer.sign(self._event_key, payload)
+            )
+        except BaseException:  # not published: nothing may wait for it
+            del open_[key]
+            raise
         self._last_publish = time.monotonic()
         self._stats.events_published += 1
 

@@ -104,8 +104,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
 
     try:
+        cells = plan(suite)  # first: a bad plan starts no Ray
         executor = make_executor(args, suite)
-        cells = plan(suite)
     except (ValueError, OSError) as exc:
         log.error("hybrid-suite: %s", exc)
         return 2
@@ -141,6 +141,7 @@ def main(argv: list[str] | None = None) -> int:
             "oracle_budget": suite.oracle_budget,
             "asking_rule": suite.asking_rule,
             "observe_detections": suite.observe_detections,
+            "sim_args": suite.sim_args,  # not checked on resume: docs/deployment.md
             "calibration_seeds": list(suite.calibration_seeds),
             "lookahead": {
                 "rollouts": suite.lookahead_rollouts,

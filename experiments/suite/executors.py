@@ -90,8 +90,9 @@ class LocalExecutor:
         self._stop.set()
 
     def close(self) -> None:
-        if self._pool is not None:
-            self._pool.shutdown(wait=True, cancel_futures=True)
+        if self._pool is not None:  # stopped: no wait for a running curve or choice (its
+            # process exits with this one, _exit_with_parent)
+            self._pool.shutdown(wait=not self._stop.is_set(), cancel_futures=True)
 
 
 def _in_thread(fn: Callable[..., Any], *args: Any) -> cf.Future[Any]:

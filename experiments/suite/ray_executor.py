@@ -50,6 +50,7 @@ class RayExecutor:
         self.node_cpus = max((int(n["Resources"].get("CPU", 0)) for n in nodes), default=0)
         self.slots = int(ray.cluster_resources().get("CPU", 0))
         if self.slots < 1:
+            self.close()
             raise ValueError(f"--ray {address}: the cluster has no CPU to run a cell on")
         self._task = ray.remote(max_retries=0)(remote_cell)
         self._refs: list[Any] = []

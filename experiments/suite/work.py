@@ -185,7 +185,12 @@ def _sb3_train(cell: Cell, folder: Path, team: str, sim_args: list[str]) -> None
     cmd += ["--tasks", ",".join(cell.context.tasks), "--algo", cell.suite.sb3_algo]
     cmd += ["--timesteps", str(cell.suite.sb3_timesteps), "--seed", str(cell.job["seed"])]
     cmd += ["--out", str(part), "--eval-per-task", "0", "--no-progress"]
-    done = subprocess.run(cmd, stdout=subprocess.DEVNULL, check=False)
+    env = {**os.environ, **CELL_THREADS}  # one torch thread: the same model on any node
+    done = subprocess.run(
+        cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env, check=False
+    )
     if done.returncode != 0 or not part.exists():
-        raise CellFailed(f"cell {cell.key} failed (train_sb3 exit code {done.returncode})")
+        last = (done.stderr or "").strip().splitlines()
+        why = f": {last[-1]}" if last else ""
+        raise CellFailed(f"cell {cell.key} failed (train_sb3 exit code {done.returncode}){why}")
     os.replace(part, model)

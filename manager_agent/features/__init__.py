@@ -1,6 +1,7 @@
 """Features the manager computes on its own side from what the hello and events carry.
 
-``make_features(kind, hello)`` gives a :class:`Features`: the network's input for an event's
+``features_for(kind, hello)`` (or ``make_features(kind, drivers, obs_names, obs_units)``)
+gives a :class:`Features`: the network's input for an event's
 ``obs`` (the obs itself, then the computed entries) and its names. Kinds (the SAC setting
 ``features``):
 

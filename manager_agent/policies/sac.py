@@ -51,7 +51,8 @@ class SACConfig:
     credit: str = "every"
     gamma: float = 0.99  # used only by bootstrapped transitions ("last")
     # the network's input (manager_agent.features): "none", the obs as it is (the paper's);
-    # "detection", the obs and each driver's expected detection of each car, computed here
+    # "detection", the obs and each driver's expected detection of each car, computed here;
+    # "forecast", those and each driver's chance of detecting the key car over the next 3 s
     features: str = "none"
     # networks and optimisation
     hidden: int = 64

@@ -71,8 +71,12 @@ class SumTree:
         if (values < 0).any() or not np.isfinite(values).all():
             bad = values[(values < 0) | ~np.isfinite(values)][0]
             raise ValueError(f"priority must be finite and >= 0, got {bad}")
+        # a repeated index keeps its last value (numpy leaves the order of repeated
+        # assignments undefined, so keep only each index's last occurrence)
+        last = len(indices) - 1 - np.unique(indices[::-1], return_index=True)[1]
+        indices, values = indices[last], values[last]
         nodes = self.nodes
-        nodes[self._leaves + indices] = values  # numpy assigns in order: the last one stays
+        nodes[self._leaves + indices] = values
         node = np.unique((self._leaves + indices) // 2)
         while node[0] >= 1:
             nodes[node] = nodes[2 * node] + nodes[2 * node + 1]

@@ -16,7 +16,11 @@ from Box2D import _Box2D, b2World
 
 from sim_server.cars.car import Car
 
-_set_transform = _Box2D.b2Body___SetTransform  # what ``body.transform = ...`` calls
+#: What ``body.transform = ...`` calls, without the property's wrapper; the public setter
+#: where a pybox2d build names its binding otherwise.
+_set_transform = getattr(_Box2D, "b2Body___SetTransform", None) or (
+    lambda body, position, angle: setattr(body, "transform", (position, angle))
+)
 
 # pybox2d leaks about 1 KiB of native memory per world (and per body) created and destroyed, which
 # a long training run notices. Worlds with their bodies are therefore pooled, keyed by the car
