@@ -79,13 +79,16 @@ def measure(
         assert server.stdout is not None
         if server.stdout.readline().strip() != "ready":
             raise RuntimeError(f"the TCP echo server did not start on {host}:{port}")
-        done = subprocess.run(
-            [*client_wrap, *me, "ping", host, str(port), str(n)],
-            capture_output=True,
-            text=True,
-            timeout=120,
-            check=False,
-        )
+        try:
+            done = subprocess.run(
+                [*client_wrap, *me, "ping", host, str(port), str(n)],
+                capture_output=True,
+                text=True,
+                timeout=120,
+                check=False,
+            )
+        except subprocess.TimeoutExpired:
+            raise RuntimeError(f"the TCP round-trip probe to {host}:{port} hung") from None
         if done.returncode != 0:
             why = (done.stderr.strip().splitlines() or ["no message"])[-1]
             raise RuntimeError(f"the TCP round-trip probe to {host}:{port} failed: {why}")

@@ -49,10 +49,10 @@ async def _pump(reader: asyncio.StreamReader, writer: asyncio.StreamWriter, dela
     try:
         while data := await reader.read(65536):
             queue.put_nowait((loop.time() + delay, data))
-    except ConnectionError:
+    except OSError:  # a reset, a broken pipe, a network error: this direction ends
         pass
     queue.put_nowait((0.0, b""))
-    with contextlib.suppress(ConnectionError):
+    with contextlib.suppress(OSError):
         await writing
     with contextlib.suppress(Exception):
         writer.close()
@@ -84,7 +84,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--to", type=_host_port, required=True)
     ap.add_argument("--delay-ms", type=float, default=0.0)
     args = ap.parse_args(argv)
-    asyncio.run(_serve(args.listen, args.to, args.delay_ms / 1000.0))
+    try:
+        asyncio.run(_serve(args.listen, args.to, args.delay_ms / 1000.0))
+    except OSError as exc:  # e.g. --listen on an address in use or not this host's
+        print(f"delay_relay: {exc.strerror or exc}", file=sys.stderr)
+        return 2
     return 0
 
 

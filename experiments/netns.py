@@ -84,9 +84,13 @@ def setup_commands(hub: str, links: Sequence[Link]) -> list[list[str]]:
 
 
 def _run(argv: Sequence[str], timeout_s: float = 10.0) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        list(argv), capture_output=True, text=True, timeout=timeout_s, check=False
-    )
+    """``argv``, its output captured; one that hangs is a RuntimeError naming it."""
+    try:
+        return subprocess.run(
+            list(argv), capture_output=True, text=True, timeout=timeout_s, check=False
+        )
+    except subprocess.TimeoutExpired:
+        raise RuntimeError(f"{' '.join(argv)} did not end within {timeout_s:g} s") from None
 
 
 def ip(*args: str) -> subprocess.CompletedProcess[str]:
