@@ -97,8 +97,14 @@ def test_an_event_of_another_run_does_not_fit_the_believed_hello(net: Net, peer)
         assert sim.request(make_event(0)) is not None
         assert wait_until(lambda: bool(forger.info.peers_zid()))
         fake = make_event(1).replace(run="forged0run00")
-        forger.put(net.keys.event("sim-a"), fake.encode(), congestion_control=BLOCK)
-        assert wait_until(lambda: manager.stats.rejected >= 1)
+
+        def forged_and_rejected() -> bool:
+            # put again until heard: a new peer's first put can precede its routes (the
+            # manager's subscription reaching it), and is then dropped, not rejected
+            forger.put(net.keys.event("sim-a"), fake.encode(), congestion_control=BLOCK)
+            return manager.stats.rejected >= 1
+
+        assert wait_until(forged_and_rejected)
         assert [e.run for e in seen] == [sim.hello.run]
         assert sim.request(make_event(1)) is not None
         assert [e.seq for e in seen] == [0, 1]
