@@ -227,7 +227,7 @@ class _Slot:
 
     task: str
     seed: int
-    attempts: int  # attempts of this (task, seed) so far, this one included
+    attempts: int  # this attempt and those before it that failed on their own delegation
     episode_id: int
     ep: Episode
     event: Intervention
@@ -328,4 +328,8 @@ class ConcurrentRun:
                 f"sim-server: episode {slot.episode_id} (seed {slot.seed}, {slot.task}) "
                 f"aborted: {reason}; it runs again from its start when a manager is back"
             )
-        return [self._start(s.task, s.seed, s.attempts + 1) for s in slots]
+        # an attempt counts against the episode whose delegation failed, not against those
+        # that were only in flight with it (max_attempts: that episode's failures in a row)
+        return [
+            self._start(s.task, s.seed, s.attempts + (j == failed)) for j, s in enumerate(slots)
+        ]
