@@ -84,14 +84,31 @@ class References:
     twin_episode: int = -1
 
 
-class TimedLink:
+class _Wrapped:
+    """A ``SimulatorLink`` seen through a wrapper: what the runner needs beside the timed
+    calls, handed to the link as it is."""
+
+    def __init__(self, link: SimulatorLink) -> None:
+        self.link = link
+        self.hello = link.hello
+        self.keys = link.keys
+
+    def publish(self, event: Intervention) -> None:
+        self.link.publish(event)
+
+    def managers_alive(self) -> set[str]:
+        return self.link.managers_alive()
+
+    def wait_for_manager(self, timeout_s: float, manager_id: str | None = None) -> bool:
+        return self.link.wait_for_manager(timeout_s, manager_id)
+
+
+class TimedLink(_Wrapped):
     """A ``SimulatorLink`` whose requests are timed; with ``refs``, each one is paired with a
     bare and a protocol-only round trip, in an order rotating from one decision to the next."""
 
     def __init__(self, link: SimulatorLink, refs: References | None) -> None:
-        self.link = link
-        self.hello = link.hello
-        self.keys = link.keys
+        super().__init__(link)
         self.refs = refs
         self.remote_s: list[float] = []
         self.bare_s: list[float] = []
@@ -137,15 +154,6 @@ class TimedLink:
         if not ok:
             raise RuntimeError("a reference round trip got no reply")
 
-    def publish(self, event: Intervention) -> None:
-        self.link.publish(event)
-
-    def managers_alive(self) -> set[str]:
-        return self.link.managers_alive()
-
-    def wait_for_manager(self, timeout_s: float, manager_id: str | None = None) -> bool:
-        return self.link.wait_for_manager(timeout_s, manager_id)
-
 
 class Played(NamedTuple):
     """What identifies an episode as played: two equal ones are the same episode."""
@@ -168,15 +176,13 @@ class _Collect:
         self.played.append(Played(r.seed, r.task, r.outcome, r.steps, tuple(r.decisions)))
 
 
-class WaitTimedLink:
+class WaitTimedLink(_Wrapped):
     """A ``SimulatorLink`` for a run of several episodes at once (``post``/``wait``): it records
     how long the simulator is blocked in each ``wait``, the part of a round trip that the other
     episodes' stepping did not hide."""
 
     def __init__(self, link: SimulatorLink) -> None:
-        self.link = link
-        self.hello = link.hello
-        self.keys = link.keys
+        super().__init__(link)
         self.wait_s: list[float] = []
 
     def post(self, event: Intervention) -> None:
@@ -191,12 +197,3 @@ class WaitTimedLink:
     def request(self, event: Intervention, timeout_s: float | None = None) -> Delegation | None:
         self.post(event)
         return self.wait(event.episode, event.seq, timeout_s)
-
-    def publish(self, event: Intervention) -> None:
-        self.link.publish(event)
-
-    def managers_alive(self) -> set[str]:
-        return self.link.managers_alive()
-
-    def wait_for_manager(self, timeout_s: float, manager_id: str | None = None) -> bool:
-        return self.link.wait_for_manager(timeout_s, manager_id)

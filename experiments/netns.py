@@ -33,6 +33,8 @@ import threading
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 
+from protocol.process import pid_alive
+
 #: Every namespace this module makes is named PREFIX<pid>x<tag><role code>.
 PREFIX = "hbns"
 _NAME = re.compile(rf"^{PREFIX}(\d+)x[0-9a-f]+")
@@ -122,23 +124,13 @@ def owned_by(pid: int) -> list[str]:
     return [ns for ns in namespaces() if (m := _NAME.match(ns)) and int(m.group(1)) == pid]
 
 
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
-
-
 def sweep_stale() -> list[str]:
     """Delete the namespaces of earlier runs whose process is gone (killed before it could
     clean up) and that hold no process any more; returns their names."""
     removed = []
     for ns in namespaces():
         m = _NAME.match(ns)
-        stale = m and not _alive(int(m.group(1))) and not ip("netns", "pids", ns).stdout.strip()
+        stale = m and not pid_alive(int(m.group(1))) and not ip("netns", "pids", ns).stdout.strip()
         if stale and ip("netns", "del", ns).returncode == 0:
             removed.append(ns)
     return removed

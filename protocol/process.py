@@ -66,14 +66,15 @@ def exit_with_parent() -> bool:
     want = os.environ.get(PARENT_ENV, "")
     if not want.isdigit():
         return False
-    if os.getppid() != int(want) and _alive(int(want)):
+    if os.getppid() != int(want) and pid_alive(int(want)):
         return False  # inherited: not this process's job
 
     watch_parent(int(want), lambda: os.kill(os.getpid(), signal.SIGTERM))
     return True
 
 
-def _alive(pid: int) -> bool:
+def pid_alive(pid: int) -> bool:
+    """Whether a process ``pid`` exists (one of another user counts)."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
