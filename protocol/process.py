@@ -8,6 +8,7 @@ import os
 import signal
 import threading
 from collections.abc import Callable
+from pathlib import Path
 from typing import Final
 
 #: Set by a parent that starts this process for a job (``experiments.processes.run_cell``):
@@ -74,11 +75,17 @@ def exit_with_parent() -> bool:
 
 
 def pid_alive(pid: int) -> bool:
-    """Whether a process ``pid`` exists (one of another user counts)."""
+    """Whether a process ``pid`` runs (one of another user counts; a zombie, dead but not yet
+    reaped by its parent, does not: a helper whose job was killed a moment ago must not take
+    the job's zombie for a living ancestor and stay)."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
         return False
     except PermissionError:
+        pass
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (OSError, IndexError):  # no /proc (not Linux), or it went meanwhile
         return True
-    return True
+    return state != "Z"
