@@ -75,7 +75,7 @@ from protocol import (
 )
 from protocol.program import ProgramParser, positive
 from protocol.transport import TransportConfig, open_session
-from sim_server.cli import parse_seeds, parse_tasks
+from sim_server.arguments import parse_seeds, parse_tasks
 from sim_server.episodes import TASKS, Episode, Scenario, ScenarioConfig
 from sim_server.episodes.observation import ObservationBuilder
 from sim_server.server import EpisodeRunner

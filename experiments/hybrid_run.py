@@ -27,7 +27,7 @@ from experiments.processes import ManagerExited, TqdmLogHandler, run_cell
 from manager_agent.cli import add_manager_options, check_manager_name
 from protocol.process import StopSignals
 from protocol.program import ProgramParser, add_common_options, quiet_broken_pipe, setup_logging
-from sim_server.cli import add_scenario_options, check_tasks, parse_seeds, parse_tasks
+from sim_server.arguments import add_scenario_options, check_tasks, parse_seeds, parse_tasks
 
 log = logging.getLogger("experiments.hybrid_run")
 children = logging.getLogger("experiments.hybrid_run.children")

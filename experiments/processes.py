@@ -181,7 +181,8 @@ def run_cell(
         out = subprocess.PIPE
     err = subprocess.STDOUT if piped else out
     relays: list[_Relay] = []
-    child_env = {**os.environ, **(env or {})}
+    # both programs stop themselves, cleanly, if this process dies (even by SIGKILL)
+    child_env = {**os.environ, **(env or {}), PARENT_ENV: str(os.getpid())}
     sim_cmd = [
         program("sim-server"),
         "--team",
@@ -215,9 +216,8 @@ def run_cell(
         ]
         if manager_config:
             mgr_cmd += ["--manager-config", str(manager_config)]
-        mgr_env = {**child_env, PARENT_ENV: str(os.getpid())}  # it stops if this process dies
         with _signals_unblocked():
-            mgr = subprocess.Popen(mgr_cmd, stdout=out, stderr=err, env=mgr_env, cwd=cwd)
+            mgr = subprocess.Popen(mgr_cmd, stdout=out, stderr=err, env=child_env, cwd=cwd)
         if piped:
             relays.append(_Relay(mgr.stdout, on_output))
         sim_cmd += ["--prefix", prefix, "--connect", endpoint]

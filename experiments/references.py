@@ -17,7 +17,7 @@ from concurrent.futures import ProcessPoolExecutor
 from functools import lru_cache
 from typing import Any
 
-from protocol.process import watch_parent
+from protocol.process import exit_when_orphaned
 from sim_server.episodes import Episode, Scenario, load_scenario
 from sim_server.references import LookaheadBudget, lookahead, oracle
 from sim_server.teams import Team, load_team
@@ -26,12 +26,6 @@ from sim_server.teams import Team, load_team
 def default_workers() -> int:
     """Every core this process may use."""
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
-
-
-def _exit_with_parent(parent: int) -> None:
-    """In a worker: exit as soon as the process that started the pool is gone. A pool worker
-    outlives a parent killed by a signal (no shutdown runs) and would go on burning a core."""
-    watch_parent(parent, lambda: os._exit(1))
 
 
 @lru_cache(maxsize=8)
@@ -78,6 +72,6 @@ def run_reference(
         return
     ctx = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(
-        workers, mp_context=ctx, initializer=_exit_with_parent, initargs=(os.getpid(),)
+        workers, mp_context=ctx, initializer=exit_when_orphaned, initargs=(os.getpid(),)
     ) as pool:
         yield from pool.map(_episode, work, chunksize=4)

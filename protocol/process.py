@@ -58,6 +58,13 @@ def watch_parent(parent: int, on_gone: Callable[[], None], poll_s: float = 0.5) 
     threading.Thread(target=watch, name="watch-parent", daemon=True).start()
 
 
+def exit_when_orphaned(parent: int) -> None:
+    """A pool worker's initializer: exit at once (no cleanup: a worker holds no session) as
+    soon as ``parent``, the process that started the pool, is gone. A pool worker outlives a
+    parent killed by a signal (no shutdown runs) and would go on burning a core."""
+    watch_parent(parent, lambda: os._exit(1))
+
+
 def exit_with_parent() -> bool:
     """When ``$HYBRID_PARENT_PID`` names the process that started this one, stop this one
     cleanly (SIGTERM, see :class:`StopSignals`) once that parent has gone, so a job's helper

@@ -26,10 +26,11 @@ from typing import Any, Protocol
 
 from tqdm import tqdm
 
-from experiments.references import _exit_with_parent, default_workers
+from experiments.references import default_workers
 from experiments.suite.cells import write_atomically
 from experiments.suite.plan import Cell, is_done, time_record
 from experiments.suite.work import CellFailed, execute, prepare
+from protocol.process import exit_when_orphaned
 
 IN_PROCESS = ("choice", "curve")  # run Python, not programs: a process of their own locally
 PRIORITY = {"sac-train": 0, "sb3-train": 0}  # the rest 1; wide cells 2
@@ -67,7 +68,7 @@ class LocalExecutor:
         self._pool: cf.ProcessPoolExecutor | None = None
 
     def cores(self, cell: Cell) -> int:
-        return min(cell.job["workers"] or default_workers(), self.slots) if cell.wide else 1
+        return min(cell.job["processes"] or default_workers(), self.slots) if cell.wide else 1
 
     def submit(
         self, cell: Cell, folder: Path, on_progress: Callable[[int], None], cores: int
@@ -77,7 +78,7 @@ class LocalExecutor:
                 self._pool = cf.ProcessPoolExecutor(
                     self.slots,
                     mp_context=multiprocessing.get_context("spawn"),
-                    initializer=_exit_with_parent,
+                    initializer=exit_when_orphaned,
                     initargs=(os.getpid(),),
                 )
             return self._pool.submit(execute, cell, folder)  # no episodes on the bar
@@ -91,7 +92,7 @@ class LocalExecutor:
 
     def close(self) -> None:
         if self._pool is not None:  # stopped: no wait for a running curve or choice (its
-            # process exits with this one, _exit_with_parent)
+            # process exits with this one, exit_when_orphaned)
             self._pool.shutdown(wait=not self._stop.is_set(), cancel_futures=True)
 
 

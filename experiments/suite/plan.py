@@ -162,7 +162,7 @@ def plan_team(suite: Suite, portable: Suite, team_name: str) -> list[Cell]:
                 needs=("task-best.choice",) if kind == "lookahead" else (),
                 inputs=(CHOICE_FILE,) if kind == "lookahead" else (),
                 outputs=(f"{kind}.jsonl",),
-                job={"reference": kind, "workers": suite.workers},
+                job={"reference": kind, "processes": suite.reference_processes},
             )
     return cells
 

@@ -58,7 +58,7 @@ class RayExecutor:
     def cores(self, cell: Cell) -> int:
         if not cell.wide:
             return 1
-        return min(cell.job["workers"] or self.node_cpus, self.node_cpus)
+        return min(cell.job["processes"] or self.node_cpus, self.node_cpus)
 
     def submit(
         self, cell: Cell, folder: Path, on_progress: Any, cores: int

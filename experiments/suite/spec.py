@@ -95,7 +95,7 @@ class Suite:
     lookahead_rollouts: int = 16  # K paired rollouts per driver at a contested point
     lookahead_screen: int = 4  # rollouts first at every point
     lookahead_holds: list[int] = field(default_factory=lambda: [0])  # continuations (steps)
-    workers: int = 0  # processes for the in-process references; 0: every core
+    reference_processes: int = 0  # processes for the in-process references; 0: every core
     sb3_algo: str = "dqn"  # the optional "sb3" control: a Stable-Baselines3 manager
     sb3_timesteps: int = 20_000  # decisions it trains on, in-process through ManagerEnv
     curve_points: int = CURVE_POINTS  # learning-curve snapshots along each SAC training run
@@ -157,7 +157,7 @@ class Suite:
                 and all(map(is_int, self.lookahead_holds)),
                 "a non-empty list of integers >= 0 (steps)",
             ),
-            "workers": (is_int(self.workers), "an integer >= 0"),
+            "reference_processes": (is_int(self.reference_processes), "an integer >= 0"),
             "curve_points": (is_int(self.curve_points, 1), "an integer >= 1"),
             "curve_per_task": (is_int(self.curve_per_task, 1), "an integer >= 1"),
             "sac": (isinstance(self.sac, dict), "a table"),
@@ -200,7 +200,14 @@ class Suite:
         known = set(cls.__dataclass_fields__) - {"source"}
         unknown = sorted(set(raw) - known)
         if unknown:
-            raise ValueError(f"suite {path}: unknown key(s) {unknown}; known: {sorted(known)}")
+            renamed = (
+                " (the references' `workers` is now `reference_processes`)"
+                if "workers" in unknown
+                else ""
+            )
+            raise ValueError(
+                f"suite {path}: unknown key(s) {unknown}{renamed}; known: {sorted(known)}"
+            )
         missing = sorted(
             k
             for k, f in cls.__dataclass_fields__.items()

@@ -42,5 +42,7 @@ def test_managers_that_can_serve_the_team_pass(spec: str) -> None:
 
 @pytest.mark.parametrize("spec", ["always-bob", "nosuch", ":Cls", "pkg.mod:", "always-"])
 def test_other_managers_are_refused_naming_the_known_ones(spec: str) -> None:
-    with pytest.raises(ValueError, match=r"unknown manager .*known: \['event-random', 'random', 'always-human'"):
+    with pytest.raises(
+        ValueError, match=r"unknown manager .*known: \['event-random', 'random', 'always-human'"
+    ):
         check_manager_name(spec, ["human", "ai"])

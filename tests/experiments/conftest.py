@@ -24,7 +24,7 @@ oracle_budget = 100
 calibration_seeds = [900_000, 900_006]
 lookahead_rollouts = 2
 lookahead_screen = 1
-workers = 2
+reference_processes = 2
 curve_points = 2
 curve_per_task = 2
 

@@ -29,7 +29,7 @@ oracle_budget = 300
 calibration_seeds = [900_000, 900_010]
 lookahead_rollouts = 4
 lookahead_screen = 2
-workers = 2
+reference_processes = 2
 sb3_timesteps = 300
 
 [sac]
@@ -231,9 +231,13 @@ def test_a_suite_on_another_map_with_a_three_driver_team_file(tmp_path, capsys):
         ("training_seeds = [0, 1]", "training_seeds = 0", "training_seeds must be a list"),
         ("oracle_budget = 300", "", r"missing key\(s\) \['oracle_budget'\]"),
         ('"solo", ', "", "controls: 'task-best' needs 'solo'"),
-        ("workers = 2", 'asking_rule = "sometimes"', "asking_rule must be one of"),
+        ("reference_processes = 2", 'asking_rule = "sometimes"', "asking_rule must be one of"),
         ("sb3_timesteps = 300", '[executor]\nkind = "slurm"', "executor must be a table"),
-        ("workers = 2", 'sim_args = "--concurrent 4"', "sim_args must be a list of strings"),
+        (
+            "reference_processes = 2",
+            'sim_args = "--concurrent 4"',
+            "sim_args must be a list of strings",
+        ),
         (
             "calibration_seeds = [900_000, 900_010]",
             "calibration_seeds = [0, 10]",

@@ -1,5 +1,6 @@
 """A job's helper processes never outlive the job: killing ``hybrid-suite`` while a managed cell
-runs (SIGTERM, or SIGKILL that nothing can catch) stops the ``manager-agent`` it started."""
+runs (SIGTERM, or SIGKILL that nothing can catch) stops the ``sim-server`` and the
+``manager-agent`` it started."""
 
 from __future__ import annotations
 
@@ -60,7 +61,7 @@ def _alive(pid: int) -> bool:
 
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL], ids=["term", "kill"])
-def test_killing_the_suite_stops_its_manager(tmp_path: Path, sig: int) -> None:
+def test_killing_the_suite_stops_its_simulator_and_manager(tmp_path: Path, sig: int) -> None:
     suite = tmp_path / "orphans.toml"
     suite.write_text(SUITE)
     proc = subprocess.Popen(
@@ -69,22 +70,27 @@ def test_killing_the_suite_stops_its_manager(tmp_path: Path, sig: int) -> None:
         stderr=subprocess.PIPE,
         text=True,
     )
+    helpers: dict[str, set[int]] = {}  # program -> the pids seen
     try:
         deadline = time.monotonic() + 60
-        managers: list[int] = []
-        while time.monotonic() < deadline and not managers:
-            managers = [p for p, cmd in _children(proc.pid).items() if "manager-agent" in cmd]
+        while time.monotonic() < deadline and len(helpers) < 2:
+            for p, cmd in _children(proc.pid).items():
+                for program in ("sim-server", "manager-agent"):
+                    if program in cmd:
+                        helpers.setdefault(program, set()).add(p)
             time.sleep(0.2)
-        assert managers, "the random cell's manager-agent never started"
+        assert set(helpers) == {"sim-server", "manager-agent"}, f"the cell never started: {helpers}"
         proc.send_signal(sig)
         proc.wait(30)
+        pids = set().union(*helpers.values())
         deadline = time.monotonic() + 20
-        while time.monotonic() < deadline and any(_alive(p) for p in managers):
+        while time.monotonic() < deadline and any(_alive(p) for p in pids):
             time.sleep(0.2)
-        assert not any(_alive(p) for p in managers), "the manager-agent outlived the suite"
+        alive = [program for program, found in helpers.items() if any(map(_alive, found))]
+        assert not alive, f"outlived the suite: {alive}"
     finally:
         if proc.poll() is None:
             proc.kill()
-        for p in _children(proc.pid):
+        for p in set().union(*helpers.values(), _children(proc.pid)):
             if _alive(p):
                 os.kill(p, signal.SIGKILL)

@@ -152,7 +152,7 @@ def test_bad_input_is_one_line_and_runs_nothing(tmp_path, args, message):
 
 
 def test_a_billion_seeds_cost_nothing_before_they_run(tmp_path):
-    from sim_server.cli import parse_seeds, seeds_text
+    from sim_server.arguments import parse_seeds, seeds_text
 
     seeds = parse_seeds("0:1000000000")
     assert len(seeds) == 10**9 and seeds_text(seeds) == "0:1000000000"
