@@ -57,6 +57,11 @@ class TransportConfig:
     #: reassembled (its default is 1 GiB: one hostile put could cost that much memory). Four
     #: times the protocol's payload limit (``MAX_PAYLOAD_BYTES``, 256 KiB).
     max_message_bytes: int = 1024 * 1024
+    #: ``transport/link/tx/queue/size/data``: how many batches of the data priority (the
+    #: protocol's messages) may wait for Zenoh's sending thread. Zenoh's default, 2, makes a
+    #: ``put`` block as soon as two express messages wait for that thread, which on busy cores
+    #: happens at every few events (README.md, "Transport"); 16 is Zenoh's maximum.
+    tx_batches: int = 16
     #: A file holding the fabric's shared secret (``protocol/auth.py``): the links sign what
     #: they send and reject what is not signed. None: no authentication (version 1's default).
     auth_key_file: str | None = None
@@ -109,6 +114,7 @@ class TransportConfig:
         cfg.insert_json5("transport/shared_memory/enabled", json.dumps(self.shared_memory))
         cfg.insert_json5("transport/link/tx/lease", str(int(self.lease_ms)))
         cfg.insert_json5("transport/link/rx/max_message_size", str(int(self.max_message_bytes)))
+        cfg.insert_json5("transport/link/tx/queue/size/data", str(int(self.tx_batches)))
         return cfg
 
     def signer(self) -> Signer | None:
