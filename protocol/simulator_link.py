@@ -13,12 +13,13 @@ import threading
 import time
 import uuid
 from collections.abc import Callable
-from typing import Final, Protocol
+from typing import Final
 
 import msgspec
 import zenoh
 
 from protocol.auth import Signer
+from protocol.channels import ConcurrentChannel, DelegationChannel, NoManagerError
 from protocol.codec import decode_delegation, peek
 from protocol.errors import ProtocolError
 from protocol.exchange import Exchange
@@ -32,6 +33,7 @@ from protocol.messages import (
     Hello,
     Intervention,
 )
+from protocol.replies import ReplyQueue
 from protocol.stats import SimulatorStats, stats_to_wire
 
 #: How many recently finished (episode, seq) exchanges a simulator remembers, to tell a
@@ -39,44 +41,6 @@ from protocol.stats import SimulatorStats, stats_to_wire
 RECENT_EXCHANGES: Final = 256
 
 _encode_map: Final = msgspec.msgpack.Encoder().encode
-
-
-class NoManagerError(RuntimeError):
-    """``request`` ended early: no manager is alive (or the accepted one vanished).
-
-    Raised instead of returning None so that the simulator cannot mistake "nobody is there"
-    for "the manager was slow"; the recommended reaction is to end the episode with outcome
-    ``aborted`` and :meth:`SimulatorLink.wait_for_manager` before the next one.
-    """
-
-
-class DelegationChannel(Protocol):
-    """What an episode runner needs from its link to the managers (``SimulatorLink`` is one)."""
-
-    keys: KeySpace
-    hello: Hello
-
-    def request(self, event: Intervention, timeout_s: float | None = None) -> Delegation | None:
-        """Publish a non-terminal event; the delegation that answers it, or None on timeout."""
-        ...
-
-    def publish(self, event: Intervention) -> None:
-        """Publish an event nobody answers (a terminal one)."""
-        ...
-
-    def managers_alive(self) -> set[str]: ...
-
-    def wait_for_manager(self, timeout_s: float, manager_id: str | None = None) -> bool: ...
-
-
-class ConcurrentChannel(DelegationChannel, Protocol):
-    """A channel with several exchanges in flight, for a runner of concurrent episodes:
-    ``post`` publishes an event without waiting, ``wait`` takes the delegation of one posted
-    (episode, seq) (``SimulatorLink`` is one)."""
-
-    def post(self, event: Intervention) -> None: ...
-
-    def wait(self, episode: int, seq: int, timeout_s: float | None = None) -> Delegation | None: ...
 
 
 class SimulatorLink(OneInstance, BaseLink):
@@ -153,7 +117,10 @@ class SimulatorLink(OneInstance, BaseLink):
                     keys.event(sim), congestion_control=block, express=express
                 )
             )
-            self._declare(session.declare_subscriber(keys.delegation(sim), self._on_delegation))
+            # Delegations wait in a FIFO the simulator's thread reads (protocol/replies.py).
+            self._replies = self._declare(
+                ReplyQueue(session, keys.delegation(sim), self._take_delegation, sim)
+            )
             self._declare(
                 session.declare_queryable(self._hello_key, self._guard(self._on_hello_query))
             )
@@ -245,7 +212,7 @@ class SimulatorLink(OneInstance, BaseLink):
             timeout_s = max(0.0, ex.deadline - time.monotonic())
         elif not 0.0 <= timeout_s <= threading.TIMEOUT_MAX:  # a negative one waits for ever
             raise ValueError(f"timeout_s must be >= 0 and finite, got {timeout_s!r}")
-        ex.wait(timeout_s)
+        self._replies.wait(ex, timeout_s)
         result, aborted = ex.result, ex.aborted
         self._remember(key, "answered" if result is not None else "timeout")
         del self._exchanges[key]
@@ -318,15 +285,15 @@ class SimulatorLink(OneInstance, BaseLink):
         ):  # amortised pruning: keep the newest RECENT_EXCHANGES
             self._recent = dict(list(recent.items())[-RECENT_EXCHANGES:])
 
-    # --- callbacks (Zenoh threads) ----------------------------------------------------------------
+    # --- delegations and callbacks (Zenoh threads) ------------------------------------------------
     def _manager_present(self) -> bool:
         if self.accept_from is not None:
             return self.accept_from in self._managers
         return bool(self._managers)
 
-    def _on_delegation(self, sample: zenoh.Sample) -> None:
-        # The simulator's hot callback: one flat function (every frame costs on a cold cache).
-        # Its counters are written on this thread only (one thread per Zenoh subscriber).
+    def _take_delegation(self, sample: zenoh.Sample) -> None:
+        # The simulator's hot path: one flat function. It runs under the reply queue's lock
+        # (on the simulator's thread or the queue's helper), the only writer of its counters.
         try:
             data = sample.payload.to_bytes()
             try:
