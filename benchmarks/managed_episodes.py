@@ -53,11 +53,11 @@ from typing import Any
 
 from benchmarks.bare import BareRequester
 from benchmarks.managed_links import (
+    EpisodeCollector,
     InProcessLink,
     References,
     TimedLink,
     WaitTimedLink,
-    _Collect,
     _quiet,
     _serve_reference,
 )
@@ -119,7 +119,7 @@ class _Bench:
     ) -> None:
         """One pass: the warm-up episode, then the timed episodes, through sim_server's loop
         (``k`` episodes at once)."""
-        collect = _Collect()
+        collect = EpisodeCollector()
         runner = EpisodeRunner(self.scenario, self.team, collect, log=_quiet)  # type: ignore[arg-type]
         runner.run_managed(WARMUP, link, 5.0, concurrent=k)  # type: ignore[arg-type]
         del collect.played[:]

@@ -165,7 +165,7 @@ class Played(NamedTuple):
     decisions: tuple[str, ...]
 
 
-class _Collect:
+class EpisodeCollector:
     """Stands in for the results writer: keeps every episode played (aborted ones too)."""
 
     def __init__(self) -> None:

@@ -45,6 +45,7 @@ class ReplyQueue:
     def __init__(
         self, session: zenoh.Session, key: str, take: Callable[[zenoh.Sample], None], name: str
     ) -> None:
+        self._session = session
         self._sub = session.declare_subscriber(key, zenoh.handlers.FifoChannel(CAPACITY))
         self._take = take
         self._taking = threading.Lock()  # one sample handled at a time, whoever took it
@@ -52,7 +53,10 @@ class ReplyQueue:
         self._go = threading.Lock()  # released by the simulator's thread to wake the helper
         self._go.acquire()
         self._closed = False
-        self._helper = threading.Thread(target=self._serve, name=f"{name}-replies", daemon=True)
+        # Not a daemon: at exit the interpreter would stop it inside Zenoh's Rust code, which
+        # aborts the process. It ends with the link or with the session (as Zenoh's own
+        # callback threads do).
+        self._helper = threading.Thread(target=self._serve, name=f"{name}-replies")
         self._helper.start()
 
     def wait(self, ex: Exchange, timeout_s: float) -> None:
@@ -95,6 +99,8 @@ class ReplyQueue:
         try:
             while not self._closed:
                 if not self._go.acquire(timeout=PERIOD_S):
+                    if self._session.is_closed():  # closed under the link: nothing will come
+                        return
                     self.drain()
                     continue
                 while self._waiting and not self._closed:
