@@ -61,7 +61,7 @@ from benchmarks.managed_links import (
     _quiet,
     _serve_reference,
 )
-from benchmarks.managed_report import Totals, print_report, report
+from benchmarks.managed_report import Totals, print_report, report, run_queue_s
 from experiments.processes import free_port
 from manager_agent.agent import Agent
 from manager_agent.managers import load_manager
@@ -128,11 +128,15 @@ class _Bench:
                 samples.clear()
         if isinstance(link, WaitTimedLink):
             link.wait_s.clear()
+        q0 = run_queue_s()
         t0, c0, m0 = time.perf_counter(), time.process_time(), time.thread_time()
         runner.run_managed(self.episodes, link, 5.0, concurrent=k)  # type: ignore[arg-type]
-        totals.add(time.perf_counter() - t0, collect.played)
+        wall, main = time.perf_counter() - t0, time.thread_time() - m0
+        totals.add(wall, collect.played)
+        if q0 is not None and (q1 := run_queue_s()) is not None:
+            totals.asleep_s += wall - main - (q1 - q0)  # neither running nor waiting for a CPU
         totals.cpu_s += time.process_time() - c0  # this process, Zenoh's threads included
-        totals.main_s += time.thread_time() - m0  # the run loop's thread alone
+        totals.main_s += main  # the run loop's thread alone
         if isinstance(link, TimedLink):
             totals.remote_s += link.remote_s
             totals.bare_s += link.bare_s

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import statistics
+import threading
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -21,6 +22,9 @@ class Totals:
     seconds: float = 0.0
     cpu_s: float = 0.0  # the simulator process's CPU time (all its threads)
     main_s: float = 0.0  # the CPU time of its run loop's thread
+    #: the time that thread slept (blocked in a wait, waiting for the GIL, parked in a put):
+    #: wall minus on-CPU minus waiting for a CPU (``run_queue_s``); 0 where not measured
+    asleep_s: float = 0.0
     episodes: int = 0
     decisions: int = 0
     steps: int = 0
@@ -39,6 +43,19 @@ class Totals:
         self.decisions += sum(len(p.decisions) for p in played)
         self.steps += sum(p.steps for p in played)
         self.played.append(played)
+
+
+def run_queue_s() -> float | None:
+    """How long this thread has waited for a CPU while runnable (Linux schedstat), or None.
+
+    What other processes' load adds to a run's wall clock: without it, the run loop's thread
+    is on a CPU (``thread_time``) or asleep, and on cores of its own its wall clock would be
+    the sum of the two (the "own cores" figures of the report)."""
+    try:
+        with open(f"/proc/self/task/{threading.get_native_id()}/schedstat") as f:
+            return int(f.read().split()[1]) / 1e9
+    except (OSError, ValueError, IndexError):
+        return None
 
 
 def report(
@@ -82,8 +99,10 @@ def report(
         res[f"{name}_cpu_ms_per_episode"] = 1e3 * t.cpu_s / t.episodes
         res[f"{name}_best_pass_episodes_per_s"] = len(t.played[0]) / min(t.passes_s)
         res[f"{name}_main_cpu_ms_per_episode"] = 1e3 * t.main_s / t.episodes
+        res[f"{name}_asleep_ms_per_episode"] = 1e3 * t.asleep_s / t.episodes
     res["episodes_per_s_ratio"] = res["remote_episodes_per_s"] / res["inproc_episodes_per_s"]
     remote, inproc = modes["remote"], modes["inproc"]
+    res["own_cores_ratio"] = (inproc.main_s + inproc.asleep_s) / (remote.main_s + remote.asleep_s)
     res["throughput_cost_per_decision_us"] = (
         us * (remote.seconds - inproc.seconds) / remote.decisions
     )
@@ -112,6 +131,10 @@ def report(
             / min(t.passes_s)
             / res["inproc_best_pass_episodes_per_s"],
             "main_cpu_ms_per_episode": 1e3 * t.main_s / t.episodes,
+            "asleep_ms_per_episode": 1e3 * t.asleep_s / t.episodes,
+            # on cores of its own (no other process's load): run loop on-CPU + asleep
+            "own_cores_ratio_to_inproc": (inproc.main_s + inproc.asleep_s)
+            / (t.main_s + t.asleep_s),
             "decisions": t.decisions,
             "blocked_per_decision_mean_us": statistics.fmean(t.wait_s) * us,
             "blocked_per_decision_p50_us": _pct(t.wait_s, 0.5) * us,
@@ -135,12 +158,14 @@ def print_report(res: dict[str, Any]) -> None:
             f"  {mode:<7}: {res[f'{mode}_episodes_per_s']:7.1f} episodes/s "
             f"({res[f'{mode}_ms_per_episode']:6.2f} ms/episode; CPU "
             f"{res[f'{mode}_cpu_ms_per_episode']:6.2f}, run loop "
-            f"{res[f'{mode}_main_cpu_ms_per_episode']:6.2f} ms/episode; "
+            f"{res[f'{mode}_main_cpu_ms_per_episode']:6.2f}, asleep "
+            f"{res[f'{mode}_asleep_ms_per_episode']:5.2f} ms/episode; "
             f"{res[f'{mode}_decisions']} decisions)"
         )
     print(
         f"  episodes/s remote / in-process: {res['episodes_per_s_ratio']:.3f} "
-        f"(throughput cost {res['throughput_cost_per_decision_us']:.0f} us per remote decision)"
+        f"(throughput cost {res['throughput_cost_per_decision_us']:.0f} us per remote decision; "
+        f"on cores of its own {res['own_cores_ratio']:.3f})"
     )
     print(
         f"  per decision, paired: remote p50 {res['paired_remote_p50_us']:6.1f} us "
@@ -165,9 +190,11 @@ def print_report(res: dict[str, Any]) -> None:
             f"  K = {k:<2} at once: {c['episodes_per_s']:7.1f} episodes/s "
             f"({c['ratio_to_inproc']:.3f} of in-process, best passes "
             f"{c['best_pass_ratio_to_inproc']:.3f}; {c['ms_per_episode']:6.2f} ms/episode, "
-            f"CPU {c['cpu_ms_per_episode']:6.2f}, run loop {c['main_cpu_ms_per_episode']:6.2f}), "
+            f"CPU {c['cpu_ms_per_episode']:6.2f}, run loop {c['main_cpu_ms_per_episode']:6.2f}, "
+            f"asleep {c['asleep_ms_per_episode']:5.2f}), "
             f"blocked in wait per decision: mean {c['blocked_per_decision_mean_us']:6.1f} us, "
-            f"p50 {c['blocked_per_decision_p50_us']:6.1f} us"
+            f"p50 {c['blocked_per_decision_p50_us']:6.1f} us; on cores of its own "
+            f"{c['own_cores_ratio_to_inproc']:.3f} of in-process"
         )
     if res["concurrent"]:
         met = "met" if res["concurrent_target_met"] else "MISSED"
