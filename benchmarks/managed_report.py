@@ -8,8 +8,8 @@ import threading
 from dataclasses import dataclass, field
 from typing import Any
 
+from benchmarks import quantile
 from benchmarks.managed_links import Played
-from benchmarks.protocol_roundtrip import _pct
 
 TARGET_RATIO = 1.5
 TARGET_CONCURRENT = 1.0  # remote episodes/s with concurrent episodes / in-process
@@ -106,14 +106,14 @@ def report(
     res["throughput_cost_per_decision_us"] = (
         us * (remote.seconds - inproc.seconds) / remote.decisions
     )
-    res["remote_decision_p50_us"] = _pct(remote.remote_s, 0.5) * us
-    res["paired_remote_p50_us"] = _pct(paired.remote_s, 0.5) * us
-    res["paired_remote_p99_us"] = _pct(paired.remote_s, 0.99) * us
+    res["remote_decision_p50_us"] = quantile(remote.remote_s, 0.5) * us
+    res["paired_remote_p50_us"] = quantile(paired.remote_s, 0.5) * us
+    res["paired_remote_p99_us"] = quantile(paired.remote_s, 0.99) * us
     res["paired_remote_mean_us"] = statistics.fmean(paired.remote_s) * us
-    res["paired_bare_p50_us"] = _pct(paired.bare_s, 0.5) * us
-    res["paired_bare_p99_us"] = _pct(paired.bare_s, 0.99) * us
+    res["paired_bare_p50_us"] = quantile(paired.bare_s, 0.5) * us
+    res["paired_bare_p99_us"] = quantile(paired.bare_s, 0.99) * us
     res["paired_bare_mean_us"] = statistics.fmean(paired.bare_s) * us
-    res["paired_protocol_only_p50_us"] = _pct(paired.protocol_s, 0.5) * us
+    res["paired_protocol_only_p50_us"] = quantile(paired.protocol_s, 0.5) * us
     res["paired_protocol_only_mean_us"] = statistics.fmean(paired.protocol_s) * us
     res["decision_p50_ratio"] = res["paired_remote_p50_us"] / res["paired_bare_p50_us"]
     res["decision_mean_ratio"] = res["paired_remote_mean_us"] / res["paired_bare_mean_us"]
@@ -137,7 +137,7 @@ def report(
             / (t.main_s + t.asleep_s),
             "decisions": t.decisions,
             "blocked_per_decision_mean_us": statistics.fmean(t.wait_s) * us,
-            "blocked_per_decision_p50_us": _pct(t.wait_s, 0.5) * us,
+            "blocked_per_decision_p50_us": quantile(t.wait_s, 0.5) * us,
             "timeouts": t.link.timeouts,
             "no_manager": t.link.no_manager,
         }

@@ -39,6 +39,7 @@ from pathlib import Path
 
 import msgpack
 
+from benchmarks import quantile
 from benchmarks.bare import SIM_ID, BareRequester, declare_echo
 from experiments.processes import free_port
 from protocol.keys import KeySpace
@@ -115,11 +116,6 @@ def _serve(prefix: str, connect: str, reply_size: int) -> int:
 
 
 # --- the requester ---------------------------------------------------------------------------
-
-
-def _pct(values: list[float], q: float) -> float:
-    ordered = sorted(values)
-    return ordered[min(len(ordered) - 1, round(q * (len(ordered) - 1)))]
 
 
 def main(argv: list[str]) -> int:
@@ -222,8 +218,8 @@ def main(argv: list[str]) -> int:
         "reply_bytes": reply_size,
     }
     for name, values in samples.items():
-        res[f"{name}_p50_us"] = _pct(values, 0.5) * us
-        res[f"{name}_p99_us"] = _pct(values, 0.99) * us
+        res[f"{name}_p50_us"] = quantile(values, 0.5) * us
+        res[f"{name}_p99_us"] = quantile(values, 0.99) * us
         res[f"{name}_mean_us"] = statistics.fmean(values) * us
     bare_p50 = float(res["bare_p50_us"])
     res["p50_ratio"] = float(res["protocol_p50_us"]) / bare_p50

@@ -33,8 +33,8 @@ from protocol.messages import (
     Hello,
     Intervention,
     Message,
-    _encode,
-    _Message,
+    MessageBase,
+    pack,
     show,
 )
 from protocol.version import PROTOCOL_VERSION
@@ -57,14 +57,14 @@ _MsgspecError: Final = msgspec.MsgspecError
 
 def encode(message: Message) -> bytes:
     """The wire bytes of a message (already valid: it was validated when built)."""
-    return _encode(message)
+    return pack(message)
 
 
 def _decoder(cls: Any, expected: str | None) -> Any:
     """The decode function of one message type (``cls`` a union: any type): size bound,
     msgspec's compiled decoder, then the message's own rules. One flat frame per message."""
     decode_msg = msgspec.msgpack.Decoder(cls).decode
-    if isinstance(cls, type) and cls._check is _Message._check:  # no rules beyond the fields
+    if isinstance(cls, type) and cls._check is MessageBase._check:  # no rules beyond the fields
         check: Any = None
     else:
         check = True
@@ -110,7 +110,7 @@ def revalidate(draft: Message) -> Message:
     """A message built in Python, validated as a receiver would: encoded, then decoded (which
     also normalises it: arrays to tuples, integer floats to floats, its own ``onsets``)."""
     try:
-        data = _encode(draft)
+        data = pack(draft)
     except (TypeError, ValueError, OverflowError) as exc:
         raise ProtocolError(FIELD, f"{draft.TYPE}: cannot be encoded: {exc}") from None
     return _BY_CLASS[type(draft)](data)

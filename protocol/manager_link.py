@@ -32,8 +32,8 @@ from protocol.messages import (
     ErrorMessage,
     Hello,
     Intervention,
-    _encode,
     field_error,
+    pack,
 )
 from protocol.stats import ManagerStats
 
@@ -369,7 +369,7 @@ class ManagerLink(BaseLink):
                 congestion_control=zenoh.CongestionControl.BLOCK,
                 express=self._express,
             )
-        reply = _encode(Delegation.echo(event, driver, self._own_id))
+        reply = pack(Delegation.echo(event, driver, self._own_id))
         signer = self._signer
         pub.put(reply, attachment=None if signer is None else signer.sign(sim.reply_key, reply))
         st.replies += 1

@@ -57,8 +57,9 @@ Concurrency = Annotated[int, msgspec.Meta(ge=1, le=MAX_CONCURRENT)]
 
 _TERMINAL: Final = frozenset(TERMINAL_CUES)
 _isfinite = math.isfinite
-#: msgspec writes a Struct as a msgpack map with string keys, its ``type`` tag included.
-_encode: Final = msgspec.msgpack.Encoder().encode
+#: The msgpack bytes of a message already valid (no check: the links validate once, when a
+#: message is made). msgspec writes a Struct as a map with string keys, its ``type`` tag included.
+pack: Final = msgspec.msgpack.Encoder().encode
 
 
 def field_error(where: str, problem: str, msg: Any = None) -> ProtocolError:
@@ -126,7 +127,7 @@ class _Schema(msgspec.StructMeta):
         return _codec.revalidate(super().__call__(*args, **kwargs))
 
 
-class _Message(
+class MessageBase(
     msgspec.Struct,
     metaclass=_Schema,
     frozen=True,
@@ -143,7 +144,7 @@ class _Message(
         """The rules a field's annotation cannot say (finite floats, uniqueness, shapes)."""
 
     def encode(self) -> bytes:
-        return _encode(self)
+        return pack(self)
 
     def to_wire(self) -> dict[str, Any]:
         """The message as the plain map that goes on the wire."""
@@ -154,7 +155,7 @@ class _Message(
         return type(self)(**{**msgspec.structs.asdict(self), **changes})
 
 
-class Hello(_Message, tag="hello"):
+class Hello(MessageBase, tag="hello"):
     """What a simulator is: the manager needs it to read events without the simulator's code.
 
     ``drivers`` are the names a delegation may carry; ``obs_names``/``obs_units`` describe
@@ -198,7 +199,7 @@ class Hello(_Message, tag="hello"):
         _finite("hello.reply_timeout_s", self.reply_timeout_s, self)
 
 
-class Intervention(_Message, tag="intervention"):
+class Intervention(MessageBase, tag="intervention"):
     """One critical point of an episode (β = 1): the simulator's question to the manager.
 
     Not hashable (``onsets`` is a dict). ``onsets`` counts the cue onsets since the previous
@@ -267,7 +268,7 @@ class Intervention(_Message, tag="intervention"):
         # Else a false alarm: a sum of large finite observations overflowed.
 
 
-class Delegation(_Message, tag="delegation"):
+class Delegation(MessageBase, tag="delegation"):
     """The manager's answer to one non-terminal event: who drives from now on."""
 
     sim_id: Id
@@ -304,7 +305,7 @@ class Delegation(_Message, tag="delegation"):
         )
 
 
-class _AnyVersion(_Message, kw_only=True):
+class _AnyVersion(MessageBase, kw_only=True):
     protocol: int  # type: ignore[assignment]  # the sender's version, whatever it is
 
 
