@@ -11,11 +11,13 @@ from sim_server.constraints.cues import (
     speed_violation,
     violations_of,
 )
+from sim_server.constraints.quiet import QuietTest
 
 __all__ = [
     "TERMINALS",
     "VIOLATIONS",
     "CueTracker",
+    "QuietTest",
     "Situation",
     "goal_reached",
     "outcome_of",

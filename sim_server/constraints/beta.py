@@ -41,6 +41,12 @@ class CueTracker:
         ask = bool(fired) or (self.rule == "periodic" and step % ASK_PERIOD_STEPS == 0)
         return onsets, ask
 
+    def quiet(self, step: int) -> bool:
+        """Whether an update at ``step`` with no cue fired would change nothing and not ask:
+        no violation is active and the periodic rule does not ask at this step (the episode
+        then skips the detectors and the update when no cue fires either)."""
+        return not self._active and not (self.rule == "periodic" and step % ASK_PERIOD_STEPS == 0)
+
     @property
     def active(self) -> frozenset[str]:
         """The violation cues active at the last update."""

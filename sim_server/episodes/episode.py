@@ -21,18 +21,17 @@ from protocol import EVENT_CUE_ORDER
 from sim_server.cars.car import Car
 from sim_server.cars.interaction import Meeting, closest_contact
 from sim_server.cars.physics import CarBodies
-from sim_server.constraints import CueTracker, Situation, outcome_of, violations_of
-from sim_server.drivers import Neighbour, RuleBasedPolicy
+from sim_server.constraints import CueTracker, QuietTest, Situation, outcome_of, violations_of
+from sim_server.drivers import Neighbour
 from sim_server.episodes.observation import ObservationBuilder
 from sim_server.episodes.records import DecisionPoint, EpisodeResult, Snapshot, State
 from sim_server.episodes.scenario import Layout, Scenario
+from sim_server.episodes.stepping import Stepping
 from sim_server.perception import CarView, make_context, stream_seed
 from sim_server.teams import Team
 
-PARKED = 1.0e4  # where finished background cars wait, far from everything
 
-
-class Episode:
+class Episode(Stepping):
     def __init__(
         self,
         scenario: Scenario,
@@ -67,7 +66,8 @@ class Episode:
             [True] * len(self.cars),
             driver_steps=[0] * len(team.drivers),
         )
-        self._background_sight = make_context({"kind": "none"})
+        sight = make_context({"kind": "none"})  # the background cars' (stepping inlines it)
+        self._background_r2 = sight.sensing_radius * sight.sensing_radius
         self._team_meetings = [(c, self.meetings[(0, c.id)]) for c in self.cars[1:]]
         # The team driver's possible neighbours, built once (a Neighbour is immutable): each
         # step passes the ones it detects.
@@ -89,6 +89,8 @@ class Episode:
         self._others: list[tuple[Car, tuple[Meeting, ...]]] = []
         self._views_now: list[CarView] = []
         self._view_s: list[float | None] = [None] * len(self.cars)
+        self._view_tails = [(c.length, c.width, c.color, c.id) for c in self.cars]
+        self._quiet = QuietTest(self.team_car, self.s_goal, self.max_steps, self.params)
         self._touch(0.0)
 
     # ------------------------------------------------------------------ public API
@@ -271,6 +273,13 @@ class Episode:
 
     def _evaluate(self) -> DecisionPoint | None:
         st, p = self._state, self.params
+        if (  # most steps: no cue fires and nothing is recorded (what the rest would find)
+            st.seq
+            and self.on_step is None
+            and self.tracker.quiet(st.step)
+            and self._quiet.quiet(self._active_meetings(), bool(st.contacts), st.step)
+        ):
+            return None
         situation = self._situation()
         violations = violations_of(situation)
         onsets, ask = self.tracker.update(violations, st.step)
@@ -315,93 +324,3 @@ class Episode:
         st.onsets_since = {}
         st.point_cues = point.cues
         return point
-
-    def _advance(self) -> None:
-        """One world step: every active car's driver acts on the same state (in increasing
-        vehicle number), then all actions apply and Box2D reports contacts."""
-        st, p = self._state, self.params
-        cars = self.cars
-        active = st.active
-        views = self._views_now
-        actions = [0.0] * len(cars)
-        team = self.team_car
-        driver = self.team.drivers[st.ctrl]
-        me = views[0]
-        seed = self._draw_seed(driver.glance_steps)
-        step = st.step
-        sees = driver.sees
-        neighbours = [
-            nb
-            for car, nb in self._team_neighbours
-            if active[car.id] and sees(me, views[car.id], seed, step)
-        ]
-        actions[0] = driver.policy.act(team, neighbours, p)
-        bg_sight = self._background_sight.detection_probability
-        bg_act = _BG_POLICY.act
-        for car in cars[1:]:
-            if not active[car.id]:
-                continue
-            mine = views[car.id]
-            nbs = [
-                nb
-                for o, nb in self._bg_neighbours[car.id]
-                if active[o.id] and bg_sight(mine, views[o.id]) > 0.0
-            ]
-            actions[car.id] = bg_act(car, nbs, p)
-        dt = p.dt
-        for car, a in zip(cars, actions, strict=True):
-            if active[car.id]:
-                car.advance(a, dt)
-                if not car.is_team and car.s >= car.path.length:
-                    active[car.id] = False
-        st.driver_steps[st.ctrl] += 1
-        st.step += 1
-        for i, car in enumerate(cars):
-            st.s[i], st.v[i] = car.s, car.v
-        self._park()
-        self._touch(dt)
-
-    def _views(self) -> list[CarView]:
-        """Every car's view at this step (the definition: built afresh from each pose)."""
-        return [CarView(*c.path.pose(c.s), c.length, c.width, c.color, c.id) for c in self.cars]
-
-    def _place(self) -> None:
-        """Bring the views and the Box2D bodies to the cars' positions: a car that has not
-        moved since (stopped, parked) keeps its view and its body, which are the same."""
-        views, view_s, move = self._views_now, self._view_s, self.bodies.move
-        if not views:
-            views[:] = [None] * len(self.cars)  # type: ignore[list-item]
-        for i, c in enumerate(self.cars):
-            s = c.s
-            if s != view_s[i]:
-                x, y, h = pose = c.path.pose(s)
-                views[i] = CarView(x, y, h, c.length, c.width, c.color, c.id)
-                view_s[i] = s
-                move(i, pose)
-
-    def _draw_seed(self, glance_steps: int) -> int:
-        """The seed of this step's draws for a driver of this glance length."""
-        st = self._state
-        if st.draw_seed is None or (
-            st.keep_glance and st.step // glance_steps == st.rekey_step // glance_steps
-        ):
-            return self.seed
-        return st.draw_seed
-
-    def _touch(self, dt: float) -> None:
-        """Place the bodies and let Box2D report contacts: the team car's end the episode,
-        those between background cars are only counted."""
-        st = self._state
-        self._place()
-        contacts = self.bodies.step(dt)
-        st.contacts = tuple(c for c in contacts if 0 in c)
-        st.bg_collisions += len(contacts) - len(st.contacts)
-
-    def _park(self) -> None:
-        """Finished background cars leave the map: far away, where nothing touches them."""
-        for car in self.cars:
-            if not self._state.active[car.id] and car.s < PARKED:
-                car.s = PARKED + 100.0 * car.id
-
-
-_BG_POLICY = RuleBasedPolicy()  # background cars: error-free rule-based drivers

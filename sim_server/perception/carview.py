@@ -7,7 +7,7 @@ same code serves the drivers and the manager's error-free view.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 #: Car body of the paper's scenario, metres; the same numbers as `DrivingParams`.
 CAR_LENGTH = 4.5
@@ -16,8 +16,7 @@ CAR_WIDTH = 1.8
 DEFAULT_COLOR = (128, 128, 128)
 
 
-@dataclass(frozen=True, slots=True)
-class CarView:
+class CarView(NamedTuple):
     """Pose, body and colour of a car, in world coordinates.
 
     x, y: centre of the car body, metres (x east, y north). heading: radians counter-clockwise
@@ -25,8 +24,11 @@ class CarView:
     id: the vehicle number; the detection draws are keyed on it, so it must be stable for the
     whole episode (and across replays and branches).
 
-    Not validated on construction: it is built for every car at every simulated step, and a
-    check there would cost more than the perception call that reads it.
+    Immutable, read by attribute. A named tuple rather than a frozen dataclass: the simulator
+    builds one for every car that moved at every step, and a tuple builds about ten times
+    faster (the episode builds it from the pose tuple and the car's fixed fields, without a
+    call). Being a tuple, it also unpacks and indexes in field order; perception code should
+    read it by name. Not validated on construction, for the same reason.
     """
 
     x: float
