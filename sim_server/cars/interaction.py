@@ -97,7 +97,12 @@ def contact(meeting: Meeting, s_i: float, s_j: float, clear: float) -> Contact |
 def closest_contact(
     meetings: tuple[Meeting, ...], s_i: float, s_j: float, clear: float
 ) -> Contact | None:
-    """The binding interaction of i with j: the closest over all meetings that still count."""
+    """The binding interaction of i with j: the closest over all meetings that still count.
+
+    The same as keeping the ``contact(meeting, s_i, s_j, clear)`` of least distance (the first
+    of equal ones), with the one meeting most pairs have taken without a second call."""
+    if len(meetings) == 1:
+        return contact(meetings[0], s_i, s_j, clear)
     best: Contact | None = None
     for meeting in meetings:
         c = contact(meeting, s_i, s_j, clear)

@@ -87,28 +87,31 @@ class RuleBasedPolicy:
     def act(self, me: Car, neighbours: list[Neighbour], p: DrivingParams) -> float:
         hit = me.path.memo.get(id(p))  # speed_plan(me.path, p), without the call
         plan = hit[1] if hit is not None and hit[0] is p else speed_plan(me.path, p)
-        action = plan.action(me.s, me.v)  # = speed_keeping_action(me.path, me.s, me.v, p)
+        s, v = me.s, me.v
+        action = plan.action(s, v)  # = speed_keeping_action(me.path, s, v, p)
+        if not neighbours:
+            return action  # min(action, action)
         key_t = INF
         key_action = action
-        d_safe, horizon = p.min_safe_distance, p.horizon
+        d_safe, horizon, clear = p.min_safe_distance, p.horizon, p.clear_distance
         for nb in neighbours:
             other = nb.car
-            c = closest_contact(nb.meetings, me.s, other.s, p.clear_distance)
+            c = closest_contact(nb.meetings, s, other.s, clear)
             if c is None:
                 continue
             if c.kind == CROSS:
                 if nb.follow_only:
                     continue
-                t = first_time_within(c.ahead_i, c.ahead_j, me.v, other.v, d_safe, horizon)
+                t = first_time_within(c.ahead_i, c.ahead_j, v, other.v, d_safe, horizon)
                 if t >= key_t or not _gives_way(me, nb, c.ahead_i, c.ahead_j):
                     continue
-                stop = me.v * me.v / (2.0 * -p.decel)
+                stop = v * v / (2.0 * -p.decel)
                 response = p.decel if c.ahead_i - stop >= self.conflict_zone else action
             elif c.leader:
-                t = gap_closing_time(c.distance, me.v, other.v, d_safe, horizon)
+                t = gap_closing_time(c.distance, v, other.v, d_safe, horizon)
                 if t >= key_t:
                     continue
-                response = self._follow(c.distance, me.v, other.v, p)
+                response = self._follow(c.distance, v, other.v, p)
             else:
                 continue
             key_t, key_action = t, response

@@ -15,6 +15,7 @@ any point (the oracle does this).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 from protocol import EVENT_CUE_ORDER
@@ -26,7 +27,7 @@ from sim_server.drivers import Neighbour
 from sim_server.episodes.observation import ObservationBuilder
 from sim_server.episodes.records import DecisionPoint, EpisodeResult, Snapshot, State
 from sim_server.episodes.scenario import Layout, Scenario
-from sim_server.episodes.stepping import Stepping
+from sim_server.episodes.stepping import TOUCH_MARGIN, Stepping
 from sim_server.perception import CarView, make_context, stream_seed
 from sim_server.teams import Team
 
@@ -85,11 +86,15 @@ class Episode(Stepping):
             for c in self.cars[1:]
         }
         # every car's view at its current position, rebuilt only for a car that moved
-        self._active_for: tuple[bool, ...] = ()
+        self._active_for: list[bool] = []
         self._others: list[tuple[Car, tuple[Meeting, ...]]] = []
         self._views_now: list[CarView] = []
         self._view_s: list[float | None] = [None] * len(self.cars)
         self._view_tails = [(c.length, c.width, c.color, c.id) for c in self.cars]
+        self._poses_now: list[tuple[float, float, float]] = []
+        radius = max(math.hypot(c.length, c.width) / 2.0 for c in self.cars)
+        self._touch_reach2 = (2.0 * radius + TOUCH_MARGIN) ** 2
+        self._touch_pairs = [(i, j) for j in range(len(self.cars)) for i in range(j)]
         self._quiet = QuietTest(self.team_car, self.s_goal, self.max_steps, self.params)
         self._touch(0.0)
 
@@ -265,9 +270,9 @@ class Episode(Stepping):
     def _active_meetings(self) -> list[tuple[Car, tuple[Meeting, ...]]]:
         """The active background cars with their meetings with the team: the same list
         until a car leaves (kept with the activity it was made for)."""
-        active = tuple(self._state.active)
+        active = self._state.active
         if active != self._active_for:
-            self._active_for = active
+            self._active_for = list(active)
             self._others = [(c, m) for c, m in self._team_meetings if active[c.id]]
         return self._others
 

@@ -18,6 +18,9 @@ from sim_server.perception import CarView, detects
 from sim_server.teams import Team
 
 PARKED = 1.0e4  # where finished background cars wait, far from everything
+#: Metres beyond the sum of two cars' bounding radii within which Box2D is asked for contacts
+#: (a box touches another only within Box2D's 1 cm polygon skin of it).
+TOUCH_MARGIN = 1.0
 
 _BG_POLICY = RuleBasedPolicy()  # background cars: error-free rule-based drivers
 _new_tuple = tuple.__new__  # CarView(*pose, *tail) without the named tuple's __new__ call
@@ -38,6 +41,9 @@ class Stepping:
     _bg_neighbours: dict[int, list[tuple[Car, Neighbour]]]
     _views_now: list[CarView]
     _view_s: list[float | None]
+    _poses_now: list[tuple[float, float, float]]
+    _touch_reach2: float
+    _touch_pairs: list[tuple[int, int]]
     _view_tails: list[tuple[float, float, tuple[int, int, int], int]]
 
     def _advance(self) -> None:
@@ -104,21 +110,34 @@ class Stepping:
         return [CarView(*c.path.pose(c.s), c.length, c.width, c.color, c.id) for c in self.cars]
 
     def _place(self) -> None:
-        """Bring the views and the Box2D bodies to the cars' positions: a car that has not
-        moved since (stopped, parked) keeps its view and its body, which are the same. A view
-        is the pose tuple joined to the car's fixed fields (``_view_tails``), which is what
+        """Bring the views and the poses to the cars' positions: a car that has not moved
+        since (stopped, parked) keeps its view and its pose, which are the same. A view is the
+        pose tuple joined to the car's fixed fields (``_view_tails``), which is what
         ``CarView(*pose, length, width, color, id)`` builds."""
-        views, view_s, move = self._views_now, self._view_s, self.bodies.move
+        views, view_s, poses = self._views_now, self._view_s, self._poses_now
         tails = self._view_tails
         if not views:
             views[:] = [None] * len(self.cars)  # type: ignore[list-item]
+            poses[:] = [None] * len(self.cars)  # type: ignore[list-item]
         for i, c in enumerate(self.cars):
             s = c.s
             if s != view_s[i]:
-                pose = c.path.pose(s)
+                poses[i] = pose = c.path.pose(s)
                 views[i] = _new_tuple(CarView, pose + tails[i])
                 view_s[i] = s
-                move(i, pose)
+
+    def _apart(self) -> bool:
+        """True when no two cars' centres are within ``_touch_reach`` (their bodies' bounding
+        circles and a margin): no two boxes can touch, and Box2D, which would report nothing,
+        is neither placed nor stepped."""
+        views, reach2 = self._views_now, self._touch_reach2
+        for i, j in self._touch_pairs:
+            a, b = views[i], views[j]
+            dx = b.x - a.x
+            dy = b.y - a.y
+            if dx * dx + dy * dy <= reach2:
+                return False
+        return True
 
     def _draw_seed(self, glance_steps: int) -> int:
         """The seed of this step's draws for a driver of this glance length."""
@@ -131,11 +150,17 @@ class Stepping:
 
     def _touch(self, dt: float) -> None:
         """Place the bodies and let Box2D report contacts: the team car's end the episode,
-        those between background cars are only counted."""
+        those between background cars are only counted. While the cars are apart, Box2D
+        waits: its contacts after ``place`` and ``step`` depend only on the poses placed
+        (sim_server.cars.physics), so bodies left behind meanwhile change nothing."""
         st = self._state
         self._place()
+        if self._apart():  # most steps
+            st.contacts = ()
+            return
+        self.bodies.place(self._poses_now)
         contacts = self.bodies.step(dt)
-        if not contacts:  # most steps
+        if not contacts:
             st.contacts = ()
             return
         st.contacts = tuple(c for c in contacts if 0 in c)

@@ -19,7 +19,7 @@ from sim_server.cars.car import Car
 from sim_server.cars.physics import CarBodies
 from sim_server.drivers.rule_based import speed_keeping_action
 from sim_server.drivers.speed_plan import SpeedPlan, speed_plan
-from sim_server.episodes import Episode, Scenario, load_scenario
+from sim_server.episodes import TASKS, Episode, Scenario, load_scenario
 from sim_server.episodes.scenario import free_flow_time
 from sim_server.parameters import DrivingParams
 from sim_server.roads import Line, Route, Section
@@ -97,7 +97,8 @@ def test_views_and_bodies_follow_every_car_through_an_episode_and_a_restore():
 
     def check(ep: Episode, _cues) -> None:
         assert ep._views_now == ep._views()
-        assert ep.bodies._placed == [(v.x, v.y, v.heading) for v in ep._views()]
+        # Box2D is placed only when asked for contacts (cars near each other)
+        assert ep._apart() or ep.bodies._placed == [(v.x, v.y, v.heading) for v in ep._views()]
         seen.append(ep.step_count)
 
     for seed in (900_001, 900_002, 900_003):
@@ -110,7 +111,7 @@ def test_views_and_bodies_follow_every_car_through_an_episode_and_a_restore():
             point = ep.next_point()
         if snap is not None:
             ep.restore(snap)
-            check(ep, ())
+            assert ep._views_now == ep._views()  # the bodies follow at the next step's touch
             ep.delegate("ai")
             while not ep.next_point().terminal:
                 ep.delegate("ai")
@@ -154,6 +155,52 @@ def test_a_body_left_at_its_pose_reports_the_contacts_of_one_set_again():
         assert got == slow
         touched += bool(got)
     assert 20 < touched < 400  # both cases met
+
+
+def _reference_world(cars: list[Car]) -> tuple[b2World, list]:
+    world = b2World(gravity=(0.0, 0.0), doSleep=False)
+    bodies = []
+    for car in cars:
+        body = world.CreateDynamicBody(position=(0.0, 0.0), fixedRotation=True, allowSleep=False)
+        body.CreatePolygonFixture(box=(car.length / 2, car.width / 2), density=1.0, isSensor=True)
+        body.userData = car.id
+        bodies.append(body)
+    return world, bodies
+
+
+def test_contacts_with_box2d_left_waiting_while_apart_are_a_world_stepped_every_step():
+    """An episode asks Box2D only while two cars are near; a world whose bodies are set and
+    stepped at every step reports the same touching pairs at every step (the team's, and the
+    count of the others), collisions included."""
+    scenario, team = Scenario(), load_team("night2_colorblind2")
+    counts = {"apart": 0, "near": 0, "touching": 0}
+
+    for seed in range(40):
+        worlds: list = []
+
+        def check(ep: Episode, _cues, worlds=worlds) -> None:
+            if not worlds:
+                worlds.append(_reference_world(ep.cars))
+                worlds.append(ep._state.bg_collisions)
+            (world, bodies), before = worlds[0], worlds[1]
+            for body, car in zip(bodies, ep.cars, strict=True):
+                x, y, h = car.path.pose(car.s)
+                body.transform = ((x, y), h)
+            world.Step(0.1, 1, 1)
+            pairs = sorted(
+                tuple(sorted((c.fixtureA.body.userData, c.fixtureB.body.userData)))
+                for c in world.contacts
+                if c.touching
+            )
+            st_ = ep._state
+            assert list(st_.contacts) == [c for c in pairs if 0 in c]
+            assert st_.bg_collisions - before == len(pairs) - len(st_.contacts)
+            worlds[1] = st_.bg_collisions
+            counts["apart" if ep._apart() else "near"] += 1
+            counts["touching"] += bool(pairs)
+
+        Episode(scenario, team, TASKS[seed % 3], seed, on_step=check).run(lambda _p: 0)
+    assert min(counts.values()) > 0, counts
 
 
 @pytest.mark.parametrize("p", PARAMS[:1])
