@@ -24,12 +24,14 @@ from sim_server.cars.interaction import Meeting, closest_contact
 from sim_server.cars.physics import CarBodies
 from sim_server.constraints import CueTracker, QuietTest, Situation, outcome_of, violations_of
 from sim_server.drivers import Neighbour
-from sim_server.episodes.observation import ObservationBuilder
+from sim_server.episodes.observation import observation_builder
 from sim_server.episodes.records import DecisionPoint, EpisodeResult, Snapshot, State
 from sim_server.episodes.scenario import Layout, Scenario
 from sim_server.episodes.stepping import TOUCH_MARGIN, Stepping
 from sim_server.perception import CarView, make_context, stream_seed
 from sim_server.teams import Team
+
+_BACKGROUND_SIGHT = make_context({"kind": "none"})  # error-free, shared by every episode
 
 
 class Episode(Stepping):
@@ -60,15 +62,15 @@ class Episode(Stepping):
         self.meetings: dict[tuple[int, int], tuple[Meeting, ...]] = layout.meetings
         self.bodies = CarBodies(self.cars)
         self.tracker = CueTracker(asking_rule)
-        self.observation = ObservationBuilder(scenario, team, observe_contexts, observe_detections)
+        self.observation = observation_builder(scenario, team, observe_contexts, observe_detections)
         self._state = State(
             [c.s for c in self.cars],
             [c.v for c in self.cars],
             [True] * len(self.cars),
             driver_steps=[0] * len(team.drivers),
         )
-        sight = make_context({"kind": "none"})  # the background cars' (stepping inlines it)
-        self._background_r2 = sight.sensing_radius * sight.sensing_radius
+        r = _BACKGROUND_SIGHT.sensing_radius  # the background cars' sight (stepping inlines it)
+        self._background_r2 = r * r
         self._team_meetings = [(c, self.meetings[(0, c.id)]) for c in self.cars[1:]]
         # The team driver's possible neighbours, built once (a Neighbour is immutable): each
         # step passes the ones it detects.

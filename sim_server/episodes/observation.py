@@ -216,3 +216,22 @@ class ObservationBuilder:
         if self.observe_detections:
             out += ep.detections(self.n_others)
         return tuple(out)
+
+
+_BUILDERS: dict[tuple, tuple[Scenario, Team, ObservationBuilder]] = {}
+
+
+def observation_builder(
+    scenario: Scenario, team: Team, observe_contexts: bool = True, observe_detections: bool = False
+) -> ObservationBuilder:
+    """The builder of (scenario, team, flags), made once and shared by their episodes (it
+    does not change once made; an episode made it anew before, a fifth of its start-up)."""
+    key = (id(scenario), id(team), observe_contexts, observe_detections)
+    hit = _BUILDERS.get(key)
+    if hit is not None and hit[0] is scenario and hit[1] is team:
+        return hit[2]
+    if len(_BUILDERS) >= 64:
+        _BUILDERS.clear()
+    builder = ObservationBuilder(scenario, team, observe_contexts, observe_detections)
+    _BUILDERS[key] = (scenario, team, builder)
+    return builder
