@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from sim_server.roads import Route
 from sim_server.roads.conflicts import relate
@@ -25,6 +26,9 @@ CROSS = 0
 SHARED = 1
 
 INF = float("inf")
+
+_hypot = math.hypot
+_new = tuple.__new__  # Contact(...) without the named tuple's __new__ call
 
 
 @dataclass(frozen=True, slots=True)
@@ -51,11 +55,10 @@ def meetings_between(a: Route, b: Route) -> tuple[Meeting, ...]:
     return tuple(sorted(out, key=lambda meeting: meeting.a0))
 
 
-@dataclass(slots=True)
-class Contact:
-    """The current interaction of car i with car j at one meeting (a value: never changed
-    once made; not frozen only because a frozen dataclass costs a call per field to build,
-    and one is built for every pair of cars several times a step).
+class Contact(NamedTuple):
+    """The current interaction of car i with car j at one meeting (a value, built for every
+    pair of cars several times a step: a named tuple, which builds faster than a dataclass,
+    and never changes once made).
 
     ``leader`` is True when j is ahead of i on a shared lane (i must keep its distance);
     ``follower`` is True when j is behind i on it (j's problem, but still close for the cue).
@@ -78,20 +81,20 @@ def contact(meeting: Meeting, s_i: float, s_j: float, clear: float) -> Contact |
     if meeting.kind == CROSS:
         if ai < -clear or aj < -clear:
             return None
-        return Contact(math.hypot(ai, aj), CROSS, ai, aj)
+        return _new(Contact, (_hypot(ai, aj), CROSS, ai, aj, False, False))
     length = meeting.a1 - meeting.a0
     j_in = -aj >= 0.0 and -aj <= length
     i_in = -ai >= 0.0 and -ai <= length
     if j_in or i_in:
         gap = (s_j - meeting.b0) - (s_i - meeting.a0)  # > 0: j ahead of i on the shared lane
         if j_in and gap > 0.0:
-            return Contact(gap, SHARED, ai, aj, leader=True)
+            return _new(Contact, (gap, SHARED, ai, aj, True, False))  # leader
         if i_in and gap < 0.0:
-            return Contact(-gap, SHARED, ai, aj, follower=True)
+            return _new(Contact, (-gap, SHARED, ai, aj, False, True))  # follower
         return None
     if ai < 0.0 or aj < 0.0:  # one has left the shared lane already: they diverged
         return None
-    return Contact(math.hypot(ai, aj), CROSS, ai, aj)  # both approach the merge point
+    return _new(Contact, (_hypot(ai, aj), CROSS, ai, aj, False, False))  # both approach the merge
 
 
 def closest_contact(

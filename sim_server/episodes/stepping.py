@@ -57,7 +57,7 @@ class Stepping:
         team = self.team_car
         driver = self.team.drivers[st.ctrl]
         me = views[0]
-        seed = self._draw_seed(driver.glance_steps)
+        seed = self.seed if st.draw_seed is None else self._draw_seed(driver.glance_steps)
         step = st.step
         prob, uid, glance = driver.context.detection_probability, driver.uid, driver.glance_steps
         neighbours = []
@@ -89,13 +89,13 @@ class Stepping:
             actions[i] = bg_act(car, nbs, p)
         dt = p.dt
         left = False
-        for car, a in zip(cars, actions, strict=True):
-            if active[car.id]:
-                v = car.v + a * dt  # Car.advance(a, dt), without the call
+        for k, car in enumerate(cars):
+            if active[k]:
+                v = car.v + actions[k] * dt  # Car.advance(a, dt), without the call
                 car.v = v = 0.0 if v < 0.0 else v
                 car.s += v * dt
                 if not car.is_team and car.s >= car.path.length:
-                    active[car.id] = False
+                    active[k] = False
                     left = True
         st.driver_steps[st.ctrl] += 1
         st.step += 1

@@ -50,7 +50,8 @@ Write it in a module of your own and import that module before configs name the 
 
 The new kind takes the manager's "kind_other" slot, so trained managers keep their input
 layout. Keep `detection_probability` pure (no state, no randomness: the draw is done for you)
-and cheap: it runs for every driver, car and step.
+and cheap: it runs for every driver, car and step. Its arguments are `CarView`s, immutable
+named tuples: read them by attribute (``target.x``, ``target.color``).
 '''
 
 from sim_server.perception.base import DEFAULT_SENSING_RADIUS, Context
