@@ -76,6 +76,52 @@ def _gives_way(me: Car, nb: Neighbour, ahead_me: float, ahead_other: float) -> b
     return me.id > nb.car.id
 
 
+def rule_based_action(
+    me: Car, neighbours: list[Neighbour], p: DrivingParams, conflict_zone: float
+) -> float:
+    """The rule-based driver's action (the definition; :meth:`RuleBasedPolicy.act` is its
+    fast path): speed keeping, then the key vehicle among the neighbours it interacts with."""
+    action = speed_plan(me.path, p).action(me.s, me.v)  # = speed_keeping_action(...)
+    key_t = INF
+    key_action = action
+    d_safe, horizon = p.min_safe_distance, p.horizon
+    for nb in neighbours:
+        other = nb.car
+        c = closest_contact(nb.meetings, me.s, other.s, p.clear_distance)
+        if c is None:
+            continue
+        if c.kind == CROSS:
+            if nb.follow_only:
+                continue
+            t = first_time_within(c.ahead_i, c.ahead_j, me.v, other.v, d_safe, horizon)
+            if t >= key_t or not _gives_way(me, nb, c.ahead_i, c.ahead_j):
+                continue
+            stop = me.v * me.v / (2.0 * -p.decel)
+            response = p.decel if c.ahead_i - stop >= conflict_zone else action
+        elif c.leader:
+            t = gap_closing_time(c.distance, me.v, other.v, d_safe, horizon)
+            if t >= key_t:
+                continue
+            response = _follow(c.distance, me.v, other.v, p)
+        else:
+            continue
+        key_t, key_action = t, response
+    return min(action, key_action)
+
+
+def _follow(gap: float, v: float, v_lead: float, p: DrivingParams) -> float:
+    """Brake when, without braking now, the gap could no longer be kept above the safe
+    distance by braking to the leader's speed; hold speed when the margin is thin."""
+    b = -p.decel
+    need = max(0.0, (v * v - v_lead * v_lead) / (2.0 * b)) + (v - v_lead) * p.dt
+    margin = gap - p.min_safe_distance - need
+    if margin < 0.0:
+        return p.decel
+    if margin < v * p.dt:
+        return 0.0
+    return p.accel
+
+
 @register_policy("rule_based")
 class RuleBasedPolicy:
     """The paper's rule-based driver. ``conflict_zone``: how far short of a conflict point (m,
@@ -85,10 +131,15 @@ class RuleBasedPolicy:
         self.conflict_zone = conflict_zone
 
     def act(self, me: Car, neighbours: list[Neighbour], p: DrivingParams) -> float:
+        """:func:`rule_based_action`, bit for bit (tests/sim/test_rule_based_fast.py), at the
+        cost of each car at each step: the plan read from the path's memo, no neighbour
+        answered at once, and the contact of a neighbour met at one place (most) worked out
+        in place as :func:`~sim_server.cars.interaction.contact` does, only as far as the
+        rule reads it (a crossing's two distances, a leader's gap)."""
         hit = me.path.memo.get(id(p))  # speed_plan(me.path, p), without the call
         plan = hit[1] if hit is not None and hit[0] is p else speed_plan(me.path, p)
         s, v = me.s, me.v
-        action = plan.action(s, v)  # = speed_keeping_action(me.path, s, v, p)
+        action = plan.action(s, v)
         if not neighbours:
             return action  # min(action, action)
         key_t = INF
@@ -96,36 +147,57 @@ class RuleBasedPolicy:
         d_safe, horizon, clear = p.min_safe_distance, p.horizon, p.clear_distance
         for nb in neighbours:
             other = nb.car
-            c = closest_contact(nb.meetings, s, other.s, clear)
-            if c is None:
-                continue
-            if c.kind == CROSS:
-                if nb.follow_only:
+            meetings = nb.meetings
+            s_j = other.s
+            if len(meetings) == 1:
+                m = meetings[0]
+                if m.kind == CROSS:
+                    if nb.follow_only:  # a crossing's contact is CROSS or none: skipped
+                        continue
+                    ai = m.a0 - s
+                    aj = m.b0 - s_j
+                    if ai < -clear or aj < -clear:
+                        continue
+                    leader = False
+                else:
+                    ai = m.a0 - s
+                    aj = m.b0 - s_j
+                    length = m.a1 - m.a0
+                    j_in = -aj >= 0.0 and -aj <= length
+                    i_in = -ai >= 0.0 and -ai <= length
+                    if j_in or i_in:
+                        gap = (s_j - m.b0) - (s - m.a0)
+                        if not (j_in and gap > 0.0):
+                            continue  # a follower, or no contact: the rule skips both
+                        leader = True
+                    elif ai < 0.0 or aj < 0.0:
+                        continue
+                    else:
+                        if nb.follow_only:  # approaching the merge: a CROSS contact
+                            continue
+                        leader = False
+            else:
+                c = closest_contact(meetings, s, s_j, clear)
+                if c is None:
                     continue
-                t = first_time_within(c.ahead_i, c.ahead_j, v, other.v, d_safe, horizon)
-                if t >= key_t or not _gives_way(me, nb, c.ahead_i, c.ahead_j):
+                if c.kind == CROSS:
+                    if nb.follow_only:
+                        continue
+                    ai, aj, leader = c.ahead_i, c.ahead_j, False
+                elif c.leader:
+                    gap, leader = c.distance, True
+                else:
+                    continue
+            if not leader:
+                t = first_time_within(ai, aj, v, other.v, d_safe, horizon)
+                if t >= key_t or not _gives_way(me, nb, ai, aj):
                     continue
                 stop = v * v / (2.0 * -p.decel)
-                response = p.decel if c.ahead_i - stop >= self.conflict_zone else action
-            elif c.leader:
-                t = gap_closing_time(c.distance, v, other.v, d_safe, horizon)
+                response = p.decel if ai - stop >= self.conflict_zone else action
+            else:
+                t = gap_closing_time(gap, v, other.v, d_safe, horizon)
                 if t >= key_t:
                     continue
-                response = self._follow(c.distance, v, other.v, p)
-            else:
-                continue
+                response = _follow(gap, v, other.v, p)
             key_t, key_action = t, response
         return min(action, key_action)
-
-    @staticmethod
-    def _follow(gap: float, v: float, v_lead: float, p: DrivingParams) -> float:
-        """Brake when, without braking now, the gap could no longer be kept above the safe
-        distance by braking to the leader's speed; hold speed when the margin is thin."""
-        b = -p.decel
-        need = max(0.0, (v * v - v_lead * v_lead) / (2.0 * b)) + (v - v_lead) * p.dt
-        margin = gap - p.min_safe_distance - need
-        if margin < 0.0:
-            return p.decel
-        if margin < v * p.dt:
-            return 0.0
-        return p.accel
