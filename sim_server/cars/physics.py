@@ -1,8 +1,9 @@
 """Car bodies in Box2D, used for what Box2D is good at: telling which car bodies touch.
 
-Cars follow their path exactly, so each step their pose is set from the path. Box2D creates no
-contacts between two kinematic bodies, so cars are *dynamic* bodies with sensor fixtures: they
-report overlaps without pushing each other. ``SetTransform`` in Box2D 2.3 registers new pairs at
+Cars follow their path exactly, so their poses are set from the path (by the episode, at the
+steps where two cars are near enough to touch: elsewhere it leaves Box2D waiting). Box2D
+creates no contacts between two kinematic bodies, so cars are *dynamic* bodies with sensor
+fixtures: they report overlaps without pushing each other. ``SetTransform`` in Box2D 2.3 registers new pairs at
 once and ``Step`` evaluates them, so after ``place`` + ``step`` the contact list depends only on
 the current poses: a restored snapshot gets the right contacts from one placement, and a world
 reused from the pool carries nothing over from its previous episode.
