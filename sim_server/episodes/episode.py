@@ -27,7 +27,7 @@ from sim_server.drivers import Neighbour
 from sim_server.episodes.observation import observation_builder
 from sim_server.episodes.records import DecisionPoint, EpisodeResult, Snapshot, State
 from sim_server.episodes.scenario import Layout, Scenario
-from sim_server.episodes.stepping import TOUCH_MARGIN, Stepping
+from sim_server.episodes.stepping import NO_PIECE, TOUCH_MARGIN, Stepping
 from sim_server.perception import CarView, make_context, stream_seed
 from sim_server.teams import Team
 
@@ -94,6 +94,7 @@ class Episode(Stepping):
         self._view_s: list[float | None] = [None] * len(self.cars)
         self._view_tails = [(c.length, c.width, c.color, c.id) for c in self.cars]
         self._poses_now: list[tuple[float, float, float]] = []
+        self._pieces = [NO_PIECE] * len(self.cars)
         radius = max(math.hypot(c.length, c.width) / 2.0 for c in self.cars)
         self._touch_reach2 = (2.0 * radius + TOUCH_MARGIN) ** 2
         self._touch_pairs = [(i, j) for j in range(len(self.cars)) for i in range(j)]

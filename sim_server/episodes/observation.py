@@ -72,6 +72,14 @@ _CAR_FIELDS = (
 )
 
 
+#: The one-hot entries, made once: a section's and a task's.
+_SECTION_HOT = tuple(
+    tuple(1.0 if section == i else 0.0 for i in range(len(SECTIONS)))
+    for section in range(len(SECTIONS))
+)
+_TASK_HOT = {task: tuple(1.0 if task == t else 0.0 for t in TASKS) for task in TASKS}
+
+
 def _clip(x: float, lo: float = -1.0, hi: float = 1.0) -> float:
     return lo if x < lo else (hi if x > hi else x)
 
@@ -158,6 +166,11 @@ class ObservationBuilder:
             feats = context_features(d.context)
             ctx += feats if observe_contexts else [0.0] * len(feats)
         self._context = tuple(float(x) for x in ctx)
+        n = len(team.drivers)
+        self._driver_hot: dict[int | None, tuple[float, ...]] = {
+            i: tuple(1.0 if i == k else 0.0 for k in range(n)) for i in range(n)
+        }
+        self._driver_hot[None] = (0.0,) * n
 
     def observe(self, ep: Episode, fired: set[str]) -> tuple[float, ...]:
         p = ep.params
@@ -176,8 +189,9 @@ class ObservationBuilder:
             1.0 if nxt is None else _clip((nxt[0] - team.s) / DIST, 0.0, 1.0),
             ep.step_count / ep.max_steps,
         ]
-        out += [1.0 if section == i else 0.0 for i in range(len(SECTIONS))]
-        out += [1.0 if ep.task == t else 0.0 for t in TASKS]
+        out += _SECTION_HOT[section]  # [1.0 if section == i else 0.0 for i in ...]
+        hot = _TASK_HOT.get(ep.task)
+        out += hot if hot is not None else [0.0] * len(TASKS)  # 1.0 at ep.task == t
         for car in ep.cars[1 : 1 + self.n_others]:
             if not ep.is_active(car.id):
                 out += [0.0] * len(_CAR_FIELDS)
@@ -211,8 +225,7 @@ class ObservationBuilder:
         out += [0.0] * (len(_CAR_FIELDS) * (self.n_others - (len(ep.cars) - 1)))
         out += self._context
         out += [1.0 if c in fired else 0.0 for c in CUES]
-        ctrl = ep.controller_index
-        out += [1.0 if ctrl == i else 0.0 for i in range(len(ep.team.drivers))]
+        out += self._driver_hot[ep.controller_index]  # 1.0 at ctrl == i, none at the start
         if self.observe_detections:
             out += ep.detections(self.n_others)
         return tuple(out)

@@ -9,6 +9,8 @@ where its time goes and which shortcuts it takes; each keeps the episode bit-ide
 
 from __future__ import annotations
 
+import math
+
 from sim_server.cars.car import Car
 from sim_server.cars.physics import CarBodies
 from sim_server.drivers import Neighbour, RuleBasedPolicy
@@ -24,6 +26,8 @@ TOUCH_MARGIN = 1.0
 
 _BG_POLICY = RuleBasedPolicy()  # background cars: error-free rule-based drivers
 _new_tuple = tuple.__new__  # CarView(*pose, *tail) without the named tuple's __new__ call
+#: A car off its path's pieces (before its start, past its end): every pose is looked up.
+NO_PIECE = (math.inf, -math.inf, 0.0, None)
 
 
 class Stepping:
@@ -43,6 +47,7 @@ class Stepping:
     _view_s: list[float | None]
     _poses_now: list[tuple[float, float, float]]
     _touch_reach2: float
+    _pieces: list[tuple]  # per car, Route.piece_at of its last pose (or NO_PIECE)
     _touch_pairs: list[tuple[int, int]]
     _view_tails: list[tuple[float, float, tuple[int, int, int], int]]
 
@@ -119,10 +124,17 @@ class Stepping:
         if not views:
             views[:] = [None] * len(self.cars)  # type: ignore[list-item]
             poses[:] = [None] * len(self.cars)  # type: ignore[list-item]
+        pieces = self._pieces
         for i, c in enumerate(self.cars):
             s = c.s
             if s != view_s[i]:
-                poses[i] = pose = c.path.pose(s)
+                lo, hi, start, pose_at = pieces[i]
+                if lo <= s < hi:  # on the same piece of its path: c.path.pose(s)
+                    pose = pose_at(s - start)
+                else:
+                    pose = c.path.pose(s)
+                    pieces[i] = c.path.piece_at(s) or NO_PIECE
+                poses[i] = pose
                 views[i] = _new_tuple(CarView, pose + tails[i])
                 view_s[i] = s
 

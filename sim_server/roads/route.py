@@ -129,6 +129,19 @@ class Route:
         i = bisect_right(self._starts, s) - 1
         return self._evals[i](s - self._starts[i])
 
+    def piece_at(self, s: float) -> tuple[float, float, float, Callable[[float], Pose]] | None:
+        """(lo, hi, start, pose_at) such that ``pose(x) == pose_at(x - start)`` for every x
+        with ``lo <= x < hi``, the stretch of one segment around ``s`` inside (0, length);
+        None outside it. For a caller that follows a car along its path (``Episode._place``):
+        the same evaluation as :meth:`pose`'s, without its range checks and bisection."""
+        if not 0.0 < s < self.length:
+            return None
+        i = 0 if self._n == 1 else bisect_right(self._starts, s) - 1
+        start = self._starts[i]
+        lo = start if start > 0.0 else math.nextafter(0.0, 1.0)  # pose(0.0) extrapolates
+        hi = self._starts[i + 1] if i + 1 < self._n else self.length
+        return (lo, hi, start, self._evals[i])
+
     def section(self, s: float) -> Section:
         """The road section at ``s``; spans are half-open, so a turn's first point is in the
         turn and its last point is already past it. Outside [0, length): STRAIGHT."""

@@ -217,3 +217,21 @@ def test_a_layouts_timing_uses_the_plan_and_matches_the_definition(p):
                 car.path, s0, car.v, goal, scenario.params
             )
     assert math.isfinite(lay.max_steps)
+
+
+@settings(max_examples=400, deadline=None)
+@given(st.data(), paths)
+def test_a_piece_of_a_path_poses_as_the_path_does(data, path):
+    """``Route.piece_at``, which the views follow a car with, gives ``pose`` to the bit on its
+    whole stretch, its ends included, and None off the path's inside."""
+    s = data.draw(_s(path))
+    piece = path.piece_at(s)
+    if not 0.0 < s < path.length:
+        assert piece is None
+        return
+    lo, hi, start, pose_at = piece
+    assert lo <= s < hi
+    xs = [lo, s, math.nextafter(hi, lo), data.draw(st.floats(lo, hi, exclude_max=True))]
+    for x in xs:
+        if lo <= x < hi:
+            assert pose_at(x - start) == path.pose(x)
