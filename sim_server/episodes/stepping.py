@@ -1,5 +1,5 @@
 """One world step of an episode: every active car's driver acts on the same state, the cars
-move, the views and the Box2D bodies follow them and Box2D reports contacts.
+move, the views follow them, and Box2D, placed while two cars are near, reports contacts.
 
 The part of :class:`~sim_server.episodes.episode.Episode` that runs at every simulated step
 (the episode's stepping between points), kept apart from the points, delegations and records.
@@ -26,7 +26,7 @@ TOUCH_MARGIN = 1.0
 
 _BG_POLICY = RuleBasedPolicy()  # background cars: error-free rule-based drivers
 _new_tuple = tuple.__new__  # CarView(*pose, *tail) without the named tuple's __new__ call
-#: A car off its path's pieces (before its start, past its end): every pose is looked up.
+#: No piece (a car not yet placed, before its path's start or past its end): pose looked up.
 NO_PIECE = (math.inf, -math.inf, 0.0, None)
 
 
