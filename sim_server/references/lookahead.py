@@ -38,6 +38,8 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 from sim_server.episodes.episode import Episode, EpisodeResult
+from sim_server.episodes.records import Snapshot
+from sim_server.references.stopping import Arm, contenders, needed
 
 DEFAULT_ROLLOUTS = 16
 DEFAULT_SCREEN = 4
@@ -64,6 +66,8 @@ class LookaheadBudget:
             raise ValueError(f"screen must be in [1, rollouts], got {self.screen}")
         if not self.holds or any(not isinstance(h, int) or h < 0 for h in self.holds):
             raise ValueError(f"holds must be a non-empty list of integers >= 0, got {self.holds}")
+        if len(set(self.holds)) != len(self.holds):
+            raise ValueError(f"holds must not repeat a hold, got {list(self.holds)}")
 
     def settings(self) -> dict[str, Any]:
         """As plain data (a results header, a worker's job); ``LookaheadBudget(**...)`` again."""
@@ -77,46 +81,105 @@ class LookaheadResult:
     contested: int  # points where the screen disagreed and the full budget ran
 
 
-def _rollout(
-    ep: Episode, driver: str, base: str, stream: int, keep_glance: bool, hold: int
-) -> bool:
-    """From a pending point: ``driver`` now and at every point of the next ``hold`` steps,
-    fresh draws, the base rule at every later point."""
-    until = ep.step_count + hold
-    ep.delegate(driver)
-    ep.rekey_draws(stream, keep_glance)
-    point = ep.next_point()
-    while not point.terminal:
-        ep.delegate(driver if point.step < until else base)
-        point = ep.next_point()
-    return point.outcome == "goal"
+class Branch:
+    """The rollouts of one pending point (the branch): every arm on the same streams, with
+    the work they share done once. Two kinds of sharing, both exact:
+
+    - ``memo``: (state key, the driver still held and until when, or None) at a point of an
+      earlier rollout -> its outcome. Equal keys, equal futures (``Episode.state_key``: the
+      physical state, the step, the active cues and the draws' seed; every rollout of a
+      branch is re-keyed at the same step with the same ``keep_glance``), so a rollout that
+      reaches one ends there with that outcome. Drivers that act alike until the base rule
+      takes over (often: both see the same cars) cost one rollout, not one each;
+    - ``switch``: a driver's continuations differ only from where the shorter hold hands
+      over to the base rule (the first point at least h steps after the branch), so a longer
+      hold's rollout snapshots that point and the shorter one resumes there.
+    """
+
+    def __init__(self, ep: Episode, base: str, keep_glance: bool) -> None:
+        self.ep, self.base, self.keep_glance = ep, base, keep_glance
+        self.snap, self.step = ep.snapshot(), ep.step_count
+        self.memo: dict[tuple, bool] = {}
+        self.switch: dict[tuple[str, int, int], Snapshot] = {}  # (driver, stream, hold)
+
+    def stream(self, j: int) -> int:
+        """Rollout j's draws: distinct for every rollout of every point of the episode."""
+        return self.step * _STREAMS_PER_STEP + j + 1
+
+    def rollout(self, driver: str, j: int, hold: int, shorter: tuple[int, ...] = ()) -> bool:
+        """Whether the goal is reached with ``driver`` now and at every point of the next
+        ``hold`` steps, stream j's draws, the base rule at every later point; ``shorter``:
+        the driver's holds below ``hold`` whose switch points to snapshot on the way."""
+        ep, stream, until = self.ep, self.stream(j), self.step + hold
+        resume = self.switch.get((driver, stream, hold))
+        if resume is not None:  # where a longer hold's rollout handed over
+            ep.restore(resume)
+            shorter = ()  # their switch points lie before this one
+        else:
+            ep.restore(self.snap)
+            ep.delegate(driver)
+            ep.rekey_draws(stream, self.keep_glance)
+            point = ep.next_point()
+            if point.terminal:
+                return point.outcome == "goal"
+        seen = []
+        while True:
+            step = ep.step_count
+            held = step < until
+            for h in shorter:
+                if step >= self.step + h and (driver, stream, h) not in self.switch:
+                    self.switch[(driver, stream, h)] = ep.snapshot()
+            key = (ep.state_key(), (driver, until) if held else None)
+            won = self.memo.get(key)
+            if won is not None:
+                break
+            seen.append(key)
+            ep.delegate(driver if held else self.base)
+            point = ep.next_point()
+            if point.terminal:
+                won = point.outcome == "goal"
+                break
+        for key in seen:
+            self.memo[key] = won
+        return won
 
 
 def choose(ep: Episode, base: str, budget: LookaheadBudget) -> tuple[str, int, bool]:
     """The driver to delegate to at the pending point of ``ep`` (left as it was found), the
-    rollouts it cost and whether the point was contested."""
-    drivers = ep.team.driver_names
-    snap = ep.snapshot()
-    step = ep.step_count
-    # the base rule's driver held for any h is the base rule throughout: one arm suffices
-    arms = [(d, h) for d in drivers for h in (budget.holds if d != base else budget.holds[:1])]
-    wins: dict[tuple[str, int], list[bool]] = {a: [] for a in arms}
+    rollouts it cost and whether the point was contested.
 
-    def run(first: int, end: int) -> None:
-        for j in range(first, end):
-            stream = step * _STREAMS_PER_STEP + j + 1
-            for d, h in arms:
-                ep.restore(snap)
-                wins[(d, h)].append(_rollout(ep, d, base, stream, budget.keep_glance, h))
+    The choice is that of all K rollouts (the screen's, then the rest when contested), but a
+    rollout is only run while its outcome can still change it (``contenders``): the same
+    choice, fewer rollouts. Rollouts are pure functions of (branch, arm, stream), so the
+    order they run in changes nothing but how much of their work a ``Branch`` shares."""
+    drivers = tuple(ep.team.driver_names)
+    # the base rule's driver held for any h is the base rule throughout: one arm suffices;
+    # its rollouts run first, so the others' that act alike end on its states, and each
+    # driver's longest hold first, so the shorter ones resume where they hand over
+    holds = tuple(sorted(set(budget.holds), reverse=True))
+    arms = [(base, budget.holds[0])] + [(d, h) for d in drivers if d != base for h in holds]
+    wins: dict[Arm, list[bool]] = {a: [] for a in arms}
+    branch = Branch(ep, base, budget.keep_glance)
 
-    run(0, budget.screen)
+    def roll(arm: Arm, j: int) -> None:
+        driver, hold = arm
+        shorter = tuple(h for h in holds if h < hold) if driver != base else ()
+        wins[arm].append(branch.rollout(driver, j, hold, shorter))
+
+    for j in range(budget.screen):
+        for arm in arms:
+            roll(arm, j)
     contested = len({tuple(w) for w in wins.values()}) > 1
+    pick = base
     if contested:
-        run(budget.screen, budget.rollouts)
-    ep.restore(snap)
-    value = {d: max(sum(w) for (e, _), w in wins.items() if e == d) for d in drivers}
-    best = max(value.values())
-    pick = base if value[base] == best else next(d for d in drivers if value[d] == best)
+        alive = contenders(wins, budget.rollouts, drivers, base)
+        for j in range(budget.screen, budget.rollouts):
+            for arm in arms:
+                if len(alive) > 1 and needed(arm, wins, budget.rollouts, alive):
+                    roll(arm, j)
+                    alive = contenders(wins, budget.rollouts, drivers, base)
+        (pick,) = alive
+    ep.restore(branch.snap)
     return pick, sum(map(len, wins.values())), contested
 
 

@@ -96,16 +96,15 @@ def test_parallel_continuations_judge_every_driver_under_each_and_hold_the_drive
     budget = LookaheadBudget(rollouts=3, screen=3, holds=(0, 10_000))
     _, n, _ = choose(ep, "ai", budget)
     assert n == (2 + 1) * 3  # the base driver held is the base rule: one continuation
-    snap = ep.snapshot()
-    from sim_server.references.lookahead import _rollout
+    from sim_server.references.lookahead import Branch
 
+    branch = Branch(ep, "ai", False)
     for d in MIXED.driver_names:
-        ep.restore(snap)
-        held = _rollout(ep, d, "ai", 7, False, 10_000)
+        held = branch.rollout(d, 6, 10_000)
         assert set(ep.result().decisions[1:]) <= {d}
-        ep.restore(snap)
+        ep.restore(branch.snap)
         ep.delegate(d)
-        ep.rekey_draws(7)
+        ep.rekey_draws(branch.stream(6))
         point = ep.next_point()
         while not point.terminal:
             ep.delegate(d)
@@ -151,3 +150,88 @@ def test_keep_glance_keeps_the_draws_of_the_glance_in_progress():
         fresh.next_point()
         fresh.rekey_draws(5)
         assert fresh._draw_seed(ai.glance_steps) != own._draw_seed(ai.glance_steps)
+
+
+def _choice(value: dict[str, int], drivers: tuple[str, ...], base: str) -> str:
+    """The rule as stated: the most successful driver, a tie to the base rule's, then the
+    team's order."""
+    best = max(value.values())
+    return base if value[base] == best else next(d for d in drivers if value[d] == best)
+
+
+def test_contenders_are_exactly_the_choices_some_remaining_outcomes_give():
+    """Against every completion of the rollouts not yet run, on random partial counts of two
+    or three drivers with one or two continuations: a driver is a contender exactly when some
+    completion makes it the choice."""
+    import itertools
+    import random
+
+    from sim_server.references.stopping import contenders
+
+    rng = random.Random(5)
+    for _ in range(400):
+        drivers = ("human", "ai", "third")[: rng.choice((2, 3))]
+        base = rng.choice(drivers)
+        k = rng.randint(1, 4)
+        holds = (0, 30)[: rng.choice((1, 2))]
+        arms = [(base, 0)] + [(d, h) for d in drivers if d != base for h in holds]
+        wins = {a: [rng.random() < 0.5 for _ in range(rng.randint(0, k))] for a in arms}
+        gaps = [k - len(w) for w in wins.values()]
+        choices = set()
+        for fill in itertools.product(*(range(g + 1) for g in gaps)):
+            total = {a: sum(w) + f for (a, w), f in zip(wins.items(), fill, strict=True)}
+            value = {d: max(v for (e, _), v in total.items() if e == d) for d in drivers}
+            choices.add(_choice(value, drivers, base))
+        assert set(contenders(wins, k, drivers, base)) == choices
+
+
+def _exhaustive(ep: Episode, base: str, budget: LookaheadBudget) -> tuple[str, bool]:
+    """The lookahead's choice as first written: every arm's K rollouts, each from the branch
+    to the end, nothing shared and nothing skipped."""
+    from sim_server.references.lookahead import _STREAMS_PER_STEP
+
+    drivers, snap, step = ep.team.driver_names, ep.snapshot(), ep.step_count
+    arms = [(d, h) for d in drivers for h in (budget.holds if d != base else budget.holds[:1])]
+    wins = {a: [] for a in arms}
+    for j in range(budget.rollouts):
+        if j == budget.screen and len({tuple(w) for w in wins.values()}) == 1:
+            break
+        for d, h in arms:
+            ep.restore(snap)
+            until = step + h
+            ep.delegate(d)
+            ep.rekey_draws(step * _STREAMS_PER_STEP + j + 1, budget.keep_glance)
+            point = ep.next_point()
+            while not point.terminal:
+                ep.delegate(d if point.step < until else base)
+                point = ep.next_point()
+            wins[(d, h)].append(point.outcome == "goal")
+    ep.restore(snap)
+    contested = len({tuple(w[: budget.screen]) for w in wins.values()}) > 1
+    if not contested:
+        return base, False
+    value = {d: max(sum(w) for (e, _), w in wins.items() if e == d) for d in drivers}
+    return _choice(value, drivers, base), True
+
+
+def test_the_early_stop_and_the_shared_work_keep_every_exhaustive_choice():
+    """At every point of episodes with contested points (three continuations, so shorter
+    holds resume on longer ones' switch points), the choice and the contested flag are the
+    exhaustive count's; the early stop saved rollouts, and the points include ones where the
+    choice is not the base rule's (so a wrong count would show)."""
+    budget = LookaheadBudget(rollouts=6, screen=2, holds=(0, 10, 10_000))
+    contested = saved = overruled = 0
+    for task, seed in [("left", SEEDS[10]), ("straight", SEEDS[5]), ("right", SEEDS[0])]:
+        ep = Episode(SC, MIXED, task, seed, asking_rule="on_onset")
+        point = ep.next_point()
+        while not point.terminal:
+            key = ep.state_key()
+            pick, n, hard = choose(ep, "ai", budget)
+            assert ep.state_key() == key
+            assert (pick, hard) == _exhaustive(ep, "ai", budget)
+            contested += hard
+            saved += hard and n < (1 + 3) * budget.rollouts
+            overruled += pick != "ai"
+            ep.delegate(pick)
+            point = ep.next_point()
+    assert contested >= 3 and saved >= 1 and overruled >= 1
