@@ -5,7 +5,10 @@ run, on one core; and the wall time it projects for a suite cell on every core.
                            [--screen 4] [--holds 0] [--asking-rule every_step]
 
 Target: the suite's lookahead cell <= 10 min per team at 250 seeds per task on 2 cores. The
-projection assumes the episodes spread evenly over the cores (they do: each is independent).
+projection assumes the episodes spread evenly over the cores (they do: each is independent),
+and is made from this process's CPU time, which other jobs on the machine inflate far less
+than the wall time (both are printed); run two code versions one after the other, several
+rounds, to compare them.
 """
 
 from __future__ import annotations
@@ -39,32 +42,30 @@ def main(argv: list[str]) -> int:
     jobs = [(t, s) for t in scenario.tasks for s in range(SEED0, SEED0 + args.seeds)]
     base = team.driver_names[0]
 
-    def solo() -> float:
-        t0 = time.perf_counter()
-        for task, seed in jobs:
-            Episode(scenario, team, task, seed, args.asking_rule).run(lambda _p: base)
-        return time.perf_counter() - t0
-
-    t_solo = solo()
-    t0 = time.perf_counter()
+    c0, t0 = time.process_time(), time.perf_counter()
+    for task, seed in jobs:
+        Episode(scenario, team, task, seed, args.asking_rule).run(lambda _p: base)
+    c_solo, t_solo = time.process_time() - c0, time.perf_counter() - t0
+    c0, t0 = time.process_time(), time.perf_counter()
     rollouts = contested = points = 0
     for task, seed in jobs:
         res = lookahead(Episode(scenario, team, task, seed, args.asking_rule), base, budget)
         rollouts, contested = rollouts + res.rollouts, contested + res.contested
         points += len(res.result.decisions)
-    t_look = time.perf_counter() - t0
+    c_look, t_look = time.process_time() - c0, time.perf_counter() - t0
     n = len(jobs)
     cores = default_workers()
-    cell_min = t_look / n * 250 * len(scenario.tasks) / cores / 60
+    cell_min = c_look / n * 250 * len(scenario.tasks) / cores / 60
     print(
         f"team {args.team}, {n} episodes ({args.seeds} per task), rule {args.asking_rule}, "
         f"K = {args.rollouts}, screen {args.screen}, holds {list(holds)}, base {base}"
     )
-    print(f"solo episode:      {t_solo / n * 1e3:8.1f} ms")
+    print(f"solo episode:      {c_solo / n * 1e3:8.1f} ms CPU ({t_solo / n * 1e3:.1f} ms wall)")
     print(
-        f"lookahead episode: {t_look / n * 1e3:8.1f} ms  ({rollouts / n:.0f} rollouts, "
-        f"{points / n:.1f} decisions, {contested / n:.2f} contested per episode)"
+        f"lookahead episode: {c_look / n * 1e3:8.1f} ms CPU ({t_look / n * 1e3:.1f} ms wall; "
+        f"{rollouts / n:.0f} rollouts, {points / n:.1f} decisions, "
+        f"{contested / n:.2f} contested per episode)"
     )
-    print(f"ratio lookahead / solo: {t_look / t_solo:.0f}x")
-    print(f"projected suite cell (250 seeds per task, {cores} cores): {cell_min:.1f} min")
+    print(f"ratio lookahead / solo: {c_look / c_solo:.0f}x CPU")
+    print(f"projected suite cell (250 seeds per task, {cores} cores, CPU): {cell_min:.1f} min")
     return 0

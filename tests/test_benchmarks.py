@@ -78,6 +78,11 @@ def test_sac_latency_times_decide_against_a_bare_forward():
         ("scale", "--sims", "1", "--episodes-per-sim", "3"),
         ("road_queries",),
         ("lookahead", "--seeds", "1", "--rollouts", "2", "--screen", "1", "--holds", "0,30"),
+        (
+            "lookahead_budget",
+            *("--seeds", "1", "--reference", "2:1", "--budgets", "1:1"),
+            *("--base", "left=ai,right=human,straight=ai"),
+        ),
     ],
     ids=lambda a: a[0],
 )
@@ -238,3 +243,26 @@ def test_scale_runs_loopback_first_in_every_round_and_pairs_relay_arms_by_round(
         plan(["sim-0", "sim-0"], 77, "t")
     with pytest.raises(ValueError, match="between 1 and 250"):
         plan([f"sim-{i}" for i in range(251)], 77, "t")
+
+
+def test_a_budgets_paired_episode_is_the_lookahead_with_that_budget():
+    """Where a smaller budget chooses otherwise than the reference, the budget-precision
+    benchmark runs it on from there: its outcome must be that of the lookahead run with that
+    budget from the start (a seed found to diverge under both budgets)."""
+    from benchmarks.lookahead_budget import paired_episode
+    from sim_server.episodes import Episode, Scenario
+    from sim_server.references import LookaheadBudget, lookahead
+    from sim_server.teams import load_team
+
+    scenario, team = Scenario(), load_team("night1_colorblind1")
+    ref = LookaheadBudget(6, 3, holds=(0, 10))
+    budgets = [LookaheadBudget(1, 1, holds=(0, 10)), LookaheadBudget(2, 2, holds=(0, 10))]
+
+    def episode() -> Episode:
+        return Episode(scenario, team, "left", 1_500_000, "on_onset")
+
+    paired = paired_episode(episode(), "ai", ref, budgets)
+    assert paired["ref"] == lookahead(episode(), "ai", ref).result.outcome
+    assert all(paired["differ"])
+    for budget, outcome in zip(budgets, paired["budgets"], strict=True):
+        assert outcome == lookahead(episode(), "ai", budget).result.outcome

@@ -24,7 +24,10 @@ it is causal, so it is no better than the oracle, which also knows the draws.
 
 Budget: ``screen`` paired rollouts first; if every driver's outcomes agree on all of them (the
 common case: everybody reaches the goal), the choice cannot matter much and the base rule's is
-kept; otherwise ``rollouts`` paired rollouts in all. A rollout runs to the episode's end.
+kept; otherwise ``rollouts`` paired rollouts in all. A rollout runs to the episode's end. The
+choice is that count's, but a rollout whose outcome can no longer change it is not run
+(``stopping``), and a branch's rollouts share what they have in common (``Branch``): the same
+choices and episodes as running them all, for fewer rollouts and steps (docs/benchmarks.md).
 With ``keep_glance`` the known present includes what the drivers detect now (their glances in
 progress keep their draws): the bound that goes with the ``observe_detections`` observation.
 The result is a pure function of (scenario, team, task, seed, base, budget): rollout streams

@@ -12,7 +12,9 @@ comma list (default four_way,t_junction,grid). Every built-in team; decisions: t
 the second, or a hash of (seed, point) in turn by seed. Per episode: the layout, every point
 (seq, step, t, cues, onsets, driver, observation vector, terminal, outcome), every field of the
 result, a snapshot / restore detour every fifth seed, and for seeds 0 and 1 every step's state
-key, cues and detections. Keep the pickles outside the repository.
+key, cues and detections; of a lookahead episode its result and contested points (the rollouts it
+ran are reported, not compared: an exact saving may drop them). Keep the pickles outside the
+repository.
 """
 
 import hashlib
@@ -30,8 +32,10 @@ def compare(a_path: str, b_path: str) -> int:
     if a.keys() != b.keys():
         print(f"different record sets: {len(a)} vs {len(b)}")
         return 1
-    bad = [k for k in a if a[k] != b[k]]
-    print(f"{len(a)} records, {len(bad)} differ")
+    cost = [k for k in a if k[0] == "rollouts"]  # what a lookahead cost may drop: not a record
+    bad = [k for k in a if a[k] != b[k] and k[0] != "rollouts"]
+    ra, rb = sum(a[k] for k in cost), sum(b[k] for k in cost)
+    print(f"{len(a) - len(cost)} records, {len(bad)} differ; lookahead rollouts {ra} vs {rb}")
     for k in bad[:5]:
         print("differs:", k)
     return 1 if bad else 0
@@ -150,9 +154,9 @@ def record(argv: list[str]) -> None:
                         )
                         records[("lookahead", sn, tn, task, seed, kg)] = (
                             res(lr.result),
-                            lr.rollouts,
                             lr.contested,
                         )
+                        records[("rollouts", sn, tn, task, seed, kg)] = lr.rollouts
                     ep = Episode(sc, team, task, seed)
                     o = oracle(ep, budget=60)
                     records[("oracle", sn, tn, task, seed)] = (
