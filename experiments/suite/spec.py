@@ -154,8 +154,9 @@ class Suite:
             "lookahead_holds": (
                 isinstance(self.lookahead_holds, list)
                 and bool(self.lookahead_holds)
-                and all(map(is_int, self.lookahead_holds)),
-                "a non-empty list of integers >= 0 (steps)",
+                and all(map(is_int, self.lookahead_holds))
+                and len(set(self.lookahead_holds)) == len(self.lookahead_holds),
+                "a non-empty list of distinct integers >= 0 (steps)",
             ),
             "workers": (is_int(self.workers), "an integer >= 0"),
             "curve_points": (is_int(self.curve_points, 1), "an integer >= 1"),

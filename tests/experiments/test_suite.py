@@ -239,6 +239,11 @@ def test_a_suite_on_another_map_with_a_three_driver_team_file(tmp_path, capsys):
             "calibration_seeds = [0, 10]",
             "calibration_seeds must be .* disjoint from test_seeds",
         ),
+        (
+            "lookahead_screen = 2",
+            "lookahead_screen = 2\nlookahead_holds = [0, 30, 0]",
+            "lookahead_holds must be a non-empty list of distinct integers",
+        ),
     ],
 )
 def test_a_badly_typed_suite_is_one_clear_error(tmp_path, old, new, message):

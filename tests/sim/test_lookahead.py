@@ -86,6 +86,8 @@ def test_a_base_driver_not_in_the_team_is_a_clear_error():
         LookaheadBudget(rollouts=2, screen=3)
     with pytest.raises(ValueError, match="holds"):
         LookaheadBudget(holds=())
+    with pytest.raises(ValueError, match="repeat"):
+        LookaheadBudget(holds=(0, 30, 0))
 
 
 def test_parallel_continuations_judge_every_driver_under_each_and_hold_the_driver():
