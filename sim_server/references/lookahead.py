@@ -80,7 +80,7 @@ class LookaheadBudget:
 @dataclass
 class LookaheadResult:
     result: EpisodeResult
-    rollouts: int  # rollouts run (every driver's, all points)
+    rollouts: int  # rollouts counted (every arm's, all points; one ended on a shared state counts)
     contested: int  # points where the screen disagreed and the full budget ran
 
 
