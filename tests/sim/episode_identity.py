@@ -29,13 +29,21 @@ def compare(a_path: str, b_path: str) -> int:
         a = pickle.load(f)
     with open(b_path, "rb") as f:
         b = pickle.load(f)
-    if a.keys() != b.keys():
-        print(f"different record sets: {len(a)} vs {len(b)}")
+
+    def records(x: dict) -> set:  # what a lookahead cost may drop ("rollouts") is not a record
+        return {k for k in x if k[0] != "rollouts"}
+
+    for x in (a, b):  # a set recorded before 16 Dec 2026 kept the rollouts in the record
+        for k, v in x.items():
+            if k[0] == "lookahead" and len(v) == 3:
+                x[k] = (v[0], v[2])
+
+    if records(a) != records(b):
+        print(f"different record sets: {len(records(a))} vs {len(records(b))}")
         return 1
-    cost = [k for k in a if k[0] == "rollouts"]  # what a lookahead cost may drop: not a record
-    bad = [k for k in a if a[k] != b[k] and k[0] != "rollouts"]
-    ra, rb = sum(a[k] for k in cost), sum(b[k] for k in cost)
-    print(f"{len(a) - len(cost)} records, {len(bad)} differ; lookahead rollouts {ra} vs {rb}")
+    bad = [k for k in records(a) if a[k] != b[k]]
+    ra, rb = (sum(v for k, v in x.items() if k[0] == "rollouts") for x in (a, b))
+    print(f"{len(records(a))} records, {len(bad)} differ; lookahead rollouts {ra} vs {rb}")
     for k in bad[:5]:
         print("differs:", k)
     return 1 if bad else 0
