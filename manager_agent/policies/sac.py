@@ -181,15 +181,34 @@ def resume_config(path: Path, saved: SACConfig, given: SACConfig | dict[str, Any
     return saved
 
 
-def mlp(inputs: int, hidden: int, outputs: int) -> nn.Sequential:
-    """Two hidden ReLU layers: small enough for ~20 us inference on one thread."""
-    return nn.Sequential(
-        nn.Linear(inputs, hidden),
-        nn.ReLU(),
-        nn.Linear(hidden, hidden),
-        nn.ReLU(),
-        nn.Linear(hidden, outputs),
-    )
+class MLP(nn.Sequential):
+    """Two hidden ReLU layers: small enough for ~20 us inference on one thread.
+
+    A Sequential (its state dict is a Sequential's: checkpoints keep their keys) whose forward
+    calls the three linear maps and the ReLUs itself: the very kernels the layer-by-layer
+    calls run, so the same numbers bit for bit, without six module calls' Python overhead per
+    forward (an update makes nine forwards of these small nets)."""
+
+    def __init__(self, inputs: int, hidden: int, outputs: int) -> None:
+        super().__init__(
+            nn.Linear(inputs, hidden),
+            nn.ReLU(),
+            nn.Linear(hidden, hidden),
+            nn.ReLU(),
+            nn.Linear(hidden, outputs),
+        )
+
+        self._linears = (self[0], self[2], self[4])  # a plain tuple: not registered again
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        first, second, out = self._linears
+        x = torch.relu(F.linear(x, first.weight, first.bias))
+        x = torch.relu(F.linear(x, second.weight, second.bias))
+        return F.linear(x, out.weight, out.bias)
+
+
+def mlp(inputs: int, hidden: int, outputs: int) -> MLP:
+    return MLP(inputs, hidden, outputs)
 
 
 class Actor(nn.Module):
@@ -231,6 +250,9 @@ class SACNets(nn.Module):
         self.actor_opt = adam(self.actor.parameters(), lr=cfg.actor_lr)
         self.critic_opt = adam([*self.q1.parameters(), *self.q2.parameters()], lr=cfg.critic_lr)
         self.alpha_opt = adam([self.log_alpha], lr=cfg.alpha_lr)
+        # each optimizer's parameters, listed once (not rebuilt by every update)
+        self.critic_params = [*self.q1.parameters(), *self.q2.parameters()]
+        self.actor_params = list(self.actor.parameters())
 
     @property
     def alpha(self) -> float:
@@ -250,13 +272,21 @@ def critic_loss(
     weights: torch.Tensor,
     gamma: float,
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """(L_Q, per-sample |TD error| for the new priorities)."""
-    alpha = nets.log_alpha.detach().exp()
+    """(L_Q, per-sample |TD error| for the new priorities).
+
+    A batch in which no transition bootstraps (every done is 1: always with the default
+    credit "every") skips V(s'), the actor's and both target critics' forwards: its term,
+    gamma (1 - d) V(s') = +-0, leaves every reward as it is, so the target is the rewards bit
+    for bit (if V(s') is finite: a NaN network is a failed run either way)."""
     with torch.no_grad():
-        next_probs, next_logp = nets.actor.dist(next_obs)
-        next_q = torch.min(nets.q1_targ(next_obs), nets.q2_targ(next_obs))
-        next_v = (next_probs * (next_q - alpha * next_logp)).sum(dim=-1)
-        target = rewards + gamma * (1.0 - dones) * next_v
+        if bootstraps(rewards, dones):
+            alpha = nets.log_alpha.detach().exp()
+            next_probs, next_logp = nets.actor.dist(next_obs)
+            next_q = torch.min(nets.q1_targ(next_obs), nets.q2_targ(next_obs))
+            next_v = (next_probs * (next_q - alpha * next_logp)).sum(dim=-1)
+            target = rewards + gamma * (1.0 - dones) * next_v
+        else:
+            target = rewards
     a = actions.long().unsqueeze(-1)
     q1_a = nets.q1(obs).gather(-1, a).squeeze(-1)
     q2_a = nets.q2(obs).gather(-1, a).squeeze(-1)
@@ -264,6 +294,12 @@ def critic_loss(
     loss = 0.5 * (weights * (td1.pow(2) + td2.pow(2))).mean()
     td = 0.5 * (td1.abs() + td2.abs()).detach()
     return loss, td
+
+
+def bootstraps(rewards: torch.Tensor, dones: torch.Tensor) -> bool:
+    """Whether the critic's target needs V(s'): some transition is not terminal, or a reward
+    is -0.0 (which adding the zero term gamma (1 - d) V(s') would make +0.0 when V(s') >= 0)."""
+    return bool((dones != 1.0).any() or ((rewards == 0.0) & rewards.signbit()).any())
 
 
 def actor_loss(nets: SACNets, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -286,12 +322,30 @@ def temperature_loss(
 # --- one update ---------------------------------------------------------------------------------
 
 
-def _step(opt: torch.optim.Optimizer, loss: torch.Tensor, params, clip: float) -> None:
-    opt.zero_grad(set_to_none=True)
+def _step(opt: torch.optim.Optimizer, loss: torch.Tensor, params: list, clip: float) -> None:
+    for p in params:  # opt.zero_grad(set_to_none=True), without its per-call overhead
+        p.grad = None
     loss.backward()
     if clip > 0:
-        nn.utils.clip_grad_norm_(params, clip)
+        clip_grad_norm(params, clip)
     opt.step()
+
+
+@torch.no_grad()
+def clip_grad_norm(params: list, max_norm: float) -> None:
+    """``nn.utils.clip_grad_norm_(params, max_norm)`` bit for bit (the same norm of the
+    per-tensor norms, the same factor min(max_norm / (norm + 1e-6), 1)), without its
+    multiplication by exactly 1 when the norm is within ``max_norm`` (most steps) and
+    without its generic grouping by device and type (all here are CPU float32)."""
+    grads = [p.grad for p in params if p.grad is not None]
+    total = torch.linalg.vector_norm(torch.stack(torch._foreach_norm(grads, 2.0)), 2.0)
+    factor = torch.clamp(max_norm / (total + 1e-6), max=1.0)
+    if factor.item() != 1.0:  # NaN too: then, as in torch, every gradient becomes NaN
+        torch._foreach_mul_(grads, factor)
+
+
+#: The statistics of one update, in the order update() returns them (besides the TD errors).
+UPDATE_STATS = ("critic_loss", "actor_loss", "alpha_loss", "alpha", "entropy")
 
 
 def update(nets: SACNets, batch: Mapping[str, Any]) -> dict[str, Any]:
@@ -305,19 +359,17 @@ def update(nets: SACNets, batch: Mapping[str, Any]) -> dict[str, Any]:
     q_loss, td = critic_loss(
         nets, t["obs"], t["actions"], t["rewards"], t["next_obs"], t["dones"], w, cfg.gamma
     )
-    _step(nets.critic_opt, q_loss, [*nets.q1.parameters(), *nets.q2.parameters()], cfg.grad_clip)
+    _step(nets.critic_opt, q_loss, nets.critic_params, cfg.grad_clip)
     pi_loss, probs, logp = actor_loss(nets, t["obs"])
-    _step(nets.actor_opt, pi_loss, list(nets.actor.parameters()), cfg.grad_clip)
+    _step(nets.actor_opt, pi_loss, nets.actor_params, cfg.grad_clip)
     a_loss = temperature_loss(nets.log_alpha, probs, logp, nets.target_entropy)
     if cfg.autotune:
         _step(nets.alpha_opt, a_loss, [nets.log_alpha], 0.0)
-    entropy = float(-(probs * logp).sum(dim=-1).mean().detach())
+    with torch.no_grad():  # one conversion to Python floats for all five statistics
+        entropy = -(probs * logp).sum(dim=-1).mean()
+        stats = torch.stack([q_loss, pi_loss, a_loss, nets.log_alpha.exp(), entropy]).tolist()
     return {
-        "critic_loss": float(q_loss.detach()),
-        "actor_loss": float(pi_loss.detach()),
-        "alpha_loss": float(a_loss.detach()),
-        "alpha": nets.alpha,
-        "entropy": entropy,
+        **dict(zip(UPDATE_STATS, stats, strict=True)),
         "td": td.numpy(),
     }
 

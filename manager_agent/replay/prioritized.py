@@ -77,10 +77,12 @@ class SumTree:
         indices, values = indices[last], values[last]
         nodes = self.nodes
         nodes[self._leaves + indices] = values
-        node = np.unique((self._leaves + indices) // 2)
-        while node[0] >= 1:
+        # level by level up to the root; a parent shared by several leaves is written several
+        # times with the same sum of its (already final) children, so no de-duplication
+        node = (self._leaves + indices) // 2
+        for _ in range(self._depth):
             nodes[node] = nodes[2 * node] + nodes[2 * node + 1]
-            node = np.unique(node // 2)
+            node //= 2
 
     def find(self, mass: float) -> int:
         """The leaf whose cumulative interval [prefix, prefix + value) contains ``mass``."""

@@ -12,7 +12,9 @@ from manager_agent.policies.sac import (
     SACConfig,
     SACNets,
     actor_loss,
+    clip_grad_norm,
     critic_loss,
+    mlp,
     soft_update,
     temperature_loss,
 )
@@ -141,3 +143,76 @@ def test_soft_update_moves_targets_by_tau(nets: SACNets) -> None:
     soft_update(nets, 0.25)
     want = 0.75 * before + 0.25 * nets.q1[4].weight
     assert torch.allclose(nets.q1_targ[4].weight, want)
+
+
+def random_batch(n: int, dones: list[float], seed: int = 0) -> tuple[torch.Tensor, ...]:
+    g = torch.Generator().manual_seed(seed)
+    obs, next_obs = torch.randn(n, 2, generator=g), torch.randn(n, 2, generator=g)
+    actions = torch.randint(0, 2, (n,), generator=g)
+    rewards, weights = torch.randn(n, generator=g), torch.rand(n, generator=g)
+    return obs, actions, rewards, next_obs, torch.tensor(dones), weights
+
+
+def bootstrapped_target(nets: SACNets, rewards, next_obs, dones, gamma) -> torch.Tensor:
+    """The target as the critic's loss computed it before it learned to skip V(s')."""
+    alpha = nets.log_alpha.detach().exp()
+    with torch.no_grad():
+        next_probs, next_logp = nets.actor.dist(next_obs)
+        next_q = torch.min(nets.q1_targ(next_obs), nets.q2_targ(next_obs))
+        next_v = (next_probs * (next_q - alpha * next_logp)).sum(dim=-1)
+        return rewards + gamma * (1.0 - dones) * next_v
+
+
+def test_a_batch_that_never_bootstraps_gives_the_bootstrapped_numbers_bit_for_bit() -> None:
+    torch.manual_seed(1)
+    nets = SACNets(2, 2, SACConfig(hidden=8, gamma=GAMMA))
+    obs, actions, rewards, next_obs, dones, weights = random_batch(64, [1.0] * 64)
+    loss, td = critic_loss(nets, obs, actions, rewards, next_obs, dones, weights, GAMMA)
+    y = bootstrapped_target(nets, rewards, next_obs, dones, GAMMA)
+    a = actions.unsqueeze(-1)
+    td1 = nets.q1(obs).gather(-1, a).squeeze(-1) - y
+    td2 = nets.q2(obs).gather(-1, a).squeeze(-1) - y
+    want = 0.5 * (weights * (td1.pow(2) + td2.pow(2))).mean()
+    assert loss.detach().numpy().tobytes() == want.detach().numpy().tobytes()
+    assert td.numpy().tobytes() == (0.5 * (td1.abs() + td2.abs())).detach().numpy().tobytes()
+
+
+@pytest.mark.parametrize(
+    ("dones", "reward0", "reads_next"),
+    [([1.0, 1.0], 0.5, False), ([1.0, 0.0], 0.5, True), ([1.0, 1.0], -0.0, True)],
+)
+def test_only_a_batch_that_bootstraps_reads_the_target_critics(
+    nets: SACNets, dones, reward0, reads_next
+) -> None:
+    """Target critics of NaN show whether V(s') was computed: skipped only when every done is 1
+    and no reward is -0.0 (which the zero term would make +0.0)."""
+    with torch.no_grad():
+        for p in nets.q1_targ.parameters():
+            p.fill_(float("nan"))
+    rewards = t([reward0, -0.5])
+    loss, _ = critic_loss(
+        nets, t(OBS), t(ACTIONS, torch.int64), rewards, t(NEXT), t(dones), t(WEIGHTS), GAMMA
+    )
+    assert bool(loss.isnan()) is reads_next
+
+
+def test_clip_grad_norm_is_torchs_bit_for_bit() -> None:
+    g = torch.Generator().manual_seed(0)
+    for scale in (1e-3, 1.0, 30.0, 1e4, float("nan")):
+        params = [torch.nn.Parameter(torch.zeros(s)) for s in ((8, 3), (8,), (2, 8))]
+        grads = [torch.randn(p.shape, generator=g) * scale for p in params]
+        mine = [p.detach().clone().requires_grad_() for p in params]
+        for p, q, gr in zip(params, mine, grads, strict=True):
+            p.grad, q.grad = gr.clone(), gr.clone()
+        torch.nn.utils.clip_grad_norm_(params, 10.0)
+        clip_grad_norm(mine, 10.0)
+        for p, q in zip(params, mine, strict=True):
+            assert p.grad.numpy().tobytes() == q.grad.numpy().tobytes(), scale
+
+
+def test_mlp_forward_is_the_layer_by_layer_one_bit_for_bit() -> None:
+    net = mlp(5, 16, 3)
+    x = torch.randn(64, 5, generator=torch.Generator().manual_seed(2))
+    layered = torch.nn.Sequential.forward(net, x)
+    assert net(x).detach().numpy().tobytes() == layered.detach().numpy().tobytes()
+    assert list(net.state_dict()) == [f"{i}.{k}" for i in (0, 2, 4) for k in ("weight", "bias")]
