@@ -328,7 +328,42 @@ def _step(opt: torch.optim.Optimizer, loss: torch.Tensor, params: list, clip: fl
     loss.backward()
     if clip > 0:
         clip_grad_norm(params, clip)
-    opt.step()
+    adam_step(opt)
+
+
+@torch.no_grad()
+def adam_step(opt: torch.optim.Optimizer) -> None:
+    """``opt.step()`` of these fused Adams, bit for bit: the two kernels it ends in (every
+    state's step += 1, then the fused update), without the Python around them (hooks,
+    profiling, dynamo guards, grouping, lazy state): ~0.4 ms per call, 3 calls an update.
+    The first step (which creates the state) and any other kind of Adam are opt.step()."""
+    (group,) = opt.param_groups
+    params = [p for p in group["params"] if p.grad is not None]
+    states = [opt.state.get(p) for p in params]
+    plain = not (group["amsgrad"] or group["maximize"] or group["decoupled_weight_decay"])
+    if not (params and all(states) and group["fused"] and plain and not group["capturable"]):
+        opt.step()
+        return
+    steps = [st["step"] for st in states]
+    torch._foreach_add_(steps, 1)
+    beta1, beta2 = group["betas"]
+    torch._fused_adam_(
+        params,
+        [p.grad for p in params],
+        [st["exp_avg"] for st in states],
+        [st["exp_avg_sq"] for st in states],
+        [],
+        steps,
+        amsgrad=False,
+        lr=group["lr"],
+        beta1=beta1,
+        beta2=beta2,
+        weight_decay=group["weight_decay"],
+        eps=group["eps"],
+        maximize=False,
+        grad_scale=None,
+        found_inf=None,
+    )
 
 
 @torch.no_grad()

@@ -3,6 +3,7 @@ two-sample batch, with networks whose weights are fixed so each is an affine map
 
 from __future__ import annotations
 
+import copy
 import math
 
 import pytest
@@ -12,6 +13,7 @@ from manager_agent.policies.sac import (
     SACConfig,
     SACNets,
     actor_loss,
+    adam_step,
     clip_grad_norm,
     critic_loss,
     mlp,
@@ -216,3 +218,31 @@ def test_mlp_forward_is_the_layer_by_layer_one_bit_for_bit() -> None:
     layered = torch.nn.Sequential.forward(net, x)
     assert net(x).detach().numpy().tobytes() == layered.detach().numpy().tobytes()
     assert list(net.state_dict()) == [f"{i}.{k}" for i in (0, 2, 4) for k in ("weight", "bias")]
+
+
+@pytest.mark.parametrize("weight_decay", [0.0, 0.01])
+def test_adam_step_is_torchs_bit_for_bit(weight_decay: float) -> None:
+    """Ten steps of adam_step and of Adam.step on the same gradients, the state reloaded
+    halfway (as a resumed run does): the same parameters and state, byte for byte."""
+    g = torch.Generator().manual_seed(3)
+    mine, theirs = mlp(4, 8, 2), mlp(4, 8, 2)
+    theirs.load_state_dict(mine.state_dict())
+
+    def adam(net):
+        return torch.optim.Adam(net.parameters(), lr=1e-3, weight_decay=weight_decay, fused=True)
+
+    opt_mine, opt_theirs = adam(mine), adam(theirs)
+    for k in range(10):
+        grads = [torch.randn(p.shape, generator=g) for p in mine.parameters()]
+        for net, gr in ((mine, grads), (theirs, grads)):
+            for p, x in zip(net.parameters(), gr, strict=True):
+                p.grad = x.clone()
+        adam_step(opt_mine)
+        opt_theirs.step()
+        if k == 4:
+            opt_mine = adam(mine)
+            opt_mine.load_state_dict(copy.deepcopy(opt_theirs.state_dict()))  # as from a file
+    for a, b in zip(mine.parameters(), theirs.parameters(), strict=True):
+        assert a.detach().numpy().tobytes() == b.detach().numpy().tobytes()
+    for a, b in zip(opt_mine.state.values(), opt_theirs.state.values(), strict=True):
+        assert all(a[k].numpy().tobytes() == b[k].numpy().tobytes() for k in a)
