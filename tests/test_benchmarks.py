@@ -71,6 +71,25 @@ def test_sac_latency_times_decide_against_a_bare_forward():
     assert "decide() greedy:  p50" in out and "bare actor forward: p50" in out
 
 
+def test_sac_training_against_its_own_tree_trains_the_same_networks():
+    root = str(Path(__file__).resolve().parents[1])
+    out = _run("sac_training", "--episodes", "62", "--rounds", "1", "--against", root)
+    res = json.loads(out.splitlines()[-1])
+    assert res["identical"] is True and len(res["this"]["digests"]) == 1
+    assert res["ms_per_update_ratio"] > 0 and len(res["load"]) == 2
+
+
+def test_sac_training_digest_sees_one_changed_byte_and_ignores_the_wall_time():
+    import torch
+
+    from benchmarks.sac_training import digest
+
+    state = {"wall_s": 1.0, "nets": {"w": torch.zeros(3)}, "rng": [1, (2, 3)]}
+    same = {**state, "wall_s": 2.0}
+    other = {**state, "nets": {"w": torch.tensor([0.0, 0.0, -0.0])}}
+    assert digest(state) == digest(same) != digest(other)
+
+
 @pytest.mark.parametrize(
     "args",
     [
