@@ -35,6 +35,7 @@ from torch import nn
 
 from manager_agent.features import FEATURE_KINDS
 from manager_agent.learning.credit import CREDITS
+from manager_agent.learning.optim import gradient_step
 
 
 @dataclass
@@ -322,63 +323,6 @@ def temperature_loss(
 # --- one update ---------------------------------------------------------------------------------
 
 
-def _step(opt: torch.optim.Optimizer, loss: torch.Tensor, params: list, clip: float) -> None:
-    for p in params:  # opt.zero_grad(set_to_none=True), without its per-call overhead
-        p.grad = None
-    loss.backward()
-    if clip > 0:
-        clip_grad_norm(params, clip)
-    adam_step(opt)
-
-
-@torch.no_grad()
-def adam_step(opt: torch.optim.Optimizer) -> None:
-    """``opt.step()`` of these fused Adams, bit for bit: the two kernels it ends in (every
-    state's step += 1, then the fused update), without the Python around them (hooks,
-    profiling, dynamo guards, grouping, lazy state): ~0.4 ms per call, 3 calls an update.
-    The first step (which creates the state) and any other kind of Adam are opt.step()."""
-    (group,) = opt.param_groups
-    params = [p for p in group["params"] if p.grad is not None]
-    states = [opt.state.get(p) for p in params]
-    plain = not (group["amsgrad"] or group["maximize"] or group["decoupled_weight_decay"])
-    if not (params and all(states) and group["fused"] and plain and not group["capturable"]):
-        opt.step()
-        return
-    steps = [st["step"] for st in states]
-    torch._foreach_add_(steps, 1)
-    beta1, beta2 = group["betas"]
-    torch._fused_adam_(
-        params,
-        [p.grad for p in params],
-        [st["exp_avg"] for st in states],
-        [st["exp_avg_sq"] for st in states],
-        [],
-        steps,
-        amsgrad=False,
-        lr=group["lr"],
-        beta1=beta1,
-        beta2=beta2,
-        weight_decay=group["weight_decay"],
-        eps=group["eps"],
-        maximize=False,
-        grad_scale=None,
-        found_inf=None,
-    )
-
-
-@torch.no_grad()
-def clip_grad_norm(params: list, max_norm: float) -> None:
-    """``nn.utils.clip_grad_norm_(params, max_norm)`` bit for bit (the same norm of the
-    per-tensor norms, the same factor min(max_norm / (norm + 1e-6), 1)), without its
-    multiplication by exactly 1 when the norm is within ``max_norm`` (most steps) and
-    without its generic grouping by device and type (all here are CPU float32)."""
-    grads = [p.grad for p in params if p.grad is not None]
-    total = torch.linalg.vector_norm(torch.stack(torch._foreach_norm(grads, 2.0)), 2.0)
-    factor = torch.clamp(max_norm / (total + 1e-6), max=1.0)
-    if factor.item() != 1.0:  # NaN too: then, as in torch, every gradient becomes NaN
-        torch._foreach_mul_(grads, factor)
-
-
 #: The statistics of one update, in the order update() returns them (besides the TD errors).
 UPDATE_STATS = ("critic_loss", "actor_loss", "alpha_loss", "alpha", "entropy")
 
@@ -394,12 +338,12 @@ def update(nets: SACNets, batch: Mapping[str, Any]) -> dict[str, Any]:
     q_loss, td = critic_loss(
         nets, t["obs"], t["actions"], t["rewards"], t["next_obs"], t["dones"], w, cfg.gamma
     )
-    _step(nets.critic_opt, q_loss, nets.critic_params, cfg.grad_clip)
+    gradient_step(nets.critic_opt, q_loss, nets.critic_params, cfg.grad_clip)
     pi_loss, probs, logp = actor_loss(nets, t["obs"])
-    _step(nets.actor_opt, pi_loss, nets.actor_params, cfg.grad_clip)
+    gradient_step(nets.actor_opt, pi_loss, nets.actor_params, cfg.grad_clip)
     a_loss = temperature_loss(nets.log_alpha, probs, logp, nets.target_entropy)
     if cfg.autotune:
-        _step(nets.alpha_opt, a_loss, [nets.log_alpha], 0.0)
+        gradient_step(nets.alpha_opt, a_loss, [nets.log_alpha], 0.0)
     with torch.no_grad():  # one conversion to Python floats for all five statistics
         entropy = -(probs * logp).sum(dim=-1).mean()
         stats = torch.stack([q_loss, pi_loss, a_loss, nets.log_alpha.exp(), entropy]).tolist()

@@ -9,12 +9,11 @@ import math
 import pytest
 import torch
 
+from manager_agent.learning.optim import adam_step, clip_grad_norm
 from manager_agent.policies.sac import (
     SACConfig,
     SACNets,
     actor_loss,
-    adam_step,
-    clip_grad_norm,
     critic_loss,
     mlp,
     soft_update,
