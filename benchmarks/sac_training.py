@@ -1,6 +1,7 @@
 """SAC training speed: one team's training in-process as the suite's SAC cell runs it (660
 episodes: 20 solo per driver, 20 random, 16 gradient steps after each learning episode), its
-wall time and ms per update, against another source tree's code in the same run.
+wall time and ms per update (wall and CPU: on a shared machine the CPU time is the steadier
+figure), against another source tree's code in the same run.
 
     hybrid-bench sac_training [--team distracted_none] [--episodes 660] [--seed 0]
                               [--rounds 3] [--against TREE]
@@ -59,21 +60,24 @@ def train_once(team_name: str, episodes: int, seed: int) -> dict[str, object]:
     from sim_server.teams import load_team
 
     manager = SACManager(seed=seed, solo_episodes=20, random_episodes=20)
-    inner, spent = manager.train, [0.0]
+    inner, spent, cpu = manager.train, [0.0], [0.0]
 
     def timed(steps: int) -> dict[str, float]:
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         out = inner(steps)
         spent[0] += time.perf_counter() - t
+        cpu[0] += time.process_time() - c
         return out
 
     manager.train = timed  # type: ignore[method-assign]
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     train(manager, load_team(team_name), Scenario(), episodes)
-    wall = time.perf_counter() - t0
+    wall, total_cpu = time.perf_counter() - t0, time.process_time() - c0
     return {
         "wall_s": wall,
+        "cpu_s": total_cpu,
         "update_s": spent[0],
+        "update_cpu_s": cpu[0],
         "updates": manager.updates,
         "digest": digest(manager.state()),
     }
@@ -115,17 +119,16 @@ def main(argv: list[str]) -> int:
         load.append(os.getloadavg()[0])
     result: dict[str, object] = {"team": args.team, "episodes": args.episodes, "load": load}
     for name, rs in runs.items():
-        walls = [float(x["wall_s"]) for x in rs]
-        per_update = [1e3 * float(x["update_s"]) / max(1, int(x["updates"])) for x in rs]
-        print(f"{name} ({sides[name]}): wall s {spread(walls)}; ms/update {spread(per_update)}")
-        result[name] = {
-            "wall_s": walls,
-            "ms_per_update": per_update,
-            "digests": sorted({str(x["digest"]) for x in rs}),
-        }
+        per = {"wall_s": [float(x["wall_s"]) for x in rs], "cpu_s": [float(x["cpu_s"]) for x in rs]}
+        for key, spent in (("ms_per_update", "update_s"), ("cpu_ms_per_update", "update_cpu_s")):
+            per[key] = [1e3 * float(x[spent]) / max(1, int(x["updates"])) for x in rs]
+        print(f"{name} ({sides[name]}):")
+        for key, values in per.items():
+            print(f"  {key}: {spread(values)}")
+        result[name] = {**per, "digests": sorted({str(x["digest"]) for x in rs})}
     if args.against:
         this, other = result["this"], result["against"]
-        for key in ("wall_s", "ms_per_update"):
+        for key in ("wall_s", "cpu_s", "ms_per_update", "cpu_ms_per_update"):
             ratio = statistics.median(this[key]) / statistics.median(other[key])
             result[f"{key}_ratio"] = ratio
             print(f"{key} ratio (this / against, medians): {ratio:.3f}")
