@@ -12,9 +12,9 @@ from __future__ import annotations
 
 import time
 
-import numpy as np
 import torch
 
+from benchmarks import quantile
 from experiments.stats import mcnemar
 from experiments.train_inprocess import (
     heldout_seeds,
@@ -32,8 +32,8 @@ from sim_server.teams import load_team
 
 
 def percentiles(samples_ns: list[int]) -> tuple[float, float]:
-    a = np.asarray(samples_ns, dtype=np.float64) / 1e3
-    return float(np.percentile(a, 50)), float(np.percentile(a, 99))
+    """(p50, p99) in µs."""
+    return quantile(samples_ns, 0.5) / 1e3, quantile(samples_ns, 0.99) / 1e3
 
 
 def collect_events(team, scenario, n: int) -> list:
