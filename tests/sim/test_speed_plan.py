@@ -124,13 +124,7 @@ def test_a_body_left_at_its_pose_reports_the_contacts_of_one_set_again():
     rng = random.Random(900_017)
     cars = [Car(i, CLOSE, 0.0, 0.0, (0, 0, 0)) for i in range(4)]
     fast = CarBodies(cars)
-    world = b2World(gravity=(0.0, 0.0), doSleep=False)
-    bodies = []
-    for car in cars:
-        body = world.CreateDynamicBody(position=(0.0, 0.0), fixedRotation=True, allowSleep=False)
-        body.CreatePolygonFixture(box=(car.length / 2, car.width / 2), density=1.0, isSensor=True)
-        body.userData = car.id
-        bodies.append(body)
+    world, bodies = _reference_world(cars)
     poses = [(rng.uniform(0, 20), rng.uniform(0, 5), rng.uniform(-3, 3)) for _ in cars]
     touched = 0
     for _ in range(400):
