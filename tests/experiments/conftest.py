@@ -1,13 +1,9 @@
-"""What the suite's tests share: a small suite file, and a suite folder's cells read back
-without what differs by nature between two runs of the same cells."""
+"""What the suite's tests share: a small suite file and its runs (the cells read back:
+suite_testlib.py)."""
 
 from __future__ import annotations
 
-import csv
-import io
-import json
 from pathlib import Path
-from typing import Any
 
 import pytest
 
@@ -33,11 +29,6 @@ solo_episodes = 2
 random_episodes = 2
 """
 
-#: Fields that differ between two runs of the same cell by nature: what produced a results
-#: file (commit, versions, platform: the same here, not on a cluster of other machines) and
-#: wall times (a SAC training's log, CSV and checkpoint).
-BY_NATURE = ("provenance", "wall_s")
-
 
 @pytest.fixture
 def small_suite(tmp_path: Path) -> Path:
@@ -59,47 +50,3 @@ def local_runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     for workers, out in (("1", runs["one"]), ("2", runs["two"])):
         assert main([str(suite), "--out", str(out), "--workers", workers, "-q"]) == 0
     return runs
-
-
-def cell_files(out: Path) -> dict[str, Any]:
-    """Every file under ``out/cells`` (each file of a folder too) by relative path, read back
-    without the fields of :data:`BY_NATURE`; the ``*.time.json`` records (where and how long
-    each cell ran) left out."""
-    files: dict[str, Any] = {}
-    for path in sorted((out / "cells").rglob("*")):
-        rel = path.relative_to(out / "cells").as_posix()
-        if path.is_dir() or rel.endswith(".time.json"):
-            continue
-        if path.suffix == ".jsonl":
-            files[rel] = [_drop(json.loads(line)) for line in path.read_text().splitlines()]
-        elif path.suffix == ".json":
-            files[rel] = json.loads(path.read_text())
-        elif path.suffix == ".csv":
-            rows = list(csv.DictReader(io.StringIO(path.read_text())))
-            files[rel] = [_drop(r) for r in rows]
-        elif path.suffix == ".pt":
-            import torch
-
-            files[rel] = _tensors(_drop(torch.load(path, weights_only=False)))
-        else:
-            files[rel] = path.read_bytes()
-    return files
-
-
-def _drop(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {k: _drop(v) for k, v in x.items() if k not in BY_NATURE}
-    if isinstance(x, list):
-        return [_drop(v) for v in x]
-    return x
-
-
-def _tensors(x: Any) -> Any:
-    """Tensors as nested lists, so that ``==`` compares their values."""
-    if isinstance(x, dict):
-        return {k: _tensors(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [_tensors(v) for v in x]
-    if hasattr(x, "tolist"):
-        return x.tolist()
-    return x

@@ -8,7 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from conftest import cell_files
+from suite_testlib import cell_files
 
 from experiments.suite import main
 from experiments.suite.ray_executor import MISSING_RAY

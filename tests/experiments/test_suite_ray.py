@@ -9,7 +9,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from conftest import cell_files
+from suite_testlib import cell_files
 
 from experiments.suite import main
 
