@@ -37,10 +37,6 @@ class Exchange:
         self._done.release()  # last: the waiter needs the GIL as soon as it wakes
         return True
 
-    def settled(self) -> bool:
-        """Whether somebody settled it (its fields are set): a ``wait`` returns at once."""
-        return not self._done.locked()
-
     def wait(self, timeout_s: float) -> None:
         """Return once settled, settling as a timeout (result None) when it runs out."""
         if not self._done.acquire(timeout=timeout_s) and not self.settle(None):

@@ -33,7 +33,6 @@ from protocol.messages import (
     Hello,
     Intervention,
 )
-from protocol.replies import ReplyQueue
 from protocol.stats import SimulatorStats, stats_to_wire
 
 #: How many recently finished (episode, seq) exchanges a simulator remembers, to tell a
@@ -117,10 +116,7 @@ class SimulatorLink(OneInstance, BaseLink):
                     keys.event(sim), congestion_control=block, express=express
                 )
             )
-            # Delegations wait in a FIFO the simulator's thread reads (protocol/replies.py).
-            self._replies = self._declare(
-                ReplyQueue(session, keys.delegation(sim), self._take_delegation, sim)
-            )
+            self._declare(session.declare_subscriber(keys.delegation(sim), self._on_delegation))
             self._declare(
                 session.declare_queryable(self._hello_key, self._guard(self._on_hello_query))
             )
@@ -212,7 +208,7 @@ class SimulatorLink(OneInstance, BaseLink):
             timeout_s = max(0.0, ex.deadline - time.monotonic())
         elif not 0.0 <= timeout_s <= threading.TIMEOUT_MAX:  # a negative one waits for ever
             raise ValueError(f"timeout_s must be >= 0 and finite, got {timeout_s!r}")
-        self._replies.wait(ex, timeout_s)
+        ex.wait(timeout_s)
         result, aborted = ex.result, ex.aborted
         self._remember(key, "answered" if result is not None else "timeout")
         del self._exchanges[key]
@@ -285,15 +281,15 @@ class SimulatorLink(OneInstance, BaseLink):
         ):  # amortised pruning: keep the newest RECENT_EXCHANGES
             self._recent = dict(list(recent.items())[-RECENT_EXCHANGES:])
 
-    # --- delegations and callbacks (Zenoh threads) ------------------------------------------------
+    # --- callbacks (Zenoh threads) ----------------------------------------------------------------
     def _manager_present(self) -> bool:
         if self.accept_from is not None:
             return self.accept_from in self._managers
         return bool(self._managers)
 
-    def _take_delegation(self, sample: zenoh.Sample) -> None:
-        # The simulator's hot path: one flat function. It runs under the reply queue's lock
-        # (on the simulator's thread or the queue's helper), the only writer of its counters.
+    def _on_delegation(self, sample: zenoh.Sample) -> None:
+        # The simulator's hot callback: one flat function (every frame costs on a cold cache).
+        # Its counters are written on this thread only (one thread per Zenoh subscriber).
         try:
             data = sample.payload.to_bytes()
             try:
