@@ -137,14 +137,7 @@ def test_a_body_left_at_its_pose_reports_the_contacts_of_one_set_again():
                     h + rng.uniform(-0.3, 0.3),
                 )
         fast.place(list(poses))
-        for body, (x, y, h) in zip(bodies, poses, strict=True):
-            body.transform = ((x, y), h)
-        world.Step(0.1, 1, 1)
-        slow = sorted(
-            tuple(sorted((c.fixtureA.body.userData, c.fixtureB.body.userData)))
-            for c in world.contacts
-            if c.touching
-        )
+        slow = _touching_after_step(world, bodies, poses)
         got = fast.step(0.1)
         assert got == slow
         touched += bool(got)
@@ -162,6 +155,19 @@ def _reference_world(cars: list[Car]) -> tuple[b2World, list]:
     return world, bodies
 
 
+def _touching_after_step(world: b2World, bodies: list, poses: list) -> list[tuple[int, int]]:
+    """The reference: every body set to its pose, one Box2D step, the touching pairs of car
+    ids (sorted)."""
+    for body, (x, y, h) in zip(bodies, poses, strict=True):
+        body.transform = ((x, y), h)
+    world.Step(0.1, 1, 1)
+    return sorted(
+        tuple(sorted((c.fixtureA.body.userData, c.fixtureB.body.userData)))
+        for c in world.contacts
+        if c.touching
+    )
+
+
 def test_contacts_with_box2d_left_waiting_while_apart_are_a_world_stepped_every_step():
     """An episode asks Box2D only while two cars are near; a world whose bodies are set and
     stepped at every step reports the same touching pairs at every step (the team's, and the
@@ -177,15 +183,7 @@ def test_contacts_with_box2d_left_waiting_while_apart_are_a_world_stepped_every_
                 worlds.append(_reference_world(ep.cars))
                 worlds.append(ep._state.bg_collisions)
             (world, bodies), before = worlds[0], worlds[1]
-            for body, car in zip(bodies, ep.cars, strict=True):
-                x, y, h = car.path.pose(car.s)
-                body.transform = ((x, y), h)
-            world.Step(0.1, 1, 1)
-            pairs = sorted(
-                tuple(sorted((c.fixtureA.body.userData, c.fixtureB.body.userData)))
-                for c in world.contacts
-                if c.touching
-            )
+            pairs = _touching_after_step(world, bodies, [car.path.pose(car.s) for car in ep.cars])
             st_ = ep._state
             assert list(st_.contacts) == [c for c in pairs if 0 in c]
             assert st_.bg_collisions - before == len(pairs) - len(st_.contacts)
