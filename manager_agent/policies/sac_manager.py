@@ -1,11 +1,9 @@
 """The SAC manager: discrete SAC with prioritized replay behind the Manager interface.
 
-Schedule (docs/design.md, "Training"; counted in finished episodes; one manager per team, all tasks):
-
-1. ``solo_episodes`` per driver, in hello order: always that driver (the manager only observes);
-2. ``random_episodes``: a uniformly random driver at each decision;
-3. learning: the driver is sampled from pi(.|s); after each episode, ``updates_per_episode``
-   gradient steps on batches from the prioritized replay, then a soft target update.
+Schedule (``sac_schedule``; one manager per team, all tasks): solo episodes per driver, random
+ones, then learning: the driver sampled from pi(.|s), and after each episode
+``updates_per_episode`` gradient steps on batches from the prioritized replay, then a soft
+target update.
 
 Every finished episode, of every phase, goes into the replay. ``greedy=True`` is evaluation: the
 argmax of pi, no schedule, no learning. ``first_choice=True`` (with ``greedy``) keeps the
@@ -31,7 +29,6 @@ from __future__ import annotations
 import random
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -50,6 +47,13 @@ from manager_agent.policies.sac import (
     soft_update,
     update,
 )
+from manager_agent.policies.sac_schedule import (
+    UNCOUNTED,
+    Trace,
+    episode_rng,
+    imposed_action,
+    phase_at,
+)
 from manager_agent.replay.prioritized import PrioritizedReplay
 from protocol import Hello, Intervention
 
@@ -60,20 +64,6 @@ CHECKPOINT_FORMAT = 3
 READS_FORMATS = (2, 3)
 NETS = ("actor", "q1", "q2", "q1_targ", "q2_targ")
 OPTIMIZERS = ("actor_opt", "critic_opt", "alpha_opt")
-#: Phases of episodes the manager never learns from, which take no place in the schedule.
-_UNCOUNTED = ("greedy", "partial")
-
-
-@dataclass
-class _Trace:
-    """One open episode: its observations and chosen action indices, in order, and the random
-    stream of its draws (random driver, sampling from pi)."""
-
-    phase: str
-    rng: random.Random
-    obs: list[tuple[float, ...]] = field(default_factory=list)
-    actions: list[int] = field(default_factory=list)
-    first: int | None = None  # the episode's first action (kept throughout with first_choice)
 
 
 class SACManager(Manager):
@@ -121,7 +111,7 @@ class SACManager(Manager):
         self.drivers: tuple[str, ...] = ()
         self.episodes_done = 0
         self.updates = 0
-        self._open: dict[tuple[str, int], _Trace] = {}
+        self._open: dict[tuple[str, int], Trace] = {}
         self._t0 = time.perf_counter()
         resume_after = None
         if checkpoint is None:
@@ -193,33 +183,22 @@ class SACManager(Manager):
         those in flight that will count (a simulator may run several at once, README
         "Concurrent episodes"; with one at a time this is ``episodes_done``). An attempt the
         simulator drops is no longer open, so its rerun takes the same position again."""
-        return self.episodes_done + sum(t.phase not in _UNCOUNTED for t in self._open.values())
+        return self.episodes_done + sum(t.phase not in UNCOUNTED for t in self._open.values())
 
     def phase(self) -> str:
         """The schedule phase of the next episode to start."""
         if self.greedy:
             return "greedy"
-        if not self.drivers:  # no hello yet: the drivers (and so the solo phases) are unknown
-            return "solo" if self.cfg.solo_episodes > 0 else "random"
-        n_solo = self.cfg.solo_episodes * len(self.drivers)
-        position = self._position()
-        if position < n_solo:
-            return f"solo:{self.drivers[position // self.cfg.solo_episodes]}"
-        if position < n_solo + self.cfg.random_episodes:
-            return "random"
-        return "learn"
+        cfg = self.cfg
+        return phase_at(self._position(), self.drivers, cfg.solo_episodes, cfg.random_episodes)
 
     # ------------------------------------------------------------------ Manager interface
     def episode_start(self, hello: Hello, event: Intervention) -> None:
         self._ensure(hello)
-        self._open[(event.sim_id, event.episode)] = _Trace(self.phase(), self._episode_rng(event))
+        self._open[(event.sim_id, event.episode)] = Trace(self.phase(), self._episode_rng(event))
 
     def _episode_rng(self, event: Intervention) -> random.Random:
-        """The episode's own random stream, a function of the manager's seed, the schedule
-        position and the episode's task and seed: an attempt the simulator aborts and runs
-        again (a late reply under load) replays the same draws, so a dropped attempt never
-        shifts the draws of every later episode (which made runs irreproducible)."""
-        return random.Random(f"{self.seed}/{self._position()}/{event.task}/{event.seed}")
+        return episode_rng(self.seed, self._position(), event.task, event.seed)
 
     def decide(self, decision: Decision) -> str:
         return self.decide_batch([decision])[0]
@@ -251,7 +230,7 @@ class SACManager(Manager):
             out.append(self.drivers[action])
         return out
 
-    def _schedule(self, decision: Decision) -> tuple[_Trace, int | None]:
+    def _schedule(self, decision: Decision) -> tuple[Trace, int | None]:
         """The episode's trace, and the action its schedule phase imposes (None: the policy)."""
         event = decision.event
         key = (event.sim_id, event.episode)
@@ -259,15 +238,8 @@ class SACManager(Manager):
         if trace is None:  # joined mid-episode: act, but this episode is never learned from
             self._ensure(decision.hello)
             phase = "partial" if not self.greedy else "greedy"
-            trace = self._open[key] = _Trace(phase, self._episode_rng(event))
-        phase = trace.phase
-        if self.first_choice and trace.first is not None:
-            return trace, trace.first
-        if phase.startswith("solo:"):
-            return trace, self.drivers.index(phase[5:])
-        if phase == "random":
-            return trace, trace.rng.randrange(len(self.drivers))
-        return trace, None
+            trace = self._open[key] = Trace(phase, self._episode_rng(event))
+        return trace, imposed_action(trace, self.drivers, self.first_choice)
 
     def act(self, obs: tuple[float, ...] | list[float], greedy: bool = False) -> int:
         """The action index: argmax of pi when greedy, else a draw from pi (own RNG)."""
@@ -300,7 +272,7 @@ class SACManager(Manager):
 
     def episode_end(self, hello: Hello, event: Intervention, reward: float) -> None:
         trace = self._open.pop((event.sim_id, event.episode), None)
-        if trace is None or trace.phase in _UNCOUNTED:
+        if trace is None or trace.phase in UNCOUNTED:
             return
         self._store(trace, self._input(event.obs), reward)
         self.episodes_done += 1
@@ -336,7 +308,7 @@ class SACManager(Manager):
         self._log.close()
 
     # ------------------------------------------------------------------ learning
-    def _store(self, trace: _Trace, terminal_obs: tuple[float, ...], reward: float) -> None:
+    def _store(self, trace: Trace, terminal_obs: tuple[float, ...], reward: float) -> None:
         """The episode's transitions under the credit scheme (manager_agent.learning.credit)."""
         assert self.replay is not None
         for t in transitions(trace.obs, trace.actions, terminal_obs, reward, self.cfg.credit):
