@@ -245,6 +245,13 @@ class Lab:
             argv += ["--manager-config", str(path)]
         return self.start(manager_id, argv + list(extra))
 
+    def gate_manager(self, hold_s: float, **kwargs: Any) -> tuple[Proc, Path]:
+        """A ``manager-agent`` that stalls ``hold_s`` once mid-episode (process_gate_manager.py),
+        and the marker file it writes when it does."""
+        marker = self.tmp / "held.json"
+        config = {"marker": str(marker), "hold_s": hold_s}
+        return self.manager("process_gate_manager:GateManager", config=config, **kwargs), marker
+
     def wait_ready(self, proc: Proc, text: str, timeout_s: float = 15.0) -> None:
         """Wait until ``text`` appears in the process's stderr or stdout."""
         self.wait_for(

@@ -104,13 +104,7 @@ def test_k_episodes_at_once_record_the_episodes_of_one_at_a_time(lab):
 
 def test_a_manager_killed_with_k_episodes_in_flight_aborts_them_all_and_they_rerun(lab):
     endpoint = lab.endpoint()
-    marker = lab.tmp / "held.json"
-    gate = lab.manager(
-        "process_gate_manager:GateManager",
-        manager_id="mgr-1",
-        listen=[endpoint],
-        config={"marker": str(marker), "hold_s": 60.0},
-    )
+    gate, marker = lab.gate_manager(60.0, manager_id="mgr-1", listen=[endpoint])
     results = lab.tmp / "results.jsonl"
     sim = lab.sim(
         "--concurrent", "4", connect=[endpoint], results=results, seeds="0:4", reply_timeout=30.0

@@ -44,13 +44,7 @@ def test_no_manager_at_start_waits_says_so_and_exits_3(lab):
 
 def test_manager_killed_mid_episode_aborts_the_attempt_and_reruns_the_seed(lab):
     endpoint = lab.endpoint()
-    marker = lab.tmp / "held.json"
-    gate = lab.manager(
-        "process_gate_manager:GateManager",
-        manager_id="mgr-1",
-        listen=[endpoint],
-        config={"marker": str(marker), "hold_s": 60.0},
-    )
+    gate, marker = lab.gate_manager(60.0, manager_id="mgr-1", listen=[endpoint])
     results = lab.tmp / "results.jsonl"
     sim = lab.sim(connect=[endpoint], results=results, seeds="0:3", reply_timeout=30.0)
     lab.wait_for(marker.exists, 20, "the gate manager to stall mid-episode", gate)
@@ -215,12 +209,7 @@ def test_two_managers_answering_first_valid_wins_the_other_is_a_duplicate(lab):
 
 def test_simulator_killed_mid_episode_manager_drops_it_and_serves_the_next(lab):
     endpoint = lab.endpoint()
-    marker = lab.tmp / "held.json"
-    gate = lab.manager(
-        "process_gate_manager:GateManager",
-        listen=[endpoint],
-        config={"marker": str(marker), "hold_s": 1.0},
-    )
+    gate, marker = lab.gate_manager(1.0, listen=[endpoint])
     first = lab.tmp / "sim1.jsonl"
     sim1 = lab.sim(sim_id="sim-1", connect=[endpoint], results=first, seeds="0:5")
     lab.wait_for(marker.exists, 20, "the gate manager to stall mid-episode", gate)
