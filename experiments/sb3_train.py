@@ -138,6 +138,8 @@ def train(
     except (TypeError, ValueError, AssertionError) as exc:  # SB3 checks values with assert
         raise BadSettings(f"{algo}: {exc}") from None
     setattr(model, META_ATTR, _meta(algo, inner, env_kwargs, timesteps, seed, hp))
+    if settings.tensorboard_log is None:  # SB3's own logger would leave an empty /tmp/SB3-*
+        model.set_logger(_console_logger(settings.verbose))
     if settings.run_dir is not None:
         settings.run_dir.mkdir(parents=True, exist_ok=True)
         monitor = str(settings.run_dir / "monitor.csv")
@@ -153,6 +155,16 @@ def train(
     model.save(str(out))
     model.get_env().close()
     return out if out.suffix == ".zip" else out.with_name(out.name + ".zip")
+
+
+def _console_logger(verbose: int) -> Any:
+    """SB3's logger without a folder: stdout at ``verbose`` >= 1, else nothing. SB3 builds
+    its default one in a fresh temporary folder per ``learn()`` and never removes it."""
+    import sys
+
+    from stable_baselines3.common.logger import HumanOutputFormat, Logger
+
+    return Logger(folder=None, output_formats=[HumanOutputFormat(sys.stdout)] if verbose else [])
 
 
 def _meta(

@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -165,9 +166,13 @@ def test_every_flag_has_help_and_shows_its_default():
         assert action.help, action.option_strings
 
 
-def test_the_same_seed_trains_the_same_run(tmp_path):
+def test_the_same_seed_trains_the_same_run(tmp_path, monkeypatch):
     """Training episodes, exploration and networks all follow --seed: two runs write the same
-    monitor.csv (but for wall-clock times) and the same evaluations."""
+    monitor.csv (but for wall-clock times) and the same evaluations; and nothing outside the
+    run folder (SB3's default logger leaves an empty SB3-<time> folder in the temp dir)."""
+    temp = tmp_path / "temp"
+    temp.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(temp))
 
     def run(name: str, seed: int) -> tuple[list[tuple[str, ...]], list[dict[str, str]]]:
         folder = tmp_path / name
@@ -184,3 +189,4 @@ def test_the_same_seed_trains_the_same_run(tmp_path):
     first = run("a", 3)
     assert len(first[0]) > 5 and len(first[1]) == 2
     assert run("b", 3) == first
+    assert list(temp.iterdir()) == []
