@@ -15,6 +15,8 @@ import pytest
 gym = pytest.importorskip("gymnasium")
 sb3 = pytest.importorskip("stable_baselines3")
 
+from stable_baselines3.common.logger import Logger  # noqa: E402
+
 from experiments import train_sb3  # noqa: E402
 from experiments.sb3_callbacks import EVAL_COLUMNS, ValidationEval, eval_row  # noqa: E402
 from experiments.sb3_eval import validation_episodes  # noqa: E402
@@ -99,6 +101,7 @@ def test_evaluations_play_the_same_validation_episodes_every_time(tmp_path):
         Seen(_eval_env(kwargs, 3, seed=0)), tmp_path, eval_every=20, episodes=3
     )
     model = sb3.DQN("MlpPolicy", ManagerEnv(**kwargs, seed=0), learning_starts=10, seed=0)
+    model.set_logger(Logger(folder=None, output_formats=[]))  # no SB3-<time> folder in /tmp
     model.learn(60, callback=callback)
     expected = [(s, t) for t, s in validation_episodes(3, ("left", "right"))]
     assert expected == [(1_000_000, "left"), (1_000_000, "right"), (1_000_001, "left")]
