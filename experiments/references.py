@@ -57,17 +57,23 @@ def run_reference(
     jobs: Sequence[tuple[str, int]],
     settings: Mapping[str, Any],
     workers: int | None = None,
+    *,
+    isolated: bool = False,
 ) -> Iterator[dict[str, Any]]:
     """One record per (task, seed) of ``jobs``, in that order. ``kind`` is "oracle" (settings:
     budget) or "lookahead" (settings: base and ``LookaheadBudget.settings()``); both take
     ``asking_rule``.
-    The lookahead's record holds its ``EpisodeResult`` under "result"."""
+    The lookahead's record holds its ``EpisodeResult`` under "result".
+
+    ``isolated``: even one worker is a spawned process, not the calling thread. A program
+    that runs several references side by side in threads (the suite) needs it: in one
+    process they would share its GIL, so two of them would use one core."""
     if kind not in ("oracle", "lookahead"):
         raise ValueError(f"unknown reference {kind!r}: oracle or lookahead")
     scenario_json = json.dumps(dict(scenario), sort_keys=True)
     work = [(kind, team, scenario_json, task, seed, dict(settings)) for task, seed in jobs]
     workers = min(workers or default_workers(), len(work)) or 1
-    if workers == 1:
+    if workers == 1 and not isolated:
         yield from map(_episode, work)
         return
     ctx = multiprocessing.get_context("spawn")

@@ -119,14 +119,19 @@ def main(argv: list[str] | None = None) -> int:
     ) as bar:
         try:
             run_cells(cells, out, executor, bar)
-        except CellFailed as exc:  # a cell failed (its manager died, ...): finished cells stay
-            log.error("hybrid-suite: %s; the finished cells are kept, run again to resume", exc)
-            return 1
-        except KeyboardInterrupt:  # Ctrl-C or SIGTERM: the running cells were stopped
-            log.error("hybrid-suite: interrupted; the finished cells are kept, run again to resume")
-            return 130
-        except ValueError as exc:  # e.g. a cell folder of an older release (its checkpoints)
-            log.error("hybrid-suite: %s: %s", out, exc)
+        except (CellFailed, KeyboardInterrupt, ValueError) as exc:
+            # the cells it finished stay, and so does the time it took: a resumed suite's
+            # wall time is that of every invocation
+            add_wall_time(out, time.perf_counter() - t0)
+            if isinstance(exc, CellFailed):  # a cell failed (its manager died, ...)
+                log.error("hybrid-suite: %s; the finished cells are kept, run again to resume", exc)
+                return 1
+            if isinstance(exc, KeyboardInterrupt):  # Ctrl-C or SIGTERM: the cells were stopped
+                log.error(
+                    "hybrid-suite: interrupted; the finished cells are kept, run again to resume"
+                )
+                return 130
+            log.error("hybrid-suite: %s: %s", out, exc)  # e.g. a cell folder of an older release
             return 2
     report = {
         "suite": {

@@ -174,8 +174,8 @@ def run_reference_cell(
     workers: int,
     on_progress: Callable[[int], None] | None = None,
 ) -> None:
-    """An in-process reference over the test seeds on ``workers`` processes, written to
-    ``path`` once complete."""
+    """An in-process reference over the test seeds on ``workers`` processes of its own (the
+    suite runs cells in threads of one process), written to ``path`` once complete."""
     team, scenario = load_team(team_name), suite.build_scenario().config.to_mapping()
     header = {
         "type": "run",
@@ -187,7 +187,7 @@ def run_reference_cell(
     }
     jobs = [(task, seed) for seed in range(*suite.test_seeds) for task in suite.tasks]
     lines = [json.dumps(header)]
-    for rec in run_reference(kind, team_name, scenario, jobs, settings, workers):
+    for rec in run_reference(kind, team_name, scenario, jobs, settings, workers, isolated=True):
         if kind == "lookahead":
             rec = {**asdict(rec.pop("result")), **rec}
         lines.append(json.dumps({"type": "episode", **rec}))

@@ -3,6 +3,7 @@ the order asked, and no worker left running when the caller is killed."""
 
 from __future__ import annotations
 
+import multiprocessing
 import os
 import signal
 import subprocess
@@ -24,6 +25,21 @@ def test_the_same_records_in_the_same_order_on_one_core_or_two():
     assert [r["result"] for r in one] == [r["result"] for r in two]
     orc = list(run_reference("oracle", "night1_colorblind1", scenario, JOBS[:2], {"budget": 50}, 2))
     assert [(r["task"], r["seed"]) for r in orc] == JOBS[:2]
+
+
+def test_an_isolated_reference_runs_even_one_worker_in_a_process_of_its_own():
+    """The suite runs reference cells in threads: in the suite's own process two of them
+    would share one GIL, and so one core."""
+    scenario = ScenarioConfig().to_mapping()
+    children = []
+    records = run_reference(
+        "lookahead", "night1_colorblind1", scenario, JOBS[:2], SETTINGS, 1, isolated=True
+    )
+    for rec in records:
+        children.append(len(multiprocessing.active_children()))
+        assert rec["result"].seed in (730_000, 730_001)
+    assert children and min(children) >= 1
+    assert multiprocessing.active_children() == []  # the worker is gone with the pool
 
 
 def _workers_of(pid: int) -> list[int]:

@@ -51,6 +51,8 @@ def test_a_failing_cell_is_one_line_and_the_finished_cells_stay(
     assert "run again to resume" in err[0]
     cells = out / "cells" / "night1_colorblind1"
     assert not (cells / "sac-s0.pt").exists() and not list(cells.glob("*.part"))
+    spent = json.loads((out / "wall_time.json").read_text())  # a resumed run counts it too
+    assert spent["invocations"] == 1 and spent["wall_s"] > 0
 
 
 def test_the_local_executor_needs_no_ray_and_ray_missing_is_one_line(
