@@ -1,8 +1,8 @@
 """The wire contract between ``sim_server`` and ``manager_agent``, one module per section of
 README.md: ``vocabulary`` (cues, outcomes, asking rules), ``messages`` (the schema),
 ``codec`` (bytes and errors), ``keys``, ``transport``, ``simulator_link``, ``manager_link``
-(with ``fit``, ``link``, ``stats``, ``exchange``, ``instances``, ``hellos``, ``inbox``,
-``auth`` and ``process`` beside them).
+(with ``fit``, ``link``, ``stats``, ``exchange``, ``instances``, ``hellos``, ``sim_record``,
+``inbox``, ``auth`` and ``process`` beside them).
 
 Imports neither the simulator nor torch: a manager can be written with this package alone
 (see ``protocol/examples/minimal_manager.py``) or, in another language, from README.md.

@@ -215,48 +215,6 @@ class HelloBook:
                     self.parked.pop(sim_id, None)
 
 
-class SimRecord:
-    """What a manager knows about one simulator it serves: the hello it believes (and what
-    events must fit), which of its episodes are open and how far each got, and its delegation
-    publisher.
-
-    Which events are new (README.md, "Concurrent episodes"): a simulator numbers its episodes
-    in the order it starts them and each episode's events by ``seq``, and runs at most
-    ``hello.episodes_at_once`` of them at a time. So an event is new when its episode is open
-    and its seq is past the last one handed on, or when its episode is newer than every episode
-    seen (a new one, or one joined in the middle); anything else is a replayed or reordered
-    copy. With one episode at a time this is the old rule, "(episode, seq) grows".
-    """
-
-    __slots__ = ("at_once", "event_key", "fit", "hello", "newest", "open", "publisher", "reply_key")
-
-    def __init__(
-        self,
-        hello: Hello,
-        publisher: zenoh.Publisher | None,
-        event_key: str,
-        reply_key: str,
-        newest: int = -1,
-        open_episodes: dict[int, int] | None = None,
-    ) -> None:
-        self.hello = hello
-        self.newest = newest  # the highest episode number handed on
-        #: open episode -> the seq last handed on; at most ``at_once`` (the oldest goes first:
-        #: its terminal event was lost)
-        self.open: dict[int, int] = {} if open_episodes is None else open_episodes
-        self.at_once = hello.episodes_at_once
-        self.reply_key = reply_key
-        self.fit = HelloFit(hello)
-        self.publisher = publisher
-        self.event_key = event_key
-
-    @property
-    def in_episode(self) -> bool:
-        """Whether an episode of this simulator is open (its last event handed on was not
-        terminal)."""
-        return bool(self.open)
-
-
 def _fits_all(fit: HelloFit, events: list[Intervention]) -> bool:
     """Whether every event fits the hello (one HelloFit per candidate, not per event)."""
     try:
@@ -277,4 +235,4 @@ def _bound(table: dict[str, float], now: float) -> None:
         del table[next(iter(table))]
 
 
-__all__ = ["MAX_PARKED", "MAX_QUERIES", "RETRY_AFTER_S", "HelloBook", "SimRecord", "query_hellos"]
+__all__ = ["MAX_PARKED", "MAX_QUERIES", "RETRY_AFTER_S", "HelloBook", "query_hellos"]

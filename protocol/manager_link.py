@@ -14,7 +14,6 @@ Two ways to use it, like zenoh-python's subscribers:
 
 from __future__ import annotations
 
-import contextlib
 import threading
 from collections.abc import Callable
 
@@ -23,7 +22,7 @@ import zenoh
 from protocol.auth import Signer
 from protocol.codec import decode_hello, decode_intervention
 from protocol.errors import ProtocolError
-from protocol.hellos import HelloBook, Rejected, SimRecord
+from protocol.hellos import HelloBook, Rejected
 from protocol.inbox import MAX_WAITING, Inbox, Received
 from protocol.keys import KeySpace, check_id
 from protocol.link import BaseLink, RateLimit, log
@@ -35,6 +34,7 @@ from protocol.messages import (
     field_error,
     pack,
 )
+from protocol.sim_record import SimRecord
 from protocol.stats import ManagerStats
 
 #: ``handler(hello, event) -> driver | None`` of a push-mode manager.
@@ -173,11 +173,10 @@ class ManagerLink(BaseLink):
         self._inbox.close()
         # No lock held while undeclaring: Zenoh may wait for a callback in flight, and that
         # callback may be waiting for the dispatch lock. Callbacks see _closed and return.
-        pubs = [sim.publisher for sim in self._known.values() if sim.publisher is not None]
+        sims = list(self._known.values())
         self._known.clear()
-        for pub in pubs:
-            with contextlib.suppress(Exception):
-                pub.undeclare()
+        for sim in sims:
+            sim.close()
         self._undeclare_all()
 
     def _pull(self, timeout_s: float | None, most: int) -> list[Received]:
@@ -305,15 +304,8 @@ class ManagerLink(BaseLink):
         with self._dispatch:
             sim = self._known.get(sim_id)
             if sim is None or sim.hello is not hello:
-                same_run = sim is not None and sim.hello.run == hello.run
-                sim = self._known[sim_id] = SimRecord(
-                    hello,
-                    sim.publisher if sim else None,
-                    key,
-                    self.keys.delegation(sim_id),
-                    sim.newest if same_run else -1,  # a new run numbers episodes afresh
-                    sim.open if same_run else None,
-                )
+                reply_key = self.keys.delegation(sim_id)
+                sim = self._known[sim_id] = SimRecord.succeeding(sim, hello, key, reply_key)
         return sim
 
     def _hello_ready(
@@ -362,16 +354,8 @@ class ManagerLink(BaseLink):
             )
             st.handler_errors += 1
             return
-        pub = sim.publisher
-        if pub is None:
-            pub = sim.publisher = self._session.declare_publisher(
-                sim.reply_key,
-                congestion_control=zenoh.CongestionControl.BLOCK,
-                express=self._express,
-            )
         reply = pack(Delegation.echo(event, driver, self._own_id))
-        signer = self._signer
-        pub.put(reply, attachment=None if signer is None else signer.sign(sim.reply_key, reply))
+        sim.send(self._session, reply, self._express, self._signer)
         st.replies += 1
 
     def _on_sim_alive(self, sample: zenoh.Sample) -> None:
@@ -388,8 +372,8 @@ class ManagerLink(BaseLink):
             # A restarted simulator may come back with another hello: forget this one.
             self._hellos.forget(sim_id)
             sim = self._known.pop(sim_id, None)
-            if sim is not None and sim.publisher is not None:
-                sim.publisher.undeclare()
+            if sim is not None:
+                sim.close()
             if self._handler is None:
                 self._inbox.put(sim_id)  # told in order with the events, by recv
             else:
