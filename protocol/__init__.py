@@ -2,7 +2,8 @@
 README.md: ``vocabulary`` (cues, outcomes, asking rules), ``messages`` (the schema),
 ``codec`` (bytes and errors), ``keys``, ``transport``, ``simulator_link``, ``manager_link``
 (with ``fit``, ``link``, ``stats``, ``exchange``, ``instances``, ``hellos``, ``sim_record``,
-``inbox``, ``auth`` and ``process`` beside them).
+``inbox``, ``auth``, ``process``, ``errors``, ``version``, ``perception`` and ``program`` beside
+them).
 
 Imports neither the simulator nor torch: a manager can be written with this package alone
 (see ``protocol/examples/minimal_manager.py``) or, in another language, from README.md.

@@ -3,6 +3,7 @@ and the manager side never importing the simulator (checked statically here; the
 check it at run time)."""
 
 import ast
+import re
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -40,3 +41,64 @@ def test_protocol_imports_neither_the_simulator_nor_torch():
                 )
                 for m in mods:
                     assert m.split(".")[0] not in {"sim_server", "manager_agent", "torch"}, path
+
+
+# --- what the documents name -------------------------------------------------------------------
+
+DOCUMENTS = sorted(
+    [ROOT / "README.md", ROOT / "protocol" / "README.md", ROOT / "deploy" / "README.md"]
+    + [p for p in (ROOT / "docs").glob("*.md") if not p.name.startswith("results")]
+)
+PACKAGES = ("sim_server", "manager_agent", "protocol", "gym_env", "experiments", "benchmarks")
+#: A file path in backticks: chunks joined by "/", ending in a file type the repository holds.
+TICKED_PATH = re.compile(r"`([A-Za-z0-9_.\-]+(?:/[A-Za-z0-9_.\-]+)*\.(?:py|md|toml|json5|sh))\b")
+
+
+def _named_paths(doc: Path) -> list[str]:
+    return TICKED_PATH.findall(doc.read_text(encoding="utf-8"))
+
+
+def test_every_file_a_document_names_exists():
+    """A module renamed or taken out must not live on in the documents. A path is read from the
+    repository's root, the document's folder, or a package (``replay/prioritized.py`` in the
+    manager's document); a bare file name must exist somewhere in the tree. A path under a
+    folder the repository does not have (``my-deploy/router.json5``) is an example to create."""
+    tree = {p.name for p in ROOT.rglob("*") if ".venv" not in p.parts}
+    stale = []
+    for doc in DOCUMENTS:
+        bases = [ROOT, doc.parent, *(ROOT / pkg for pkg in PACKAGES)]
+        for path in _named_paths(doc):
+            if "/" not in path:
+                found = path in tree
+            elif any((base / path.split("/")[0]).is_dir() for base in bases):
+                found = any((base / path).exists() for base in bases)
+            else:
+                continue
+            if not found:
+                stale.append(f"{doc.relative_to(ROOT)}: {path}")
+    assert stale == []
+
+
+def _layout() -> str:
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    return text.split("## Layout", 1)[1].split("```")[1]
+
+
+def test_the_readme_layout_names_every_subpackage():
+    """The layout is where a reader looks for a concept's folder: each one is there."""
+    layout = _layout()
+    missing = [
+        f"{pkg}/{d.name}/"
+        for pkg in ("sim_server", "manager_agent")
+        for d in sorted((ROOT / pkg).iterdir())
+        if (d / "__init__.py").exists() and not re.search(rf"^\s+{d.name}/", layout, re.M)
+    ]
+    assert missing == []
+
+
+def test_the_protocol_readme_names_every_module_of_the_package():
+    """protocol/README.md's "Python API" lists the package's modules: a new one is listed."""
+    api = (ROOT / "protocol" / "README.md").read_text(encoding="utf-8").split("## Python API")[1]
+    api = api.split("```")[0]
+    modules = sorted(p.name for p in (ROOT / "protocol").glob("*.py") if p.name != "__init__.py")
+    assert [m for m in modules if f"`{m}`" not in api and f"`protocol/{m}`" not in api] == []
