@@ -44,6 +44,20 @@ def action_space(drivers: Sequence[str]) -> spaces.Discrete:
     return spaces.Discrete(len(drivers))
 
 
+def action_index(space: spaces.Discrete, action: int | np.integer) -> int:
+    """The driver index an action names; a ValueError for a value that is not one of the
+    space's integers (``1.5``, ``-1``, ``n``): both envs accept the same actions."""
+    if not space.contains(np.int64(action)) or int(action) != action:
+        raise ValueError(f"action must be an int in [0, {space.n}), got {action!r}")
+    return int(action)
+
+
+def reset_seed(seed: int | None, init_seed: int | None, seeded: bool) -> int | None:
+    """The seed a ``reset`` uses: its own; else, at the first reset of an env not seeded yet,
+    the constructor's, so that ``gymnasium.make(..., seed=s)`` alone is reproducible."""
+    return init_seed if seed is None and not seeded else seed
+
+
 def to_obs(values: Sequence[float]) -> np.ndarray:
     """The observation as Gymnasium wants it: a fresh float32 array (never a view a caller
     could mutate behind the episode's back)."""

@@ -43,10 +43,12 @@ from experiments.seeds import TRAIN_SEEDS, check_training_seeds
 from gym_env import render as rendering
 from gym_env.common import (
     RewardTracker,
+    action_index,
     action_space,
     episode_flags,
     event_info,
     observation_space,
+    reset_seed,
     reward_config,
     terminal_info,
     to_obs,
@@ -148,8 +150,7 @@ class ManagerEnv(gym.Env[np.ndarray, np.int64]):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
-        if seed is None and self._init_seed is not None and self._np_random is None:
-            seed = self._init_seed
+        seed = reset_seed(seed, self._init_seed, self._np_random is not None)
         super().reset(seed=seed)
         if seed is not None:
             self._cycle = 0
@@ -193,9 +194,7 @@ class ManagerEnv(gym.Env[np.ndarray, np.int64]):
         ep, point = self.episode, self._point
         if ep is None or point is None or point.terminal:
             raise RuntimeError("call reset() before step(), and again after an episode ends")
-        if not self.action_space.contains(np.int64(action)) or int(action) != action:
-            raise ValueError(f"action must be an int in [0, {self.action_space.n}), got {action!r}")
-        ep.delegate(int(action))
+        ep.delegate(action_index(self.action_space, action))
         point = self._point = ep.next_point()
         reward = self._tracker.step(point.onsets, point.outcome)
         terminated, truncated = episode_flags(point.outcome)

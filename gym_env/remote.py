@@ -52,10 +52,12 @@ import zenoh
 
 from gym_env.common import (
     RewardTracker,
+    action_index,
     action_space,
     episode_flags,
     event_info,
     observation_space,
+    reset_seed,
     reward_config,
     terminal_info,
     to_obs,
@@ -204,8 +206,7 @@ class RemoteManagerEnv(gym.Env[np.ndarray, np.int64]):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
-        if seed is None and self._init_seed is not None and self._np_random is None:
-            seed = self._init_seed
+        seed = reset_seed(seed, self._init_seed, self._np_random is not None)
         super().reset(seed=seed)
         if options:
             raise ValueError(
@@ -243,9 +244,7 @@ class RemoteManagerEnv(gym.Env[np.ndarray, np.int64]):
         pending = self._pending
         if pending is None:
             raise RuntimeError("call reset() before step(), and again after an episode ends")
-        if not self.action_space.contains(np.int64(action)) or int(action) != action:
-            raise ValueError(f"action must be an int in [0, {self.action_space.n}), got {action!r}")
-        self._send(pending, self.driver_names[int(action)])
+        self._send(pending, self.driver_names[action_index(self.action_space, action)])
         deadline = time.monotonic() + self.event_timeout_s
         watch = _Absence(self, self.gone_timeout_s)
         while True:
