@@ -96,11 +96,15 @@ def toml_text(top: dict[str, Any], sac: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
+#: Where a team's per-task choice is kept, in its cells folder.
+CHOICE_FILE = "task-best.choice.json"
+
+
 def per_task_choice(suite: Suite, team_name: str, cells: Path) -> dict[str, Any]:
     """The better solo driver for each task on the suite's calibration seeds (never test
-    seeds), run in-process; kept in ``task-best.choice.json`` so that a resumed suite and the
+    seeds), run in-process; kept in :data:`CHOICE_FILE` so that a resumed suite and the
     lookahead's base rule use the same choice."""
-    path = cells / "task-best.choice.json"
+    path = cells / CHOICE_FILE
     kept = choice_kept(suite, cells)
     if kept is not None:
         return kept
@@ -121,7 +125,7 @@ def per_task_choice(suite: Suite, team_name: str, cells: Path) -> dict[str, Any]
 
 def choice_kept(suite: Suite, cells: Path) -> dict[str, Any] | None:
     """The per-task choice kept in ``cells``, if it was made on the suite's calibration seeds."""
-    path = cells / "task-best.choice.json"
+    path = cells / CHOICE_FILE
     if not path.exists():
         return None
     kept = json.loads(path.read_text(encoding="utf-8"))

@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from experiments.suite.cells import (
+    CHOICE_FILE,
     cell_complete,
     choice_kept,
     lookahead_settings,
@@ -34,7 +35,6 @@ from experiments.suite.spec import Suite
 from sim_server.scenarios import builtin_scenario_files
 from sim_server.teams import load_team
 
-CHOICE_FILE = "task-best.choice.json"
 #: The kinds of cell; "in_process" ones run Python in one process (a spawned one locally).
 KINDS = ("sim", "sac-train", "curve", "choice", "task-best", "reference", "sb3-train")
 
