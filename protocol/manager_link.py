@@ -355,7 +355,7 @@ class ManagerLink(BaseLink):
             st.handler_errors += 1
             return
         reply = pack(Delegation.echo(event, driver, self._own_id))
-        sim.send(self._session, reply, self._express, self._signer)
+        sim.send(self._session, reply, self._tag(sim.reply_key, reply), self._express)
         st.replies += 1
 
     def _on_sim_alive(self, sample: zenoh.Sample) -> None:

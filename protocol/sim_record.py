@@ -7,7 +7,6 @@ import contextlib
 
 import zenoh
 
-from protocol.auth import Signer
 from protocol.fit import HelloFit
 from protocol.messages import Hello
 
@@ -67,17 +66,15 @@ class SimRecord:
         terminal)."""
         return bool(self.open)
 
-    def send(
-        self, session: zenoh.Session, reply: bytes, express: bool, signer: Signer | None
-    ) -> None:
-        """Put a packed delegation on the simulator's reply key (signed with a secret),
-        declaring the publisher on the first reply."""
+    def send(self, session: zenoh.Session, reply: bytes, tag: bytes | None, express: bool) -> None:
+        """Put a packed delegation (with its authentication ``tag``, if any) on the simulator's
+        reply key, declaring the publisher on the first reply."""
         pub = self.publisher
         if pub is None:
             pub = self.publisher = session.declare_publisher(
                 self.reply_key, congestion_control=zenoh.CongestionControl.BLOCK, express=express
             )
-        pub.put(reply, attachment=None if signer is None else signer.sign(self.reply_key, reply))
+        pub.put(reply, attachment=tag)
 
     def close(self) -> None:
         """Undeclare the publisher, if any (already gone with a closed session is fine)."""

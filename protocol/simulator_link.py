@@ -165,13 +165,7 @@ class SimulatorLink(OneInstance, BaseLink):
         time (a further one raises ``RuntimeError``); the reply timeout counts from here."""
         if event.terminal:
             raise ValueError("a terminal event gets no reply: use publish()")
-        if event.run is None:  # built without this process's run: stamp it (validated already)
-            event = msgspec.structs.replace(event, run=self._run)
-        self._check(event)
-        payload = event.encode()
-        signer = self._signer  # None: no secret (and no tag)
-        if self._closed:
-            raise LinkClosedError("the simulator link is closed")
+        payload = self._payload(event)
         if self._other_instance is not None:
             raise self._in_use()
         key = (event.episode, event.seq)
@@ -187,9 +181,7 @@ class SimulatorLink(OneInstance, BaseLink):
         elif not self._manager_present():
             ex.settle(None, "no manager alive")  # nobody to answer: publish, do not wait
         try:
-            self._event_pub.put(
-                payload, attachment=signer and signer.sign(self._event_key, payload)
-            )
+            self._event_pub.put(payload, attachment=self._tag(self._event_key, payload))
         except BaseException:  # not published: nothing may wait for it
             del open_[key]
             raise
@@ -233,18 +225,24 @@ class SimulatorLink(OneInstance, BaseLink):
 
     def publish(self, event: Intervention) -> None:
         """Publish an event without waiting: terminal events, or events nobody must answer."""
+        payload = self._payload(event)
+        if self._other_instance is not None and not event.terminal:
+            raise self._in_use()
+        self._stats.events_published += 1
+        self._event_pub.put(payload, attachment=self._tag(self._event_key, payload))
+        self._last_publish = time.monotonic()
+
+    def _payload(self, event: Intervention) -> bytes:
+        """The bytes of an event of this process: stamped with its run when built without one
+        (validated already), checked against the hello (the simulator's own bug is caught
+        before publishing), encoded; LinkClosedError once the link is closed."""
         if event.run is None:
             event = msgspec.structs.replace(event, run=self._run)
         self._check(event)
         payload = event.encode()
-        signer = self._signer  # None: no secret (and no tag)
         if self._closed:
             raise LinkClosedError("the simulator link is closed")
-        if self._other_instance is not None and not event.terminal:
-            raise self._in_use()
-        self._stats.events_published += 1
-        self._event_pub.put(payload, attachment=signer and signer.sign(self._event_key, payload))
-        self._last_publish = time.monotonic()
+        return payload
 
     def managers_alive(self) -> set[str]:
         """Ids of the managers whose liveliness token is present now."""
