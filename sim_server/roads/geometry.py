@@ -62,10 +62,17 @@ class Segment(Protocol):
     def key(self) -> tuple[Any, ...]: ...
 
 
-class _Frozen:
-    """Immutability for slotted value classes; copies are the object itself."""
+class _Piece:
+    """What the two kinds of piece share: immutable slotted values (copies are the object
+    itself), equal by their ``key``, starting at their (x0, y0, heading) and ending at their
+    pose after ``length``."""
 
     __slots__ = ()
+
+    x0: float
+    y0: float
+    heading: float
+    length: float
 
     def __setattr__(self, name: str, value: object) -> None:
         raise AttributeError(f"{type(self).__name__} is immutable")
@@ -73,15 +80,26 @@ class _Frozen:
     def __delattr__(self, name: str) -> None:
         raise AttributeError(f"{type(self).__name__} is immutable")
 
-    def __copy__(self) -> _Frozen:
+    def __copy__(self) -> _Piece:
         return self
 
-    def __deepcopy__(self, memo: dict[int, Any]) -> _Frozen:
+    def __deepcopy__(self, memo: dict[int, Any]) -> _Piece:
         return self
 
     @property
     def key(self) -> tuple[Any, ...]:
         raise NotImplementedError
+
+    def pose_at(self, t: float) -> Pose:
+        raise NotImplementedError
+
+    @property
+    def start_pose(self) -> Pose:
+        return (self.x0, self.y0, self.heading)
+
+    @property
+    def end_pose(self) -> Pose:
+        return self.pose_at(self.length)
 
     def __eq__(self, other: object) -> bool:
         if self is other:
@@ -94,7 +112,7 @@ class _Frozen:
         return hash(self.key)
 
 
-class Line(_Frozen):
+class Line(_Piece):
     """A straight stretch of centreline from (x0, y0) along ``heading``."""
 
     __slots__ = ("_c", "_s", "heading", "length", "section", "x0", "y0")
@@ -144,14 +162,6 @@ class Line(_Frozen):
         """Unit vector along the line."""
         return (self._c, self._s)
 
-    @property
-    def start_pose(self) -> Pose:
-        return (self.x0, self.y0, self.heading)
-
-    @property
-    def end_pose(self) -> Pose:
-        return self.pose_at(self.length)
-
     def pose_at(self, t: float) -> Pose:
         return (self.x0 + t * self._c, self.y0 + t * self._s, self.heading)
 
@@ -166,7 +176,7 @@ class Line(_Frozen):
         return Line(self.x0, self.y0, self.heading, self.length + extra, self.section)
 
 
-class Arc(_Frozen):
+class Arc(_Piece):
     """A circular arc starting at (x0, y0) with tangent ``heading``.
 
     ``sweep`` is the signed turning angle: positive turns left (counter-clockwise), negative
@@ -254,14 +264,6 @@ class Arc(_Frozen):
     def curvature(self) -> float:
         """Signed curvature 1/radius: positive for a left turn."""
         return self._k
-
-    @property
-    def start_pose(self) -> Pose:
-        return (self.x0, self.y0, self.heading)
-
-    @property
-    def end_pose(self) -> Pose:
-        return self.pose_at(self.length)
 
     def pose_at(self, t: float) -> Pose:
         h = self.heading + self._k * t
