@@ -16,8 +16,8 @@ from __future__ import annotations
 import time
 
 from experiments.references import default_workers
-from protocol import ASKING_RULES
 from protocol.program import ProgramParser, positive
+from sim_server.arguments import add_asking_rule
 from sim_server.episodes import Episode, Scenario
 from sim_server.references import LookaheadBudget, lookahead
 from sim_server.teams import load_team
@@ -34,7 +34,7 @@ def main(argv: list[str]) -> int:
     )
     ap.add_argument("--screen", type=positive(int), default=4, help="rollouts first at every point")
     ap.add_argument("--holds", default="0", help="comma-separated continuations, in steps")
-    ap.add_argument("--asking-rule", choices=ASKING_RULES, default="every_step", help="when β asks")
+    add_asking_rule(ap)
     args = ap.parse_args(argv)
     scenario, team = Scenario(), load_team(args.team)
     holds = tuple(int(h) for h in args.holds.split(","))

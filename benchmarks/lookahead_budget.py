@@ -22,8 +22,8 @@ from collections.abc import Sequence
 from experiments.calibrate import solo_outcomes, task_best
 from experiments.seeds import CALIBRATION_SEEDS, VALIDATION_SEEDS
 from experiments.stats import wilson
-from protocol import ASKING_RULES
 from protocol.program import ProgramParser, positive
+from sim_server.arguments import add_asking_rule
 from sim_server.episodes import Episode, Scenario
 from sim_server.references import LookaheadBudget
 from sim_server.references.lookahead import Branch, choose
@@ -127,7 +127,7 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--reference", type=_pair, default=(32, 4), help="K:screen")
     ap.add_argument("--budgets", default="4:2,8:2,8:4,16:2,16:4", help="K:screen,...")
     ap.add_argument("--holds", default="0", help="comma-separated continuations, in steps")
-    ap.add_argument("--asking-rule", choices=ASKING_RULES, default="every_step", help="when β asks")
+    add_asking_rule(ap)
     ap.add_argument("--observe-detections", action="store_true", help="keep glances in progress")
     ap.add_argument(
         "--base", type=_choice, help="the per-task choice, task=driver,... (default: calibrate)"

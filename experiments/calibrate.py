@@ -29,7 +29,6 @@ from pathlib import Path
 from experiments.references import run_reference
 from experiments.seeds import CALIBRATION_SEEDS
 from experiments.stats import wilson
-from protocol import ASKING_RULES
 from protocol.program import (
     ProgramParser,
     add_common_options,
@@ -38,6 +37,7 @@ from protocol.program import (
     quiet_broken_pipe,
     setup_logging,
 )
+from sim_server.arguments import add_asking_rule
 from sim_server.episodes import Episode, Scenario, load_scenario
 from sim_server.references import LookaheadBudget
 from sim_server.teams import Team, load_team, team_names
@@ -148,7 +148,7 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument(
         "--screen", type=positive(int), default=4, help="the lookahead's first rollouts"
     )
-    ap.add_argument("--asking-rule", choices=ASKING_RULES, default="every_step", help="when β asks")
+    add_asking_rule(ap)
     ap.add_argument(
         "--observe-detections",
         action="store_true",

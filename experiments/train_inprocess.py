@@ -32,9 +32,10 @@ from experiments.seeds import TRAIN_SEEDS, VALIDATION_SEEDS
 from experiments.stats import wilson
 from manager_agent.learning.reward import EpisodeTally, episodic_reward
 from manager_agent.managers.base import Decision, Manager
-from protocol import ASKING_RULES, Hello, Intervention
+from protocol import Hello, Intervention
 from protocol.program import ProgramParser
 from sim_server import wire
+from sim_server.arguments import add_asking_rule
 from sim_server.episodes import TASKS, DecisionPoint, Episode, Scenario, load_scenario
 from sim_server.teams import Team, load_team
 
@@ -312,7 +313,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument(
         "--scenario", default=None, metavar="SCENARIO", help="built-in scenario name or TOML file"
     )
-    ap.add_argument("--asking-rule", choices=ASKING_RULES, default="every_step")
+    add_asking_rule(ap)
     ap.add_argument(
         "--observe-detections",
         action="store_true",

@@ -42,8 +42,8 @@ from gym_env.common import REWARD_MODES
 from gym_env.inprocess import ManagerEnv
 from manager_agent.managers.builtin import AlwaysManager
 from manager_agent.managers.sb3 import ALGOS, SB3Manager
-from protocol import ASKING_RULES
 from protocol.program import ProgramParser, count, positive
+from sim_server.arguments import add_asking_rule
 
 __all__ = [
     "DEFAULTS",
@@ -115,12 +115,7 @@ def parser() -> argparse.ArgumentParser:
         default="terminal",
         help="terminal: R at the episode's end; dense: R as it accrues (default: %(default)s)",
     )
-    add(
-        "--asking-rule",
-        choices=ASKING_RULES,
-        default="every_step",
-        help="when the simulator asks the manager (default: %(default)s)",
-    )
+    add_asking_rule(ap)
     add(
         "--no-context-estimate",
         action="store_true",

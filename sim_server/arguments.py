@@ -1,6 +1,7 @@
 """The arguments every program that runs a team takes (``sim-server``, ``hybrid-run``, the
-benchmarks): seeds, tasks, ``--concurrent``, and ``--team`` / ``--scenario`` with their listings.
-One definition each, so that a seed list or a task name means the same in every program."""
+benchmarks): seeds, tasks, ``--concurrent``, ``--asking-rule``, and ``--team`` / ``--scenario``
+with their listings. One definition each, so that a seed list or a task name means the same in
+every program."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ import argparse
 
 from protocol.messages import MAX_CONCURRENT
 from protocol.program import add_list_option
+from protocol.vocabulary import ASKING_RULES
 from sim_server.episodes import TASKS, Scenario, load_scenario
 from sim_server.scenarios import builtin_scenario_files
 from sim_server.teams import load_team, team_names
@@ -105,4 +107,14 @@ def add_scenario_options(ap: argparse.ArgumentParser) -> None:
     add_list_option(ap, "--list-teams", team_listing, "print the built-in teams and exit")
     add_list_option(
         ap, "--list-scenarios", scenario_listing, "print the built-in scenarios and exit"
+    )
+
+
+def add_asking_rule(ap: argparse.ArgumentParser) -> None:
+    """``--asking-rule``: when β asks the manager, the paper's ``every_step`` by default."""
+    ap.add_argument(
+        "--asking-rule",
+        choices=ASKING_RULES,
+        default="every_step",
+        help="when β asks the manager (docs/delegation.md)",
     )

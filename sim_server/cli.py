@@ -28,7 +28,7 @@ from typing import Any
 
 import zenoh
 
-from protocol import ASKING_RULES, Hello, KeySpace, SimIdInUseError, SimulatorLink, TransportConfig
+from protocol import Hello, KeySpace, SimIdInUseError, SimulatorLink, TransportConfig
 from protocol.process import StopSignals, exit_with_parent
 from protocol.program import (
     ProgramParser,
@@ -40,6 +40,7 @@ from protocol.program import (
 )
 from protocol.transport import listen_endpoints, with_known_ports, zenoh_error_text
 from sim_server.arguments import (
+    add_asking_rule,
     add_scenario_options,
     check_tasks,
     concurrency,
@@ -92,9 +93,7 @@ def run_parser(prog: str = "sim-server run") -> argparse.ArgumentParser:
         metavar="DRIVER",
         help="no manager: this driver throughout (default: managed over Zenoh)",
     )
-    ap.add_argument(
-        "--asking-rule", choices=ASKING_RULES, default="every_step", help="when β asks the manager"
-    )
+    add_asking_rule(ap)
     ap.add_argument(
         "--no-context-estimate",
         action="store_true",
@@ -302,9 +301,7 @@ def describe_main(argv: list[str]) -> int:
     ap = ProgramParser(prog="sim-server describe", description=describe_main.__doc__)
     add_common_options(ap)
     add_scenario_options(ap)
-    ap.add_argument(
-        "--asking-rule", choices=ASKING_RULES, default="every_step", help="when β asks the manager"
-    )
+    add_asking_rule(ap)
     ap.add_argument(
         "--observe-detections", action="store_true", help="as sim-server's: detects.* entries"
     )
