@@ -12,12 +12,20 @@ as what it measures.
 
 ``reads=False`` gives the earlier reference, which never looked at what it received (it
 replied to a fixed key): kept so that a run can show both ratios.
+
+The responders run in a process of their own, as a manager does: :func:`responder_process`
+on the requester's side, :func:`serve_until_stopped` on theirs.
 """
 
 from __future__ import annotations
 
+import contextlib
+import signal
+import subprocess
 import threading
-from collections.abc import Callable
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
 
 import zenoh
 
@@ -51,6 +59,46 @@ def declare_echo(
         to.put(answer if isinstance(answer, bytes) else answer(data))
 
     session.declare_subscriber(keys.all_events, on_event)
+
+
+@contextlib.contextmanager
+def responder_process(
+    cmd: list[str], session: zenoh.Session, stop_key: str, cwd: Path, env: dict[str, str] | None
+) -> Iterator[subprocess.Popen[str]]:
+    """The responders in a process of their own, the manager's side as in the protocol's
+    deployment: ``cmd`` (its side is :func:`serve_until_stopped`) runs until it says it is
+    ready; on a normal exit it is told to stop by a put on ``stop_key`` and waited for, and it
+    is killed if it has not stopped (or the caller failed)."""
+    child = subprocess.Popen(
+        cmd, cwd=cwd, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, text=True
+    )
+    try:
+        assert child.stdout is not None
+        child.stdout.readline()  # "ready"
+        yield child
+        session.put(stop_key, b"")
+        child.wait(10)
+    finally:
+        if child.poll() is None:
+            child.kill()
+            child.wait()
+
+
+def serve_until_stopped(
+    session: zenoh.Session, stop_key: str, limit_s: float | None = None
+) -> None:
+    """The responder process's side of :func:`responder_process`, once its responders are
+    declared: say so on stdout, then return when a put arrives on ``stop_key``, on SIGINT or
+    SIGTERM, or after ``limit_s``. Timed waits: a flag set by a signal handler must end it."""
+    stop = threading.Event()
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, lambda *_: stop.set())
+    session.declare_subscriber(stop_key, lambda _sample: stop.set())
+    print("ready", flush=True)
+    deadline = None if limit_s is None else time.monotonic() + limit_s
+    while not stop.wait(0.2):
+        if deadline is not None and time.monotonic() >= deadline:
+            return
 
 
 class BareRequester:

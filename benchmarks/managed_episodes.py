@@ -51,7 +51,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from benchmarks.bare import BareRequester
+from benchmarks.bare import BareRequester, responder_process
 from benchmarks.managed_links import (
     EpisodeCollector,
     InProcessLink,
@@ -207,73 +207,54 @@ class _Bench:
         modes = {"inproc": Totals(), "remote": Totals(), "paired": Totals()}
         modes |= {f"remote-k{k}": Totals() for k in ks}
         session = open_session(TransportConfig(listen=(self.endpoint,)))
-        echo = subprocess.Popen(
-            [
-                sys.executable,
-                "-m",
-                "benchmarks.managed_episodes",
-                "--serve-reference",
-                self.ref_prefix,
-                self.endpoint,
-                str(reply_size),
-            ],
-            cwd=ROOT,
-            stdin=subprocess.DEVNULL,
-            stdout=subprocess.PIPE,
-            text=True,
-        )
+        cmd = [sys.executable, "-m", "benchmarks.managed_episodes", "--serve-reference"]
+        cmd += [self.ref_prefix, self.endpoint, str(reply_size)]
         try:
-            assert echo.stdout is not None
-            echo.stdout.readline()  # "ready"
-            bare = BareRequester(session, KeySpace(f"{self.ref_prefix}/bare"))
-            payload = b"e" * event_size
-            deadline = time.monotonic() + 10.0
-            while not bare.request(payload, 0.2):  # until the responder's subscriber is matched
-                if time.monotonic() > deadline:
-                    raise RuntimeError("the bare responder does not answer")
-            twin_hello = self.hello.replace(sim_id=PROTOCOL_ONLY_ID)
-            with contextlib.ExitStack() as stack:
-                link = stack.enter_context(
-                    SimulatorLink(session, KeySpace(self.prefix), self.hello)
-                )
-                twin = stack.enter_context(
-                    SimulatorLink(session, KeySpace(self.ref_prefix), twin_hello)
-                )
-                # One simulator per K (its hello announces K), each served by its own manager.
-                klinks = {
-                    k: stack.enter_context(
-                        SimulatorLink(
-                            session,
-                            KeySpace(self.prefix),
-                            self.hello.replace(sim_id=f"{SIM_ID}-k{k}", concurrent=k),
-                        )
+            with responder_process(cmd, session, f"{self.ref_prefix}/bare/stop", ROOT, None):
+                bare = BareRequester(session, KeySpace(f"{self.ref_prefix}/bare"))
+                payload = b"e" * event_size
+                deadline = time.monotonic() + 10.0
+                while not bare.request(payload, 0.2):  # until the responder's subscriber is matched
+                    if time.monotonic() > deadline:
+                        raise RuntimeError("the bare responder does not answer")
+                twin_hello = self.hello.replace(sim_id=PROTOCOL_ONLY_ID)
+                with contextlib.ExitStack() as stack:
+                    link = stack.enter_context(
+                        SimulatorLink(session, KeySpace(self.prefix), self.hello)
                     )
-                    for k in ks
-                }
-                if not twin.wait_for_manager(30.0):
-                    raise RuntimeError("the protocol-only responder did not come up")
-                refs = References(bare, twin)
-                for r in range(args.rounds):
-                    order = list(modes)
-                    order = order[r % len(order) :] + order[: r % len(order)]
-                    for mode in order:
-                        if mode == "inproc":
-                            self.inproc(modes[mode])
-                        elif mode.startswith("remote-k"):
-                            k = int(mode.removeprefix("remote-k"))
-                            self.remote(klinks[k], None, modes[mode], k)
-                        else:
-                            self.remote(link, refs if mode == "paired" else None, modes[mode])
-                    print(f"  round {r + 1}/{args.rounds} done", file=sys.stderr, flush=True)
-                link_stats = link.stats
-                for k, klink in klinks.items():
-                    modes[f"remote-k{k}"].link = klink.stats
-            session.put(f"{self.ref_prefix}/bare/stop", b"")
-            echo.wait(10)
+                    twin = stack.enter_context(
+                        SimulatorLink(session, KeySpace(self.ref_prefix), twin_hello)
+                    )
+                    # One simulator per K (its hello announces K), each served by its own manager.
+                    klinks = {
+                        k: stack.enter_context(
+                            SimulatorLink(
+                                session,
+                                KeySpace(self.prefix),
+                                self.hello.replace(sim_id=f"{SIM_ID}-k{k}", concurrent=k),
+                            )
+                        )
+                        for k in ks
+                    }
+                    if not twin.wait_for_manager(30.0):
+                        raise RuntimeError("the protocol-only responder did not come up")
+                    refs = References(bare, twin)
+                    for r in range(args.rounds):
+                        order = list(modes)
+                        order = order[r % len(order) :] + order[: r % len(order)]
+                        for mode in order:
+                            if mode == "inproc":
+                                self.inproc(modes[mode])
+                            elif mode.startswith("remote-k"):
+                                k = int(mode.removeprefix("remote-k"))
+                                self.remote(klinks[k], None, modes[mode], k)
+                            else:
+                                self.remote(link, refs if mode == "paired" else None, modes[mode])
+                        print(f"  round {r + 1}/{args.rounds} done", file=sys.stderr, flush=True)
+                    link_stats = link.stats
+                    for k, klink in klinks.items():
+                        modes[f"remote-k{k}"].link = klink.stats
         finally:
-            if echo.poll() is None:
-                echo.kill()
-                echo.wait()
             session.close()
         shutil.rmtree(self.logs, ignore_errors=True)  # kept only when a pass failed
         return report(

@@ -4,14 +4,12 @@ this process (``InProcessLink``), or over Zenoh with the timing of each decision
 
 from __future__ import annotations
 
-import signal
-import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
-from benchmarks.bare import BareRequester, declare_echo
+from benchmarks.bare import BareRequester, declare_echo, serve_until_stopped
 from manager_agent.agent import Agent
 from protocol import Delegation, Hello, Intervention, KeySpace, ManagerLink, SimulatorLink
 from protocol.transport import TransportConfig, open_session
@@ -29,18 +27,12 @@ def _serve_reference(prefix: str, connect: str, reply_size: int) -> int:
     """The reference responders, until told to stop: the bare echo (``benchmarks.bare``,
     answering ``reply_size`` bytes) and a protocol-only manager (a ``ManagerLink`` answering
     ``drivers[0]``, no ``manager_agent``) on ``prefix``."""
-    stop = threading.Event()
-    for signum in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(signum, lambda *_: stop.set())
     reply = b"r" * reply_size
     with open_session(TransportConfig(connect=(connect,))) as session:
         declare_echo(session, KeySpace(f"{prefix}/bare"), reply)
-        session.declare_subscriber(f"{prefix}/bare/stop", lambda _s: stop.set())
         handler = lambda hello, _event: hello.drivers[0]  # noqa: E731
         with ManagerLink(session, KeySpace(prefix), "bench-protocol-only", handler):
-            print("ready", flush=True)
-            while not stop.wait(0.2):  # timed: a flag set by a signal handler must end it
-                pass
+            serve_until_stopped(session, f"{prefix}/bare/stop")
     return 0
 
 

@@ -30,9 +30,7 @@ import argparse
 import json
 import os
 import statistics
-import subprocess
 import sys
-import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -40,7 +38,13 @@ from pathlib import Path
 import msgpack
 
 from benchmarks import quantile
-from benchmarks.bare import SIM_ID, BareRequester, declare_echo
+from benchmarks.bare import (
+    SIM_ID,
+    BareRequester,
+    declare_echo,
+    responder_process,
+    serve_until_stopped,
+)
 from experiments.processes import free_port
 from protocol.keys import KeySpace
 from protocol.manager_link import ManagerLink
@@ -103,15 +107,12 @@ def _raw_answer(data: bytes) -> bytes:
 
 
 def _serve(prefix: str, connect: str, reply_size: int) -> int:
-    stop = threading.Event()
     with open_session(TransportConfig(connect=(connect,))) as session:
         declare_echo(session, KeySpace(f"{prefix}/bare"), b"r" * reply_size)
         declare_echo(session, KeySpace(f"{prefix}/noread"), b"r" * reply_size, reads=False)
         declare_echo(session, KeySpace(f"{prefix}/raw"), _raw_answer)
-        session.declare_subscriber(f"{prefix}/stop", lambda _s: stop.set())
         with ManagerLink(session, KeySpace(prefix), "bench-manager", lambda h, _e: h.drivers[0]):
-            print("ready", flush=True)
-            stop.wait(600)
+            serve_until_stopped(session, f"{prefix}/stop", limit_s=600)
     return 0
 
 
@@ -148,68 +149,61 @@ def main(argv: list[str]) -> int:
     cmd += [f"tcp/127.0.0.1:{port}", str(reply_size)]
     names = ("bare", "msgpack", "protocol", "bare-noread")
     samples: dict[str, list[float]] = {name: [] for name in names}
-    with open_session(TransportConfig(listen=(f"tcp/127.0.0.1:{port}",))) as session:
-        child = subprocess.Popen(cmd, cwd=root, env=env, stdout=subprocess.PIPE, text=True)
-        try:
-            assert child.stdout is not None
-            child.stdout.readline()  # "ready"
-            bare = BareRequester(session, KeySpace(f"{prefix}/bare"))
-            noread = BareRequester(session, KeySpace(f"{prefix}/noread"), reads=False)
-            raw = BareRequester(session, KeySpace(f"{prefix}/raw"), read=msgpack.unpackb)
-            with SimulatorLink(session, KeySpace(prefix), hello) as link:
-                if not link.wait_for_manager(20.0):
-                    print("responder did not come up", file=sys.stderr)
-                    return 2
-                seq = 0
+    with (
+        open_session(TransportConfig(listen=(f"tcp/127.0.0.1:{port}",))) as session,
+        responder_process(cmd, session, f"{prefix}/stop", root, env),
+    ):
+        bare = BareRequester(session, KeySpace(f"{prefix}/bare"))
+        noread = BareRequester(session, KeySpace(f"{prefix}/noread"), reads=False)
+        raw = BareRequester(session, KeySpace(f"{prefix}/raw"), read=msgpack.unpackb)
+        with SimulatorLink(session, KeySpace(prefix), hello) as link:
+            if not link.wait_for_manager(20.0):
+                print("responder did not come up", file=sys.stderr)
+                return 2
+            seq = 0
 
-                def protocol_once() -> float:
-                    nonlocal seq
-                    seq += 1
-                    event = template.replace(seq=seq)  # built outside the timing
+            def protocol_once() -> float:
+                nonlocal seq
+                seq += 1
+                event = template.replace(seq=seq)  # built outside the timing
+                t0 = time.perf_counter()
+                if link.request(event, 2.0) is None:
+                    raise RuntimeError("protocol round trip timed out")
+                return time.perf_counter() - t0
+
+            def bare_arm(requester: BareRequester) -> Callable[[], float]:
+                def once() -> float:
                     t0 = time.perf_counter()
-                    if link.request(event, 2.0) is None:
-                        raise RuntimeError("protocol round trip timed out")
+                    if not requester.request(event_bytes, 2.0):
+                        raise RuntimeError("bare round trip timed out")
                     return time.perf_counter() - t0
 
-                def bare_arm(requester: BareRequester) -> Callable[[], float]:
-                    def once() -> float:
-                        t0 = time.perf_counter()
-                        if not requester.request(event_bytes, 2.0):
-                            raise RuntimeError("bare round trip timed out")
-                        return time.perf_counter() - t0
+                return once
 
-                    return once
+            def msgpack_once() -> float:
+                t0 = time.perf_counter()
+                if not raw.request(msgpack.packb(event_wire), 2.0):
+                    raise RuntimeError("msgpack round trip timed out")
+                return time.perf_counter() - t0
 
-                def msgpack_once() -> float:
-                    t0 = time.perf_counter()
-                    if not raw.request(msgpack.packb(event_wire), 2.0):
-                        raise RuntimeError("msgpack round trip timed out")
-                    return time.perf_counter() - t0
-
-                kinds: list[tuple[str, Callable[[], float]]] = [
-                    ("bare", bare_arm(bare)),
-                    ("protocol", protocol_once),
-                    ("msgpack", msgpack_once),
-                    ("bare-noread", bare_arm(noread)),
-                ]
-                link.request(_event(sim_id, 0), 2.0)  # the start event: the hello is fetched
-                for _ in range(args.warmup):
-                    for _name, once in kinds:
-                        once()
-                done = 0
-                while done < args.n:
-                    k = min(args.block, args.n - done)
-                    for name, once in kinds:
-                        samples[name].extend(once() for _ in range(k))
-                    kinds.append(kinds.pop(0))  # rotate: nobody always runs first
-                    done += k
-                stats = link.stats
-            session.put(f"{prefix}/stop", b"")
-            child.wait(10)
-        finally:
-            if child.poll() is None:
-                child.kill()
-                child.wait()
+            kinds: list[tuple[str, Callable[[], float]]] = [
+                ("bare", bare_arm(bare)),
+                ("protocol", protocol_once),
+                ("msgpack", msgpack_once),
+                ("bare-noread", bare_arm(noread)),
+            ]
+            link.request(_event(sim_id, 0), 2.0)  # the start event: the hello is fetched
+            for _ in range(args.warmup):
+                for _name, once in kinds:
+                    once()
+            done = 0
+            while done < args.n:
+                k = min(args.block, args.n - done)
+                for name, once in kinds:
+                    samples[name].extend(once() for _ in range(k))
+                kinds.append(kinds.pop(0))  # rotate: nobody always runs first
+                done += k
+            stats = link.stats
 
     us = 1e6
     res: dict[str, float | int] = {
