@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import math
+import textwrap
 from collections.abc import Iterator
 from dataclasses import dataclass
 
 import pytest
 
+import sim_server.perception
 from sim_server.perception import (
     BUILTIN_KINDS,
     CONTEXT_FEATURE_NAMES,
@@ -20,7 +22,6 @@ from sim_server.perception import (
     context_parameters,
     make_context,
     register_context,
-    require_range,
 )
 from sim_server.perception import registry as registry_module
 
@@ -42,27 +43,19 @@ def scratch_registry(monkeypatch: pytest.MonkeyPatch) -> Iterator[None]:
 
 
 def register_rain() -> type[Context]:
-    """The package docstring's example, verbatim in spirit."""
-
-    @register_context("rain")
-    @dataclass(frozen=True, kw_only=True)
-    class RainContext(Context):
-        p_far: float = 0.6
-
-        def __post_init__(self) -> None:
-            super().__post_init__()
-            self._store("p_far", require_range(self.kind, "p_far", self.p_far, 0.0, 1.0))
-
-        def detection_probability(self, observer: CarView, target: CarView) -> float:
-            d = math.hypot(target.x - observer.x, target.y - observer.y)
-            if d > self.sensing_radius:
-                return 0.0
-            return 1.0 - (1.0 - self.p_far) * d / self.sensing_radius
-
-        def describe(self) -> dict[str, float]:
-            return {"decay_tau": self.p_far}
-
-    return RainContext
+    """The package docstring's example, run as written (a reader copies it: it must work)."""
+    doc = sim_server.perception.__doc__ or ""
+    block = doc.split("Adding a context", 1)[1].split("::\n", 1)[1]
+    lines = []
+    for line in block.splitlines():
+        if line and not line.startswith("    "):
+            break  # the end of the literal block
+        lines.append(line)
+    namespace: dict[str, object] = {}
+    exec(textwrap.dedent("\n".join(lines)), namespace)  # registers "rain"
+    rain = namespace["RainContext"]
+    assert isinstance(rain, type) and issubclass(rain, Context)
+    return rain
 
 
 def test_builtin_kinds_registered() -> None:
