@@ -1,6 +1,7 @@
 """What team, scenario and suite files share: reading TOML with one-line errors, the type
 checks of their values, and importing the plugin modules a file names (``plugins =
-["my_project.rain"]``), where a researcher's own contexts, policies and maps register."""
+["my_project.rain"]``), where a researcher's own contexts, policies and maps register (under
+the one rule of :func:`register_named`)."""
 
 from __future__ import annotations
 
@@ -8,7 +9,9 @@ import importlib
 import math
 import tomllib
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
+
+T = TypeVar("T")
 
 
 def is_int(x: object, lo: int = 0) -> bool:
@@ -41,3 +44,19 @@ def import_plugins(plugins: object) -> None:
             importlib.import_module(module)
         except ImportError as exc:
             raise ValueError(f"cannot import plugin {module!r}: {exc}") from None
+
+
+def register_named(table: dict[str, T], name: str, entry: T, what: str) -> T:
+    """Put ``entry`` (a class or a function) in a registry of plugins under ``name``: the one
+    rule of every registry (maps, perception contexts, driver policies). A second, different
+    entry under a taken name is an error (two experiments would mean different things by one
+    config); the same one again (its module reloaded, in a notebook) replaces it."""
+    old = table.get(name)
+    if old is not None and _origin(old) != _origin(entry):
+        raise ValueError(f"{what} {name!r} is already registered by {'.'.join(_origin(old))}")
+    table[name] = entry
+    return entry
+
+
+def _origin(entry: object) -> tuple[str, str]:
+    return (getattr(entry, "__module__", "?"), getattr(entry, "__qualname__", repr(entry)))

@@ -5,6 +5,8 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
+from sim_server.config import register_named
+
 _POLICIES: dict[str, Callable[..., Any]] = {}
 
 
@@ -13,10 +15,7 @@ def register_policy(name: str) -> Callable[[type], type]:
     team config. The class is built with the config table's remaining keys as keyword args."""
 
     def deco(cls: type) -> type:
-        if name in _POLICIES and _POLICIES[name] is not cls:
-            raise ValueError(f"driver policy {name!r} is already registered by {_POLICIES[name]}")
-        _POLICIES[name] = cls
-        return cls
+        return register_named(_POLICIES, name, cls, "driver policy")
 
     return deco
 

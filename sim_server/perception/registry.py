@@ -11,6 +11,7 @@ import inspect
 from collections.abc import Callable, Mapping
 from typing import Any, TypeVar
 
+from sim_server.config import register_named
 from sim_server.perception.base import Context
 
 C = TypeVar("C", bound=type[Context])
@@ -37,17 +38,8 @@ def register_context(name: str) -> Callable[[C], C]:
     def decorate(cls: C) -> C:
         if not (isinstance(cls, type) and issubclass(cls, Context)):
             raise TypeError(f"@register_context({name!r}) needs a Context subclass, got {cls!r}")
-        old = _REGISTRY.get(kind)
-        if old is not None and (old.__module__, old.__qualname__) != (
-            cls.__module__,
-            cls.__qualname__,
-        ):
-            raise ValueError(
-                f"context kind {kind!r} is already registered by "
-                f"{old.__module__}.{old.__qualname__}"
-            )
+        register_named(_REGISTRY, kind, cls, "context kind")
         cls.kind = kind
-        _REGISTRY[kind] = cls
         return cls
 
     return decorate

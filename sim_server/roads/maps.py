@@ -21,7 +21,7 @@ from collections.abc import Callable, Iterable
 from functools import cached_property
 from typing import Any
 
-from sim_server.config import is_int
+from sim_server.config import is_int, register_named
 
 from .cells import Cell, CellIndex, Edge, FourWayCell, JunctionCell, Maneuver, StraightCell, TCell
 from .conflicts import relate
@@ -317,14 +317,7 @@ def register_map(name: str) -> Callable[[MapBuilder], MapBuilder]:
     builder under a taken name is an error; the same one again (a reloaded module) replaces it."""
 
     def register(builder: MapBuilder) -> MapBuilder:
-        old = _MAPS.get(name)
-        where = (builder.__module__, builder.__qualname__)
-        if old is not None and (old.__module__, old.__qualname__) != where:  # a reload is fine
-            raise ValueError(
-                f"map {name!r} is registered already (by {old.__module__}.{old.__qualname__})"
-            )
-        _MAPS[name] = builder
-        return builder
+        return register_named(_MAPS, name, builder, "map")
 
     return register
 

@@ -53,7 +53,7 @@ def test_a_map_must_be_a_junction_map_and_a_name_is_registered_once():
     register_map("test_not_a_junction")(lambda **_kw: object())
     with pytest.raises(ValueError, match="built a object, not a JunctionMap"):
         build_map("test_not_a_junction")
-    with pytest.raises(ValueError, match="registered already"):
+    with pytest.raises(ValueError, match="map 'four_way' is already registered by "):
         register_map("four_way")(lambda **_kw: single_intersection())
 
 

@@ -1,7 +1,9 @@
-"""A team file that names a plugin module: the context it registers works in a real sim-server."""
+"""A team file that names a plugin module: the context it registers works in a real sim-server;
+and the rule every registry a plugin registers in follows."""
 
 from __future__ import annotations
 
+import importlib
 import json
 import os
 import subprocess
@@ -10,6 +12,8 @@ from pathlib import Path
 
 import pytest
 
+from sim_server.drivers import register_policy
+from sim_server.roads.maps import register_map
 from sim_server.teams import load_team
 
 HERE = Path(__file__).parent / "plugin_example"
@@ -81,3 +85,37 @@ def test_a_badly_typed_driver_is_one_clear_error_naming_it(tmp_path, line, messa
     team_file.write_text(f'name = "bad"\n[drivers.human]\n{line}\n[drivers.ai]\n')
     with pytest.raises(ValueError, match=f"team 'bad', driver 'human': {message}"):
         load_team(str(team_file))
+
+
+@pytest.mark.parametrize(
+    ("register", "table", "what"),
+    [
+        (register_policy, "sim_server.drivers.registry._POLICIES", "driver policy"),
+        (register_map, "sim_server.roads.maps._MAPS", "map"),
+    ],
+)
+def test_every_registry_refuses_a_second_entry_and_takes_a_reloaded_one(
+    register, table, what, monkeypatch
+):
+    """The one rule of the plugins' registries (sim_server.config.register_named): another
+    entry under a taken name is an error naming the owner; the same one again (a module
+    reloaded in a notebook) replaces it."""
+    module, name = table.rsplit(".", 1)
+    monkeypatch.setattr(importlib.import_module(module), name, {})
+
+    def first():
+        pass
+
+    register("mine")(first)
+
+    def again():
+        pass
+
+    again.__qualname__ = first.__qualname__  # what a reload of first's module defines
+    assert register("mine")(again) is again
+
+    def other():
+        pass
+
+    with pytest.raises(ValueError, match=f"{what} 'mine' is already registered by .*first$"):
+        register("mine")(other)
