@@ -102,3 +102,16 @@ def test_the_protocol_readme_names_every_module_of_the_package():
     api = api.split("```")[0]
     modules = sorted(p.name for p in (ROOT / "protocol").glob("*.py") if p.name != "__init__.py")
     assert [m for m in modules if f"`{m}`" not in api and f"`protocol/{m}`" not in api] == []
+
+
+def test_the_readme_names_every_benchmark():
+    """The programs table lists what ``hybrid-bench NAME`` runs: each benchmark, no other."""
+    from benchmarks.cli import available
+
+    row = next(
+        line
+        for line in (ROOT / "README.md").read_text(encoding="utf-8").splitlines()
+        if line.startswith("| `hybrid-bench NAME` |")
+    )
+    listed = re.findall(r"`([a-z_]+)`", row.split("|")[3].split(";")[0])
+    assert sorted(listed) == sorted(available())
