@@ -115,3 +115,16 @@ def test_the_readme_names_every_benchmark():
     )
     listed = re.findall(r"`([a-z_]+)`", row.split("|")[3].split(";")[0])
     assert sorted(listed) == sorted(available())
+
+
+def test_every_module_a_document_runs_exists():
+    """``python -m MODULE`` in a document names a module of the tree (or pytest)."""
+    stale = []
+    for doc in DOCUMENTS:
+        for module in re.findall(r"python -m ([A-Za-z_][\w.]*\w)", doc.read_text(encoding="utf-8")):
+            path = ROOT / module.replace(".", "/")
+            if module != "pytest" and not (
+                path.with_suffix(".py").exists() or (path / "__main__.py").exists()
+            ):
+                stale.append(f"{doc.relative_to(ROOT)}: {module}")
+    assert stale == []
