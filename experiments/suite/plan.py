@@ -167,6 +167,14 @@ def plan_team(suite: Suite, portable: Suite, team_name: str) -> list[Cell]:
     return cells
 
 
+#: Episodes a greedy evaluation runs at once (``sim-server --concurrent``), so that while one
+#: waits for its delegation the others step. The same episodes as one at a time: a greedy
+#: policy's choice is a function of the event alone, and the cell's manager decides event by
+#: event (no ``--batch``: one forward pass per event, whatever else is waiting), so not even
+#: the last bit of a logit depends on which episodes run beside it.
+EVAL_CONCURRENT = 4
+
+
 def _sac_cells(suite: Suite, k: int, add: Any, sim: Any) -> None:
     """Training seed ``k``: its training, learning curve, and greedy evaluations."""
     base = f"sac-s{k}"
@@ -220,6 +228,7 @@ def _sac_cells(suite: Suite, k: int, add: Any, sim: Any) -> None:
                 "manager": "sac",
                 "manager_seed": k,
                 "config": {"name": f"{base}{suffix}.eval.toml", "text": text},
+                "sim_args": ["--concurrent", str(EVAL_CONCURRENT)],
             },
             needs=(f"{base}.train",),
             inputs=(ckpt,),

@@ -136,6 +136,7 @@ def _sim(
         extra_sim_args=[
             *sim_args,
             *(MANAGED_ARGS if job.get("manager") else ()),
+            *job.get("sim_args", ()),
             *cell.context.sim_extra,
         ],
         fail_fast=True,  # a manager that dies ends the cell at once, not after a wait

@@ -10,8 +10,11 @@ from pathlib import Path
 
 from suite_testlib import cell_files
 
+from experiments.processes import run_cell
 from experiments.suite import main
+from experiments.suite.plan import EVAL_CONCURRENT
 from experiments.suite.ray_executor import MISSING_RAY
+from sim_server.results import read_results
 
 
 def test_one_worker_and_two_give_the_same_cells(local_runs: dict[str, Path]) -> None:
@@ -65,3 +68,32 @@ def test_the_local_executor_needs_no_ray_and_ray_missing_is_one_line(
     err = capsys.readouterr().err.strip().splitlines()
     assert err == ["hybrid-suite: " + MISSING_RAY]
     assert "'hybrid-delegation[ray]'" in MISSING_RAY
+
+
+def test_a_greedy_evaluation_runs_episodes_at_once_and_gives_those_of_one_at_a_time(
+    local_runs: dict[str, Path], tmp_path: Path
+) -> None:
+    """The suite's SAC evaluations run EVAL_CONCURRENT episodes at once; the same checkpoint
+    evaluated one episode at a time plays every episode the same (docs/benchmarks.md)."""
+    cells = local_runs["one"] / "cells" / "night1_colorblind1"
+    for name in ("sac-s0", "sac-s0-first"):
+        runs, at_once = read_results(cells / f"{name}.jsonl")
+        assert runs[-1]["concurrent"] == EVAL_CONCURRENT
+        alone = tmp_path / f"{name}.jsonl"
+        code = run_cell(
+            team="night1_colorblind1",
+            seeds="0:3",
+            tasks="left,straight",
+            results=alone,
+            manager="sac",
+            manager_config=cells / f"{name}.eval.toml",
+            quiet=True,
+            cwd=cells,  # the config names its checkpoint relative to the cell's folder
+        )
+        assert code == 0
+        _, one = read_results(alone)
+
+        def by_key(eps: list[dict]) -> dict:
+            return {(e["task"], e["seed"]): {**e, "episode": None} for e in eps}
+
+        assert len(one) == 6 and by_key(one) == by_key(at_once)
