@@ -13,7 +13,6 @@ import contextlib
 import logging
 import os
 import signal
-import socket
 import subprocess
 import sys
 import threading
@@ -24,6 +23,7 @@ from typing import IO
 
 from tqdm import tqdm
 
+from protocol import transport
 from protocol.process import PARENT_ENV
 
 #: How many of a child's last output lines are kept for the message when it fails.
@@ -104,9 +104,12 @@ def _signals_unblocked() -> Iterator[None]:
 
 
 def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+    """A loopback TCP port for a child to listen on, held from the OS's other choices until
+    it binds it (:func:`protocol.transport.free_port`)."""
+    port = transport.free_port("127.0.0.1", "tcp")
+    if port is None:  # loopback always binds; a machine where it does not cannot run a cell
+        raise OSError("cannot bind a TCP port on 127.0.0.1")
+    return port
 
 
 def program(name: str) -> str:

@@ -18,6 +18,7 @@ The defaults encode what was measured on Zenoh 1.10 (see README.md, "Transport")
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import json
 import re
@@ -246,17 +247,46 @@ _ANY_PORT = re.compile(
 _DATAGRAM = ("udp", "quic")
 
 
-def _free_port(host: str, proto: str) -> int | None:
-    """A port free on ``host`` now (the OS's choice), or None when ``host`` cannot be bound."""
+def free_port(host: str = "127.0.0.1", proto: str = "tcp") -> int | None:
+    """A port free on ``host`` now (the OS's choice), or None when ``host`` cannot be bound.
+
+    The port is bound later, often by another process (a child told ``--listen``), and in
+    between any process asking the OS for a free port (a second pytest-xdist worker, a suite's
+    cells side by side) could be handed the same one. So a TCP port is held: a connection to
+    itself, closed from the listening side first, leaves the port in TIME_WAIT, which the
+    kernel's own choices (a bind to port 0, in any process) skip for 60 s, while a listener
+    that sets SO_REUSEADDR (Zenoh, asyncio, ``socket.create_server``) binds it at once.
+    Datagram ports have no TIME_WAIT: they are the OS's choice as it is."""
     host = host.strip("[]")
     family = socket.AF_INET6 if ":" in host else socket.AF_INET
-    kind = socket.SOCK_DGRAM if proto in _DATAGRAM else socket.SOCK_STREAM
+    if proto in _DATAGRAM:
+        try:
+            with socket.socket(family, socket.SOCK_DGRAM) as sock:
+                sock.bind((host, 0))
+                return int(sock.getsockname()[1])
+        except OSError:
+            return None
     try:
-        with socket.socket(family, kind) as sock:
-            sock.bind((host, 0))
-            return int(sock.getsockname()[1])
+        with socket.socket(family, socket.SOCK_STREAM) as server:
+            server.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            server.bind((host, 0))
+            port = int(server.getsockname()[1])
+            server.listen(1)
+            _hold(server, family, host, port)
+            return port
     except OSError:
         return None
+
+
+def _hold(server: socket.socket, family: int, host: str, port: int) -> None:
+    """Put ``port`` in TIME_WAIT (see :func:`free_port`); a failure only leaves it unheld."""
+    target = {"0.0.0.0": "127.0.0.1", "": "127.0.0.1", "::": "::1"}.get(host, host)
+    with contextlib.suppress(OSError), socket.socket(family, socket.SOCK_STREAM) as client:
+        client.settimeout(2.0)
+        server.settimeout(2.0)
+        client.connect((target, port))
+        conn, _ = server.accept()
+        conn.close()  # the listening side closes first: its end of the link waits in TIME_WAIT
 
 
 def listen_endpoints(transport: TransportConfig) -> list[str]:
@@ -277,7 +307,7 @@ def with_known_ports(transport: TransportConfig) -> TransportConfig:
     resolved = []
     for endpoint in endpoints:
         m = _ANY_PORT.fullmatch(endpoint)
-        port = _free_port(m["host"], m["proto"]) if m else None
+        port = free_port(m["host"], m["proto"]) if m else None
         if m and port is not None:
             endpoint = f"{m['proto']}/{m['host']}:{port}{m['rest'] or ''}"
         resolved.append(endpoint)

@@ -138,3 +138,30 @@ def test_client_open_fails_at_once_without_a_router() -> None:
     with pytest.raises(zenoh.ZError):
         open_session(TransportConfig(mode="client", connect=(f"tcp/127.0.0.1:{port}",)))
     assert time.monotonic() - t0 < 3.0
+
+
+@pytest.mark.parametrize("host", ["127.0.0.1", "0.0.0.0", "::1"])
+def test_a_free_port_is_held_from_other_choices_until_a_listener_takes_it(host: str) -> None:
+    """What a second pytest-xdist worker or a suite's parallel cells need: between free_port()
+    and the child's bind, no other process is handed the same port by the OS (a bind without
+    SO_REUSEADDR is refused), while Zenoh's listener binds it at once."""
+    import socket
+
+    from protocol.transport import free_port as free_port_on
+
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    with socket.socket(family) as probe:
+        try:
+            probe.bind((host, 0))
+        except OSError:
+            pytest.skip(f"{host} cannot be bound here")
+    port = free_port_on(host, "tcp")
+    assert port is not None
+    with socket.socket(family) as other, pytest.raises(OSError, match="in use"):
+        other.bind((host, port))
+    endpoint = f"tcp/[{host}]:{port}" if ":" in host else f"tcp/{host}:{port}"
+    with open_session(TransportConfig(listen=(endpoint,))) as session:
+        with open_session(TransportConfig(connect=(endpoint,))) as peer:
+            assert wait_until(lambda: bool(session.info.peers_zid()), 5.0)
+            assert peer.info.peers_zid()
+    assert free_port_on("192.0.2.1", "tcp") is None  # not this host's: no port, no exception
