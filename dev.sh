@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # One entry point for a fresh machine with only Python 3.11:
 #   ./dev.sh run    set up (once) and run the main job: simulator + manager as processes over Zenoh
-#   ./dev.sh test   set up (once) and run the whole test suite
+#   ./dev.sh test   set up (once) and run the whole test suite, one pytest-xdist worker per core
+#                   (`./dev.sh test -n 0 -k NAME`: serially, without the workers' start-up)
 # The setup installs torch==2.13.0 (CPU build, from local disk) BEFORE the project, so that the
 # project's torch requirement is already met and pip never pulls a multi-GB CUDA build.
 # A second run with nothing changed skips the installs (a stamp keyed on pyproject.toml).
@@ -23,6 +24,6 @@ cmd=${1:-run}
 shift || true
 case "$cmd" in
     run)  exec "$VENV/bin/hybrid-run" "$@" ;;
-    test) exec "$VENV/bin/python" -m pytest "$@" ;;
+    test) exec "$VENV/bin/python" -m pytest -n auto --dist loadgroup "$@" ;;
     *)    echo "usage: ./dev.sh run|test [args...]" >&2; exit 2 ;;
 esac

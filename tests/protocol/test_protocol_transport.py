@@ -160,8 +160,10 @@ def test_a_free_port_is_held_from_other_choices_until_a_listener_takes_it(host: 
     with socket.socket(family) as other, pytest.raises(OSError, match="in use"):
         other.bind((host, port))
     endpoint = f"tcp/[{host}]:{port}" if ":" in host else f"tcp/{host}:{port}"
-    with open_session(TransportConfig(listen=(endpoint,))) as session:
-        with open_session(TransportConfig(connect=(endpoint,))) as peer:
-            assert wait_until(lambda: bool(session.info.peers_zid()), 5.0)
-            assert peer.info.peers_zid()
+    with (
+        open_session(TransportConfig(listen=(endpoint,))) as session,
+        open_session(TransportConfig(connect=(endpoint,))) as peer,
+    ):
+        assert wait_until(lambda: bool(session.info.peers_zid()), 5.0)
+        assert peer.info.peers_zid()
     assert free_port_on("192.0.2.1", "tcp") is None  # not this host's: no port, no exception
