@@ -106,10 +106,17 @@ def test_a_manager_killed_with_k_episodes_in_flight_aborts_them_all_and_they_rer
     endpoint = lab.endpoint()
     gate, marker = lab.gate_manager(60.0, manager_id="mgr-1", listen=[endpoint])
     results = lab.tmp / "results.jsonl"
+    # The waits bound liveness only (a manager's start-up on a loaded machine), not behaviour.
     sim = lab.sim(
-        "--concurrent", "4", connect=[endpoint], results=results, seeds="0:4", reply_timeout=30.0
+        "--concurrent",
+        "4",
+        connect=[endpoint],
+        results=results,
+        seeds="0:4",
+        reply_timeout=30.0,
+        manager_wait=60.0,
     )
-    lab.wait_for(marker.exists, 20, "the gate manager to stall mid-episode", gate)
+    lab.wait_for(marker.exists, 60, "the gate manager to stall mid-episode", gate)
     held = json.loads(marker.read_text())
     gate.kill()  # SIGKILL while the simulator has four exchanges in flight
 
@@ -118,7 +125,7 @@ def test_a_manager_killed_with_k_episodes_in_flight_aborts_them_all_and_they_rer
 
     lab.wait_for(lambda: len(aborted()) == 4, 10, "the four attempts to be aborted", sim)
     lab.manager("random", manager_id="mgr-2", listen=[endpoint])  # a manager returns
-    assert sim.wait(30) == 0, sim.tail()
+    assert sim.wait(90) == 0, sim.tail()
 
     _, episodes = lab.read_results(results)
     attempts = [e for e in episodes if e["outcome"] == "aborted"]
@@ -146,7 +153,7 @@ def test_a_mute_manager_stops_a_concurrent_run_after_max_attempts(lab):
         results=results,
         reply_timeout=0.3,
     )
-    assert sim.wait(20) == 3, sim.tail()
+    assert sim.wait(60) == 3, sim.tail()  # a liveness bound: the run takes about 2 s
     fake.check()
     _, episodes = lab.read_results(results)
     # Two slots, two attempts each, aborted together (in slot order).
@@ -190,12 +197,12 @@ def test_sac_training_with_four_episodes_in_flight_is_bit_reproducible(lab):
             connect=[endpoint],
             results=lab.tmp / f"{name}.jsonl",
             seeds="0:4",
-            manager_wait=60.0,  # the manager imports torch first
+            manager_wait=150.0,  # the manager imports torch first (a minute on a loaded machine)
             reply_timeout=60.0,  # and builds its nets at the first event: never an abort
         )
         pairs.append((mgr, sim))
     for mgr, sim in pairs:
-        assert sim.wait(120) == 0, sim.tail()
+        assert sim.wait(200) == 0, sim.tail()
         mgr.send(signal.SIGINT)  # it saves its nets as it closes
         assert mgr.wait(60) == 0, mgr.tail()
     states = [torch.load(lab.tmp / f"{name}.pt", weights_only=True) for name in ("push", "pull")]

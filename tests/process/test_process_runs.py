@@ -49,7 +49,7 @@ def test_hybrid_run_end_to_end(lab):
     results = lab.tmp / "run.jsonl"
     hybrid = str(Path(sys.executable).parent / "hybrid-run")
     run = lab.start("hybrid-run", [hybrid, "--seeds", "0:3", "--results", str(results)])
-    assert run.wait(60) == 0, run.tail()
+    assert run.wait(180) == 0, run.tail()
     _, episodes = lab.read_results(results)
     assert _keys(episodes) == [(s, t) for s in range(3) for t in TASKS]
     assert all(e["mode"] == "managed" for e in episodes)

@@ -176,13 +176,12 @@ def test_a_replayed_event_is_handed_on_once(net: Net, peer: zenoh.Session) -> No
         assert sim.wait_for_manager(5.0)
         assert sim.request(make_event(0)) is not None
         assert sim.request(make_event(1)) is not None
-        assert wait_until(lambda: bool(replayer.info.peers_zid()))
+        # Linked is not enough: a put made before the manager's subscription has reached the
+        # replayer goes nowhere (on a loaded machine it arrives later than the link).
+        copies = replayer.declare_publisher(net.keys.event("sim-a"), congestion_control=BLOCK)
+        assert wait_until(lambda: copies.matching_status.matching, 30.0)
         for seq in (0, 1, 1):  # copies of what the simulator already sent
-            replayer.put(
-                net.keys.event("sim-a"),
-                make_event(seq).replace(run=sim.hello.run).encode(),
-                congestion_control=BLOCK,
-            )
+            copies.put(make_event(seq).replace(run=sim.hello.run).encode())
         assert wait_until(lambda: manager.stats.replayed == 3)
         assert seen == [0, 1]
         assert sim.request(make_event(2)) is not None and seen == [0, 1, 2]
