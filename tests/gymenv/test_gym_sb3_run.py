@@ -172,7 +172,7 @@ def test_every_flag_has_help_and_shows_its_default():
 def test_the_same_seed_trains_the_same_run(tmp_path, monkeypatch):
     """Training episodes, exploration and networks all follow --seed: two runs write the same
     monitor.csv (but for wall-clock times) and the same evaluations; and nothing outside the
-    run folder (SB3's default logger leaves an empty SB3-<time> folder in the temp dir)."""
+    run folder: SB3's default logger left an empty SB3-<time> folder in the temp dir."""
     temp = tmp_path / "temp"
     temp.mkdir()
     monkeypatch.setattr(tempfile, "tempdir", str(temp))
@@ -192,4 +192,4 @@ def test_the_same_seed_trains_the_same_run(tmp_path, monkeypatch):
     first = run("a", 3)
     assert len(first[0]) > 5 and len(first[1]) == 2
     assert run("b", 3) == first
-    assert list(temp.iterdir()) == []
+    assert list(temp.glob("SB3-*")) == []  # (torch may put its own caches there)
