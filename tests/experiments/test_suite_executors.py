@@ -92,8 +92,10 @@ def test_a_greedy_evaluation_runs_episodes_at_once_and_gives_those_of_one_at_a_t
         )
         assert code == 0
         _, one = read_results(alone)
+        assert len(one) == 6 and _by_task_and_seed(one) == _by_task_and_seed(at_once)
 
-        def by_key(eps: list[dict]) -> dict:
-            return {(e["task"], e["seed"]): {**e, "episode": None} for e in eps}
 
-        assert len(one) == 6 and by_key(one) == by_key(at_once)
+def _by_task_and_seed(episodes: list[dict]) -> dict:
+    """Episode records keyed as the analysis pairs them, their run-local ids left out (a
+    concurrent run numbers its episodes in another order)."""
+    return {(e["task"], e["seed"]): {**e, "episode": None} for e in episodes}
