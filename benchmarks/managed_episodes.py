@@ -48,6 +48,7 @@ import subprocess
 import sys
 import tempfile
 import time
+import tomllib
 from pathlib import Path
 from typing import Any
 
@@ -113,6 +114,7 @@ class _Bench:
         self.endpoint = f"tcp/127.0.0.1:{free_port()}"
         self.logs = Path(tempfile.mkdtemp(prefix="managed_episodes-"))
         self.n_managers = 0
+        self.manager_kwargs = _manager_kwargs(args.manager_config, args.seed)
 
     def _run(
         self, link: InProcessLink | TimedLink | WaitTimedLink, totals: Totals, k: int = 1
@@ -146,7 +148,7 @@ class _Bench:
 
     def inproc(self, totals: Totals) -> None:
         """One pass with a fresh manager (same seed) called in this process."""
-        agent = Agent(load_manager(self.args.manager, seed=self.args.seed), log=_quiet)
+        agent = Agent(load_manager(self.args.manager, **self.manager_kwargs), log=_quiet)
         self._run(InProcessLink(self.hello, agent), totals)
 
     def remote(
@@ -172,6 +174,12 @@ class _Bench:
                 manager_id,
                 "--sims",
                 link.hello.sim_id,
+                *(
+                    ["--manager-config", str(self.args.manager_config)]
+                    if self.args.manager_config
+                    else []
+                ),
+                *(["--batch"] if self.args.batch else []),
             ],
             stdin=subprocess.DEVNULL,
             stdout=subprocess.DEVNULL,
@@ -273,6 +281,17 @@ class _Bench:
         return to_event(SIM_ID, 0, ep, ep.next_point())
 
 
+def _manager_kwargs(config: Path | None, seed: int) -> dict[str, Any]:
+    """What ``manager-agent --seed S --manager-config FILE`` builds its manager from, so both
+    sides run the same manager (both in this directory: a relative path in the file, such as a
+    checkpoint, is read from here)."""
+    kwargs: dict[str, Any] = {"seed": seed}
+    if config is not None:
+        with open(config, "rb") as f:
+            kwargs.update(tomllib.load(f))
+    return kwargs
+
+
 def _ks(text: str) -> list[int]:
     try:
         ks = [int(x) for x in text.split(",") if x.strip()]
@@ -305,6 +324,19 @@ def main(argv: list[str]) -> int:
         default=MANAGER,
         help="the manager on both sides (the default draws from the event alone: every K "
         "plays the same episodes)",
+    )
+    parser.add_argument(
+        "--manager-config",
+        type=Path,
+        default=None,
+        metavar="TOML",
+        help="the manager's keyword arguments on both sides, e.g. a SAC checkpoint with "
+        "greedy = true (the suite's evaluation manager: it too decides from the event alone)",
+    )
+    parser.add_argument(
+        "--batch",
+        action="store_true",
+        help="the remote manager decides every waiting event in one call (manager-agent --batch)",
     )
     parser.add_argument("--seed", type=int, default=0, help="the manager's seed")
     parser.add_argument("--check", action="store_true", help="exit 1 when the target is missed")

@@ -63,6 +63,29 @@ def test_managed_episodes_plays_identical_episodes_in_every_pass():
     assert res["decision_p50_ratio"] > 0
 
 
+def test_managed_episodes_serves_a_greedy_sac_checkpoint_on_both_sides(tmp_path):
+    """``--manager-config`` reaches the in-process manager and the manager-agent process alike:
+    a greedy SAC decides from the event alone, so both play the same episodes (a config that
+    reached one side only would give other decisions, and the check would fail)."""
+    from experiments.train_inprocess import train
+    from manager_agent.policies.sac_manager import SACManager
+    from sim_server.episodes import Scenario
+    from sim_server.teams import load_team
+
+    small = {"solo_episodes": 1, "random_episodes": 1, "hidden": 16, "batch_size": 8}
+    m = SACManager(seed=0, **small)
+    train(m, load_team("night1_colorblind1"), Scenario(), 6)
+    m.save(tmp_path / "m.pt")
+    config = tmp_path / "eval.toml"
+    config.write_text(f'checkpoint = "{tmp_path / "m.pt"}"\ngreedy = true\n')
+    out = _run(
+        *("managed_episodes", "--seeds", "0:1", "--rounds", "1", "--concurrent", "2"),
+        *("--manager", "sac", "--manager-config", str(config), "--batch", "--json"),
+    )
+    res = json.loads(out.splitlines()[-1])
+    assert res["identical_episodes"] is True and res["link"]["accepted"] > 0
+
+
 def test_sac_latency_times_decide_against_a_bare_forward():
     # Exit 1 says its training target was not reached, as expected with no learning at all.
     out = _run(
