@@ -197,7 +197,8 @@ def _sac_cells(suite: Suite, k: int, add: Any, sim: Any) -> None:
             "checkpoint": ckpt,
             "part": part,
             "snapshots": snaps,
-            "stale": (f"{base}.curve.json",),
+            # what the old checkpoint made: a new training evaluates itself afresh
+            "stale": (f"{base}.curve.json", f"{base}.jsonl", f"{base}-first.jsonl"),
         },
         outputs=(
             f"{base}.train.toml",
@@ -242,7 +243,7 @@ def is_done(cell: Cell, folder: Path) -> bool:
     if cell.kind == "sim":
         return cell_complete(folder / cell.job["results"], cell.episodes)
     if cell.kind == "sac-train":
-        return (folder / cell.job["checkpoint"]).exists()
+        return trained_with(cell.job, folder)
     if cell.kind == "sb3-train":
         return (folder / cell.job["model"]).exists()
     if cell.kind == "curve":
@@ -260,6 +261,20 @@ def is_done(cell: Cell, folder: Path) -> bool:
             return False
         return ran_with(path, reference_settings(suite, lookahead_settings(suite, choice)))
     return ran_with(path, reference_settings(suite, {"budget": suite.oracle_budget}))
+
+
+def trained_with(job: dict[str, Any], folder: Path) -> bool:
+    """Whether ``folder`` holds this SAC training: its checkpoint, trained from the same
+    manager config (the suite's ``[sac]`` table among it) on the same seeds. A suite whose
+    settings changed trains again (and so evaluates again), never reuses another run's."""
+    config = folder / job["config"]["name"]
+    return (
+        (folder / job["checkpoint"]).exists()
+        and config.exists()
+        and config.read_text(encoding="utf-8") == job["config"]["text"]
+        and (folder / job["results"]).exists()
+        and ran_with(folder / job["results"], {"seeds": job["seeds"]})
+    )
 
 
 def time_record(cell: Cell, info: dict[str, Any], executor: str, cores: int) -> str:

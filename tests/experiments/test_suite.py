@@ -131,6 +131,15 @@ def test_tiny_suite_runs_every_control_on_the_same_seeds_and_resumes(tmp_path):
     assert main([str(suite_file), "--out", str(out)]) == 0
     again = {p.name: p.stat().st_mtime_ns for p in cells.glob("*.jsonl")}
     assert {n for n in again if again[n] != after[n]} == {"lookahead.jsonl"}
+    # a changed [sac] table trains again and evaluates the new managers, and nothing else
+    suite_file.write_text(
+        suite_file.read_text().replace("random_episodes = 4", "random_episodes = 3")
+    )
+    assert main([str(suite_file), "--out", str(out)]) == 0
+    retrained = {p.name: p.stat().st_mtime_ns for p in cells.glob("*.jsonl")}
+    sac = {f"sac-s{k}{x}.jsonl" for k in (0, 1) for x in ("", "-first", ".train", ".train.log")}
+    assert {n for n in retrained if retrained[n] != again[n]} == sac
+    assert "random_episodes = 3" in (cells / "sac-s0.train.toml").read_text()
 
 
 def test_a_bad_suite_file_is_one_clear_error(tmp_path, capsys):
