@@ -2,7 +2,7 @@
 
     hybrid-bench managed_episodes [--seeds 0:10] [--tasks left,right,straight] [--rounds 3]
                                   [--concurrent 2,4,8] [--team night1_colorblind1] [--check]
-                                  [--json]
+                                  [--manager sac --manager-config eval.toml [--batch]] [--json]
 
 Kinds of pass over the same episodes, interleaved in rounds (the order rotates each round) so
 that machine noise hits them alike, all in one run:
@@ -30,7 +30,10 @@ that machine noise hits them alike, all in one run:
 Every pass starts from a fresh manager with the same seed (the remote one is a new process per
 pass). The default manager draws from the event alone (the built-in ``event-random``), so every
 pass, whatever K, plays *identical* episodes: the benchmark checks it (K > 1 finishes them in
-another order), and a difference in speed cannot come from different episodes. Targets: p50 of
+another order), and a difference in speed cannot come from different episodes. So does a
+greedy SAC from a checkpoint (``--manager sac --manager-config`` a TOML with ``checkpoint``
+and ``greedy = true``: the suite's evaluation manager), whose forward pass the in-process arm
+pays at every decision and a remote run moves to the manager's core. Targets: p50 of
 a remote decision <= 1.5x p50 of the bare round trip; remote episodes/s with concurrent
 episodes >= 1.0x in-process (reported). ``--check`` makes a missed round-trip target the exit
 status (1).
