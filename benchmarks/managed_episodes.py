@@ -97,8 +97,9 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 class _Bench:
-    def __init__(self, args: argparse.Namespace) -> None:
+    def __init__(self, args: argparse.Namespace, manager_kwargs: dict[str, Any]) -> None:
         self.args = args
+        self.manager_kwargs = manager_kwargs
         self.team = load_team(args.team)
         self.scenario = Scenario(ScenarioConfig())
         observer = ObservationBuilder(self.scenario, self.team)
@@ -117,7 +118,6 @@ class _Bench:
         self.endpoint = f"tcp/127.0.0.1:{free_port()}"
         self.logs = Path(tempfile.mkdtemp(prefix="managed_episodes-"))
         self.n_managers = 0
-        self.manager_kwargs = _manager_kwargs(args.manager_config, args.seed)
 
     def _run(
         self, link: InProcessLink | TimedLink | WaitTimedLink, totals: Totals, k: int = 1
@@ -354,7 +354,14 @@ def main(argv: list[str]) -> int:
     if args.serve_reference:
         prefix, connect, size = args.serve_reference
         return _serve_reference(prefix, connect, int(size))
-    res = _Bench(args).run()
+    try:
+        kwargs = _manager_kwargs(args.manager_config, args.seed)
+        load_manager(args.manager, **kwargs)  # a bad name or config: one line, before any pass
+    except (OSError, tomllib.TOMLDecodeError, ValueError) as exc:
+        where = f" --manager-config {args.manager_config}" if args.manager_config else ""
+        print(f"hybrid-bench managed_episodes: bad --manager{where}: {exc}", file=sys.stderr)
+        return 2
+    res = _Bench(args, kwargs).run()
     print_report(res)
     if args.json:
         print(json.dumps(res))

@@ -21,6 +21,12 @@ CASES = [
     ("sim-server", ["--concurrent", "0"], "from 1 to 64, got '0'"),
     ("sim-server", ["--concurrent", "65"], "from 1 to 64, got '65'"),
     ("hybrid-bench", ["managed_episodes", "--concurrent", "2,x"], "from 1 to 64, got '2,x'"),
+    (
+        "hybrid-bench",
+        ["managed_episodes", "--manager-config", "no.toml"],
+        "--manager-config no.toml",
+    ),
+    ("hybrid-bench", ["managed_episodes", "--manager", "nosuch"], "unknown manager 'nosuch'"),
     ("manager-agent", ["--manager", "nosuch"], "unknown manager 'nosuch'"),
     ("manager-agent", ["--episodes", "-1"], "must be an integer >= 0"),
     ("hybrid-run", ["--manager", "always-bob"], "'always-human', 'always-ai'"),
