@@ -8,6 +8,8 @@ belong in the SAC code, and a file that a kill can cut short must never replace 
   on POSIX): a reader sees the old checkpoint or the new one, never half of one.
 * :func:`read_checkpoint` loads with ``weights_only=True`` (a checkpoint cannot run code) and
   checks the format number: an old or foreign file is one clear error.
+* :func:`nets_state` / :func:`restore_nets`: every network's and optimizer's state dict and
+  log(alpha), by the attribute names :data:`NETS` and :data:`OPTIMIZERS`;
 * :func:`replay_state` / :func:`restore_replay`: a prioritized replay's filled rows, its tree,
   cursor, schedule position and generator state; :func:`rng_state` / :func:`restore_rng`: the
   trainer's own ``random.Random`` and torch's generator.
@@ -28,6 +30,9 @@ import torch
 
 LATEST = "latest.pt"
 _SNAPSHOT = re.compile(r"episode-(\d+)\.pt")
+#: The networks and the optimizers a checkpoint holds, by their attribute names on SACNets.
+NETS = ("actor", "q1", "q2", "q1_targ", "q2_targ")
+OPTIMIZERS = ("actor_opt", "critic_opt", "alpha_opt")
 
 
 def check_periodic(every: object, folder: object) -> None:
@@ -98,6 +103,22 @@ def read_checkpoint(path: str | Path, fmt: int | tuple[int, ...]) -> dict[str, A
             "wrote it"
         )
     return st
+
+
+def nets_state(nets: Any) -> dict[str, Any]:
+    """Every network's and optimizer's state dict, then log(alpha), in that order."""
+    return {
+        **{name: getattr(nets, name).state_dict() for name in (*NETS, *OPTIMIZERS)},
+        "log_alpha": nets.log_alpha.detach().clone(),
+    }
+
+
+def restore_nets(nets: Any, st: dict[str, Any]) -> None:
+    """The inverse of :func:`nets_state`, in place."""
+    for name in (*NETS, *OPTIMIZERS):
+        getattr(nets, name).load_state_dict(st[name])
+    with torch.no_grad():
+        nets.log_alpha.copy_(st["log_alpha"])
 
 
 def replay_state(replay: Any) -> dict[str, Any]:

@@ -62,8 +62,6 @@ from protocol import Hello, Intervention
 #: files still load (their input is the obs).
 CHECKPOINT_FORMAT = 3
 READS_FORMATS = (2, 3)
-NETS = ("actor", "q1", "q2", "q1_targ", "q2_targ")
-OPTIMIZERS = ("actor_opt", "critic_opt", "alpha_opt")
 
 
 class SACManager(Manager):
@@ -358,8 +356,7 @@ class SACManager(Manager):
             "episodes_done": self.episodes_done,
             "updates": self.updates,
             "wall_s": self._wall(),
-            **{name: getattr(n, name).state_dict() for name in (*NETS, *OPTIMIZERS)},
-            "log_alpha": n.log_alpha.detach().clone(),
+            **ckpt.nets_state(n),
             "replay": ckpt.replay_state(self.replay) if replay else self.replay.config(),
             "rng": ckpt.rng_state(self._rng),
         }
@@ -388,10 +385,7 @@ class SACManager(Manager):
         self._build(obs_dim, tuple(st["drivers"]), int(st.get("input_dim", obs_dim)))
         n = self.nets
         assert n is not None and self.replay is not None
-        for name in (*NETS, *OPTIMIZERS):
-            getattr(n, name).load_state_dict(st[name])
-        with torch.no_grad():
-            n.log_alpha.copy_(st["log_alpha"])
+        ckpt.restore_nets(n, st)
         self.episodes_done, self.updates = int(st["episodes_done"]), int(st["updates"])
         self._t0 -= float(st["wall_s"])
         ckpt.restore_rng(self._rng, st["rng"])

@@ -10,7 +10,8 @@ from typing import Any
 import torch
 
 from experiments.train_inprocess import train
-from manager_agent.policies.sac_manager import NETS, SACManager
+from manager_agent.learning.checkpoints import NETS
+from manager_agent.policies.sac_manager import SACManager
 from sim_server.episodes import Scenario
 from sim_server.teams import load_team
 

@@ -172,7 +172,7 @@ def test_sac_training_with_four_episodes_in_flight_is_bit_reproducible(lab):
     the agent's callback, one pulling batches (--batch): the same nets. (One at a time, over
     Zenoh and in-process: tests/manager/test_manager_reproducible.py.)"""
     torch = pytest.importorskip("torch")
-    from manager_agent.policies.sac_manager import NETS
+    from manager_agent.learning.checkpoints import NETS
 
     pairs = []
     for name, extra in (("push", ()), ("pull", ("--batch",))):
