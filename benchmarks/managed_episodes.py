@@ -69,6 +69,7 @@ from benchmarks.managed_report import Totals, print_report, report, run_queue_s
 from experiments.processes import free_port
 from manager_agent.agent import Agent
 from manager_agent.managers import load_manager
+from manager_agent.managers.loading import manager_kwargs
 from protocol import (
     MAX_CONCURRENT,
     Delegation,
@@ -284,17 +285,6 @@ class _Bench:
         return to_event(SIM_ID, 0, ep, ep.next_point())
 
 
-def _manager_kwargs(config: Path | None, seed: int) -> dict[str, Any]:
-    """What ``manager-agent --seed S --manager-config FILE`` builds its manager from, so both
-    sides run the same manager (both in this directory: a relative path in the file, such as a
-    checkpoint, is read from here)."""
-    kwargs: dict[str, Any] = {"seed": seed}
-    if config is not None:
-        with open(config, "rb") as f:
-            kwargs.update(tomllib.load(f))
-    return kwargs
-
-
 def _ks(text: str) -> list[int]:
     try:
         ks = [int(x) for x in text.split(",") if x.strip()]
@@ -355,7 +345,7 @@ def main(argv: list[str]) -> int:
         prefix, connect, size = args.serve_reference
         return _serve_reference(prefix, connect, int(size))
     try:
-        kwargs = _manager_kwargs(args.manager_config, args.seed)
+        kwargs = manager_kwargs(args.seed, args.manager_config)  # as manager-agent reads them
         load_manager(args.manager, **kwargs)  # a bad name or config: one line, before any pass
     except (OSError, tomllib.TOMLDecodeError, ValueError) as exc:
         where = f" --manager-config {args.manager_config}" if args.manager_config else ""

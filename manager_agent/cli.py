@@ -20,7 +20,7 @@ from collections.abc import Sequence
 
 from manager_agent.agent import Agent
 from manager_agent.managers import load_manager
-from manager_agent.managers.loading import manager_names
+from manager_agent.managers.loading import manager_kwargs, manager_names
 from protocol import KeySpace, ManagerLink, TransportConfig
 from protocol.process import StopSignals, exit_with_parent
 from protocol.program import (
@@ -111,14 +111,11 @@ def serve_batch(link: ManagerLink, agent: Agent, timeout_s: float) -> None:
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     setup_logging(args)
-    kwargs: dict = {"seed": args.seed}
-    if args.manager_config:
-        try:
-            with open(args.manager_config, "rb") as f:
-                kwargs.update(tomllib.load(f))
-        except (OSError, tomllib.TOMLDecodeError) as exc:
-            log.error("manager-agent: bad --manager-config %s: %s", args.manager_config, exc)
-            return 2
+    try:
+        kwargs = manager_kwargs(args.seed, args.manager_config)
+    except (OSError, tomllib.TOMLDecodeError) as exc:
+        log.error("manager-agent: bad --manager-config %s: %s", args.manager_config, exc)
+        return 2
     try:
         manager = load_manager(args.manager, **kwargs)
         transport = TransportConfig.from_namespace(args)

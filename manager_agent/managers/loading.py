@@ -10,8 +10,10 @@ from __future__ import annotations
 
 import importlib
 import inspect
+import tomllib
 from collections.abc import Callable, Sequence
 from importlib.metadata import entry_points
+from pathlib import Path
 from typing import Any
 
 from manager_agent.managers.base import Manager
@@ -65,6 +67,17 @@ def _construct(factory: Callable[..., Manager], what: str, **kwargs: Any) -> Man
     if not isinstance(manager, Manager) and not callable(getattr(manager, "decide", None)):
         raise ValueError(f"manager {what!r} built {type(manager).__name__}, which has no decide()")
     return manager
+
+
+def manager_kwargs(seed: int, config: str | Path | None) -> dict[str, Any]:
+    """What ``--seed`` and ``--manager-config`` give a manager: the seed, then the TOML file's
+    keys (a relative path in it is read from the current directory). A missing or invalid
+    file raises OSError or tomllib.TOMLDecodeError, for the program to report."""
+    kwargs: dict[str, Any] = {"seed": seed}
+    if config:
+        with open(config, "rb") as f:
+            kwargs.update(tomllib.load(f))
+    return kwargs
 
 
 def load_manager(spec: str, **kwargs: Any) -> Manager:
