@@ -29,15 +29,17 @@ THIS_TREE = Path(__file__).resolve().parents[1]
 
 
 def digest(value: object, h: hashlib._Hash | None = None) -> str:
-    """A hash of a checkpoint state: tensors and arrays by their bytes, the rest by repr;
-    ``wall_s`` (a time, different by nature) is left out."""
+    """A hash of a checkpoint state: tensors and arrays by their bytes, the rest by repr.
+    Left out: ``wall_s`` (a time, different by nature) and ``config`` (a setting added at its
+    default would differ by name alone; whatever a setting changes shows in the nets, the
+    optimizers, the replay and the streams, which are hashed)."""
     import numpy as np
     import torch
 
     h = h or hashlib.sha256()
     if isinstance(value, dict):
         for k in sorted(value, key=repr):
-            if k != "wall_s":
+            if k not in ("wall_s", "config"):
                 h.update(repr(k).encode())
                 digest(value[k], h)
     elif isinstance(value, list | tuple):

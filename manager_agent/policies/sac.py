@@ -34,7 +34,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from manager_agent.features import FEATURE_KINDS
-from manager_agent.learning.credit import CREDITS
+from manager_agent.learning.credit import CREDITS, bootstrap_discount
 from manager_agent.learning.optim import gradient_step
 
 
@@ -51,6 +51,7 @@ class SACConfig:
     #   "last":  only the last decision gets R, earlier ones get 0 and bootstrap with gamma.
     credit: str = "every"
     gamma: float = 0.99  # used only by bootstrapped transitions ("last")
+    n_step: int = 1  # "last" only: bootstrap this many decisions ahead (discount gamma^n)
     # the network's input (manager_agent.features): "none", the obs as it is (the paper's);
     # "detection", the obs and each driver's expected detection of each car, computed here;
     # "forecast", those and each driver's chance of detecting the key car over the next 3 s
@@ -96,7 +97,7 @@ class SACConfig:
 
         for name in ("solo_episodes", "random_episodes", "updates_per_episode"):
             need(integer(getattr(self, name), 0), name, "an integer >= 0")
-        for name in ("hidden", "batch_size", "buffer_size", "per_beta_steps"):
+        for name in ("hidden", "batch_size", "buffer_size", "per_beta_steps", "n_step"):
             need(integer(getattr(self, name), 1), name, "an integer >= 1")
         for name in ("actor_lr", "critic_lr", "alpha_lr", "init_alpha", "per_eps"):
             need(number(v := getattr(self, name)) and v > 0, name, "a number > 0")
@@ -107,6 +108,7 @@ class SACConfig:
         need(number(self.tau) and 0 < self.tau <= 1, "tau", "a number in (0, 1]")
         need(isinstance(self.autotune, bool), "autotune", "true or false")
         need(self.credit in CREDITS, "credit", " or ".join(map(repr, CREDITS)))
+        need(self.n_step == 1 or self.credit == "last", "n_step", '1 unless credit = "last"')
         need(self.features in FEATURE_KINDS, "features", " or ".join(map(repr, FEATURE_KINDS)))
 
     @classmethod
@@ -336,7 +338,14 @@ def update(nets: SACNets, batch: Mapping[str, Any]) -> dict[str, Any]:
     t = {k: torch.as_tensor(batch[k]) for k in ("obs", "actions", "rewards", "next_obs", "dones")}
     w = torch.as_tensor(batch["weights"]) if "weights" in batch else torch.ones_like(t["rewards"])
     q_loss, td = critic_loss(
-        nets, t["obs"], t["actions"], t["rewards"], t["next_obs"], t["dones"], w, cfg.gamma
+        nets,
+        t["obs"],
+        t["actions"],
+        t["rewards"],
+        t["next_obs"],
+        t["dones"],
+        w,
+        bootstrap_discount(cfg.gamma, cfg.n_step),
     )
     gradient_step(nets.critic_opt, q_loss, nets.critic_params, cfg.grad_clip)
     pi_loss, probs, logp = actor_loss(nets, t["obs"])

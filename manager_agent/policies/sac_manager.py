@@ -309,7 +309,8 @@ class SACManager(Manager):
     def _store(self, trace: Trace, terminal_obs: tuple[float, ...], reward: float) -> None:
         """The episode's transitions under the credit scheme (manager_agent.learning.credit)."""
         assert self.replay is not None
-        for t in transitions(trace.obs, trace.actions, terminal_obs, reward, self.cfg.credit):
+        scheme = (self.cfg.credit, self.cfg.n_step, self.cfg.gamma)
+        for t in transitions(trace.obs, trace.actions, terminal_obs, reward, *scheme):
             self.replay.add(*t)
 
     def train(self, steps: int) -> dict[str, float]:

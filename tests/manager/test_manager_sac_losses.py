@@ -18,6 +18,7 @@ from manager_agent.policies.sac import (
     mlp,
     soft_update,
     temperature_loss,
+    update,
 )
 
 # obs are non-negative, so with identity hidden layers ReLU(ReLU(x)) = x and net(x) = W x + b
@@ -245,3 +246,26 @@ def test_adam_step_is_torchs_bit_for_bit(weight_decay: float) -> None:
         assert a.detach().numpy().tobytes() == b.detach().numpy().tobytes()
     for a, b in zip(opt_mine.state.values(), opt_theirs.state.values(), strict=True):
         assert all(a[k].numpy().tobytes() == b[k].numpy().tobytes() for k in a)
+
+
+def test_an_n_step_update_discounts_its_bootstrap_by_gamma_to_the_n() -> None:
+    """update() with n_step = 2 and gamma = 0.9 is the one-step update with gamma = 0.81: the
+    same networks after the step, to the last bit (a batch of bootstrapped transitions)."""
+    batch = dict(
+        zip(
+            ("obs", "actions", "rewards", "next_obs", "dones", "weights"),
+            random_batch(16, [0.0] * 8 + [1.0] * 8),
+            strict=True,
+        )
+    )
+    after = []
+    for gamma, n in ((0.9, 2), (0.9**2, 1)):
+        torch.manual_seed(4)
+        nets = SACNets(2, 2, SACConfig(hidden=8, credit="last", gamma=gamma, n_step=n))
+        update(nets, batch)
+        after.append([p.detach().numpy().tobytes() for p in nets.parameters()])
+    assert after[0] == after[1]
+    torch.manual_seed(4)
+    one = SACNets(2, 2, SACConfig(hidden=8, credit="last", gamma=0.9))
+    update(one, batch)
+    assert [p.detach().numpy().tobytes() for p in one.parameters()] != after[0]

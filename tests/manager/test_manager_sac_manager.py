@@ -121,6 +121,33 @@ def test_credit_scheme_transitions(credit: str) -> None:
     assert rp.next_obs[2][1] == pytest.approx(0.3)
 
 
+def test_n_step_credit_bootstraps_n_decisions_ahead() -> None:
+    """With n_step = 2, a decision bootstraps on the observation two decisions on; the last
+    two reach the terminal within their n decisions and get R discounted to them."""
+    m = small(credit="last", n_step=2, gamma=0.9)
+    play(m, 0, decisions=4, reward=0.5)
+    rp = m.replay
+    assert rp is not None and len(rp) == 4
+    assert rp.rewards[:4].tolist() == pytest.approx([0.0, 0.0, 0.5 * 0.9, 0.5])
+    assert rp.dones[:4].tolist() == [0.0, 0.0, 1.0, 1.0]
+    assert np.array_equal(rp.next_obs[0], rp.obs[2]) and np.array_equal(rp.next_obs[1], rp.obs[3])
+    assert np.array_equal(rp.next_obs[2], rp.next_obs[3])  # both the terminal event's
+
+
+def test_n_step_one_is_the_one_step_credit_and_needs_last() -> None:
+    ones = [small(credit="last"), small(credit="last", n_step=1)]
+    for m in ones:
+        play(m, 0, decisions=3, reward=0.75)
+    a, b = (m.replay for m in ones)
+    assert a is not None and b is not None
+    for field in ("obs", "actions", "rewards", "next_obs", "dones"):
+        assert np.array_equal(getattr(a, field)[:3], getattr(b, field)[:3])
+    with pytest.raises(ValueError, match="n_step"):
+        SACConfig(n_step=3)  # credit "every" has nothing to bootstrap
+    with pytest.raises(ValueError, match="n_step"):
+        SACConfig(credit="last", n_step=0)
+
+
 def test_greedy_does_not_learn_or_store() -> None:
     m = small(greedy=True)
     play(m, 0)
