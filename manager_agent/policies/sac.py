@@ -5,7 +5,8 @@ with a target copy updated softly. All hyperparameters are in :class:`SACConfig`
 
 The three losses on a batch (s, a, r, s', d) with importance weights w (prioritized replay):
 
-* critic: y = r + gamma (1 - d) sum_a' pi(a'|s') [min_k Qk_targ(s', a') - alpha log pi(a'|s')];
+* critic: y = r + gamma (1 - d) sum_a' pi(a'|s') [min_k Qk_targ(s', a') - alpha log pi(a'|s')]
+  (gamma^n when s' is n decisions ahead: SACConfig.n_step);
   L_Q = mean_i w_i [ (Q1(s_i, a_i) - y_i)^2 + (Q2(s_i, a_i) - y_i)^2 ] / 2
   (the 1/2 makes each critic's loss a weighted mean squared error; the new priorities are the
   mean of the two absolute TD errors);
@@ -337,15 +338,9 @@ def update(nets: SACNets, batch: Mapping[str, Any]) -> dict[str, Any]:
     cfg = nets.cfg
     t = {k: torch.as_tensor(batch[k]) for k in ("obs", "actions", "rewards", "next_obs", "dones")}
     w = torch.as_tensor(batch["weights"]) if "weights" in batch else torch.ones_like(t["rewards"])
+    discount = bootstrap_discount(cfg.gamma, cfg.n_step)
     q_loss, td = critic_loss(
-        nets,
-        t["obs"],
-        t["actions"],
-        t["rewards"],
-        t["next_obs"],
-        t["dones"],
-        w,
-        bootstrap_discount(cfg.gamma, cfg.n_step),
+        nets, t["obs"], t["actions"], t["rewards"], t["next_obs"], t["dones"], w, discount
     )
     gradient_step(nets.critic_opt, q_loss, nets.critic_params, cfg.grad_clip)
     pi_loss, probs, logp = actor_loss(nets, t["obs"])
