@@ -134,14 +134,8 @@ def test_n_step_credit_bootstraps_n_decisions_ahead() -> None:
     assert np.array_equal(rp.next_obs[2], rp.next_obs[3])  # both the terminal event's
 
 
-def test_n_step_one_is_the_one_step_credit_and_needs_last() -> None:
-    ones = [small(credit="last"), small(credit="last", n_step=1)]
-    for m in ones:
-        play(m, 0, decisions=3, reward=0.75)
-    a, b = (m.replay for m in ones)
-    assert a is not None and b is not None
-    for field in ("obs", "actions", "rewards", "next_obs", "dones"):
-        assert np.array_equal(getattr(a, field)[:3], getattr(b, field)[:3])
+def test_n_step_needs_the_bootstrapped_credit_and_a_positive_count() -> None:
+    """(n_step = 1, the default, is test_credit_scheme_transitions' "last" case.)"""
     with pytest.raises(ValueError, match="n_step"):
         SACConfig(n_step=3)  # credit "every" has nothing to bootstrap
     with pytest.raises(ValueError, match="n_step"):
