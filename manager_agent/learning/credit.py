@@ -2,9 +2,10 @@
 
 ``"every"`` (the default): each decision d_k becomes (s_k, a_k, R, s_{k+1}, done=True), so Q
 regresses on the episode's R with no bootstrapping; ``"last"``: (s_k, a_k, 0, s_{k+1}, False)
-for k < K and (s_K, a_K, R, s_terminal, True), bootstrapped. Never both, which would count R
-many times (docs/design.md, "The manager's reward"). s_{k+1} is the next decision's
-observation, or the terminal event's.
+for k < K and (s_K, a_K, R, s_terminal, True), bootstrapped. A transition either carries R or
+bootstraps on a later decision's value, never both: both would count R many times
+(docs/design.md, "Credit of the reward"). s_{k+1} is the next decision's observation, or the
+terminal event's.
 
 ``"last"`` with ``n_step`` = n > 1 bootstraps n decisions ahead instead of one: d_k becomes
 (s_k, a_k, 0, s_{k+n}, False) while k + n <= K, and (s_k, a_k, gamma^(K-k) R, s_terminal, True)
@@ -30,11 +31,15 @@ def transitions(
     terminal_obs: Obs,
     reward: float,
     credit: str,
-    n_step: int = 1,
-    gamma: float = 1.0,
+    *,
+    n_step: int,
+    gamma: float,
 ) -> list[Transition]:
     """The (s, a, r, s', done) of one finished episode under ``credit`` (``n_step`` and
-    ``gamma`` are read by "last" only)."""
+    ``gamma`` are read by "last" only: required, so that no default of its own can disagree
+    with ``SACConfig``'s)."""
+    if credit not in CREDITS:
+        raise ValueError(f"unknown credit {credit!r}; known: {', '.join(CREDITS)}")
     if credit == "every":
         nxt = [*obs[1:], terminal_obs]
         return [(s, a, reward, s2, True) for s, a, s2 in zip(obs, actions, nxt, strict=True)]

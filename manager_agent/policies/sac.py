@@ -49,7 +49,9 @@ class SACConfig:
     # credit of the episodic reward R to the decisions of its episode:
     #   "every": every decision's transition has reward R and done=True (Monte Carlo, no
     #            bootstrapping: Q(s, a) regresses on the episode's R);
-    #   "last":  only the last decision gets R, earlier ones get 0 and bootstrap with gamma.
+    #   "last":  only the last decision gets R, earlier ones get 0 and bootstrap with gamma
+    #            (with n_step = n: the last n get R discounted, the others bootstrap n ahead).
+    #   Defined in manager_agent.learning.credit; docs/design.md, "Credit of the reward".
     credit: str = "every"
     gamma: float = 0.99  # used only by bootstrapped transitions ("last")
     n_step: int = 1  # "last" only: bootstrap this many decisions ahead (discount gamma^n)
@@ -274,13 +276,14 @@ def critic_loss(
     next_obs: torch.Tensor,
     dones: torch.Tensor,
     weights: torch.Tensor,
-    gamma: float,
+    discount: float,
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """(L_Q, per-sample |TD error| for the new priorities).
+    """(L_Q, per-sample |TD error| for the new priorities); ``discount`` is a bootstrapped
+    transition's: gamma^n with ``n_step`` (``manager_agent.learning.credit.bootstrap_discount``).
 
     A batch in which no transition bootstraps (every done is 1: always with the default
     credit "every") skips V(s'), the actor's and both target critics' forwards: its term,
-    gamma (1 - d) V(s') = +-0, leaves every reward as it is, so the target is the rewards bit
+    discount (1 - d) V(s') = +-0, leaves every reward as it is, so the target is the rewards bit
     for bit (if V(s') is finite: a NaN network is a failed run either way)."""
     with torch.no_grad():
         if bootstraps(rewards, dones):
@@ -288,7 +291,7 @@ def critic_loss(
             next_probs, next_logp = nets.actor.dist(next_obs)
             next_q = torch.min(nets.q1_targ(next_obs), nets.q2_targ(next_obs))
             next_v = (next_probs * (next_q - alpha * next_logp)).sum(dim=-1)
-            target = rewards + gamma * (1.0 - dones) * next_v
+            target = rewards + discount * (1.0 - dones) * next_v
         else:
             target = rewards
     a = actions.long().unsqueeze(-1)

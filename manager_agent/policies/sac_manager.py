@@ -309,8 +309,9 @@ class SACManager(Manager):
     def _store(self, trace: Trace, terminal_obs: tuple[float, ...], reward: float) -> None:
         """The episode's transitions under the credit scheme (manager_agent.learning.credit)."""
         assert self.replay is not None
-        scheme = (self.cfg.credit, self.cfg.n_step, self.cfg.gamma)
-        for t in transitions(trace.obs, trace.actions, terminal_obs, reward, *scheme):
+        cfg = self.cfg
+        scheme = {"n_step": cfg.n_step, "gamma": cfg.gamma}
+        for t in transitions(trace.obs, trace.actions, terminal_obs, reward, cfg.credit, **scheme):
             self.replay.add(*t)
 
     def train(self, steps: int) -> dict[str, float]:

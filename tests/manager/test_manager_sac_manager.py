@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 import torch
 
+from manager_agent.learning.credit import transitions
 from manager_agent.managers.base import Decision
 from manager_agent.managers.loading import load_manager
 from manager_agent.policies.sac import SACConfig
@@ -140,6 +141,8 @@ def test_n_step_needs_the_bootstrapped_credit_and_a_positive_count() -> None:
         SACConfig(n_step=3)  # credit "every" has nothing to bootstrap
     with pytest.raises(ValueError, match="n_step"):
         SACConfig(credit="last", n_step=0)
+    with pytest.raises(ValueError, match="unknown credit 'Last'"):  # not taken for "last"
+        transitions([(0.0,)], [0], (1.0,), 1.0, "Last", n_step=1, gamma=0.99)
 
 
 def test_greedy_does_not_learn_or_store() -> None:
