@@ -1,4 +1,5 @@
-"""Benchmarks: commands, not timed tests. Each measures a ratio against a baseline run in the same process."""
+"""Benchmarks: commands, not timed tests. Each measures a ratio against a baseline measured in
+the same run (in this process or in processes it starts side by side)."""
 
 from __future__ import annotations
 

@@ -9,7 +9,8 @@ figure), against another source tree's code in the same run.
 Each training runs in its own process (this file as a script, with ``TREE`` or this tree first
 on PYTHONPATH, so each side imports its own code); the two sides alternate (ABBA), so a load
 that changes during the run weighs on both. Each training's checkpoint state is digested (every
-tensor's bytes, the replay and the random streams; the wall time left out): equal digests say
+tensor's bytes, the replay and the random streams; the wall time and the config dict left
+out: ``digest``): equal digests say
 both trees trained the same networks bit for bit. Target (docs/benchmarks.md): a SAC cell's
 CPU work down enough for the one-seed paper suite to take <= 8 min on 2 cores.
 """

@@ -7,7 +7,6 @@ simulator may run several at once: ``hello.episodes_at_once``).
 
 from __future__ import annotations
 
-import sys
 import threading
 from dataclasses import dataclass, field
 
@@ -62,7 +61,7 @@ class Agent:
         learns) is booked after the decisions for the events that came before it and before
         those for the events after it, as ``handle`` one event at a time would: so the answers
         do not depend on how the events were split into batches (several episodes of one
-        simulator in flight, README "Concurrent episodes")."""
+        simulator in flight, protocol/README.md "Concurrent episodes")."""
         answers: list[str | None] = [None] * len(items)
         asked: list[tuple[int, _Open, Decision]] = []
         for i, (hello, event) in enumerate(items):
@@ -143,7 +142,3 @@ class Agent:
         self.stats.dropped += 1
         self._log(f"manager-agent: dropped episode {episode} of {sim_id} ({reason})")
         self.manager.episode_dropped(sim_id, episode, reason)
-
-
-def eprint(*args: object) -> None:
-    print(*args, file=sys.stderr, flush=True)

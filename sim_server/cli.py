@@ -245,7 +245,7 @@ def run_main(argv: list[str], prog: str = "sim-server run") -> int:
             link, endpoints = open_link(
                 transport, KeySpace(args.prefix), hello, accept_from=args.accept_from
             )
-            # The one line a manager needs to reach this simulator (README.md, "Transport").
+            # The one line a manager needs to reach this simulator (protocol/README.md, "Transport").
             where = ", ".join(endpoints) or "no endpoint (client mode)"
             if transport.connect:
                 where += f"; connecting to {', '.join(transport.connect)}"

@@ -16,8 +16,10 @@ Cells that do not depend on each other run at the same time (``--workers``, defa
 core), or as tasks on a Ray cluster (``--ray ADDRESS``); either can resume the other's folder.
 
 The package: ``spec`` (the suite file), ``plan`` (its cells), ``work`` (running one),
-``executors`` (running them all; ``ray_executor``), ``cells`` (what they are made of),
-``analysis``, ``report``, ``profile`` (where the time went).
+``executors`` (running them all; ``ray_executor``, ``ray_rate``), ``cells`` (what they are made
+of), ``curves`` (SAC's learning curves), ``analysis``, ``targets`` (the verdicts), ``report``,
+``figures`` (with ``figure_data``, ``figure_legend``, ``figure_style``), ``profile`` (where the
+time went).
 """
 
 from __future__ import annotations

@@ -35,7 +35,7 @@ from experiments.suite.spec import Suite
 from sim_server.scenarios import builtin_scenario_files
 from sim_server.teams import load_team
 
-#: The kinds of cell; "in_process" ones run Python in one process (a spawned one locally).
+#: The kinds of cell (``executors.IN_PROCESS`` names those that run Python, not programs).
 KINDS = ("sim", "sac-train", "curve", "choice", "task-best", "reference", "sb3-train")
 
 
@@ -67,6 +67,10 @@ class Cell:
     inputs: tuple[str, ...] = ()  # files or folders of the team's folder it reads
     outputs: tuple[str, ...] = ()  # what it writes there; the last one marks it done
     job: dict[str, Any] = field(default_factory=dict)  # kind-specific settings
+
+    def __post_init__(self) -> None:
+        if self.kind not in KINDS:  # a planner's bug: no executor knows how to run it
+            raise ValueError(f"cell {self.team}/{self.name}: unknown kind {self.kind!r}")
 
     @property
     def key(self) -> str:

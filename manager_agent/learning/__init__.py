@@ -1,1 +1,2 @@
-"""What the manager learns from: its own episodic reward, computed from the events it received."""
+"""How the manager learns from what it received: its episodic reward (``reward``), how that
+reaches its decisions (``credit``), the optimiser steps (``optim``), checkpoints and logs."""

@@ -104,13 +104,12 @@ class SB3Manager(Manager):
         device: str = "cpu",
         threads: int | None = 1,
         check_layout: bool = True,
-        seed: int = 0,
     ) -> None:
         """``model``: the zip path. ``threads``: torch threads (1: a tiny MLP answers faster
         without a pool, and the result does not depend on the machine's core count; None
         leaves torch alone). ``check_layout``: compare hellos with the model's metadata.
-        ``seed`` is accepted (the agent passes it) and unused: prediction is deterministic
-        unless ``deterministic`` is false, and then SB3's own seeding applies."""
+        It takes no ``seed`` (the loader passes none): prediction is deterministic unless
+        ``deterministic`` is false, and then SB3's own seeding applies."""
         if threads is not None:
             import torch
 

@@ -178,8 +178,8 @@ class SACManager(Manager):
 
     def _position(self) -> int:
         """The schedule position of the next episode to start: the episodes finished, plus
-        those in flight that will count (a simulator may run several at once, README
-        "Concurrent episodes"; with one at a time this is ``episodes_done``). An attempt the
+        those in flight that will count (a simulator may run several at once,
+        protocol/README.md "Concurrent episodes"; with one at a time this is ``episodes_done``). An attempt the
         simulator drops is no longer open, so its rerun takes the same position again."""
         return self.episodes_done + sum(t.phase not in UNCOUNTED for t in self._open.values())
 

@@ -69,12 +69,6 @@ class Overlap(NamedTuple):
         """The position on b of the point at ``s_a`` on a (meaningful inside the overlap)."""
         return self.b_start + (s_a - self.a_start)
 
-    def contains_a(self, s_a: float) -> bool:
-        return self.a_start <= s_a <= self.a_end
-
-    def contains_b(self, s_b: float) -> bool:
-        return self.b_start <= s_b <= self.b_end
-
     def swapped(self) -> Overlap:
         return Overlap(self.b_start, self.b_end, self.a_start)
 

@@ -13,8 +13,6 @@ import json
 import signal
 import threading
 
-import pytest
-
 from protocol.codec import decode_intervention
 
 PLAN = [(s, t) for s in range(4) for t in ("left", "right")]
@@ -171,7 +169,8 @@ def test_sac_training_with_four_episodes_in_flight_is_bit_reproducible(lab):
     """Two real runs of SAC training on a simulator running K = 4 episodes at once, one with
     the agent's callback, one pulling batches (--batch): the same nets. (One at a time, over
     Zenoh and in-process: tests/manager/test_manager_reproducible.py.)"""
-    torch = pytest.importorskip("torch")
+    import torch  # never skipped: docs/design.md cites this test as the evidence
+
     from manager_agent.learning.checkpoints import NETS
 
     pairs = []

@@ -1,5 +1,5 @@
 """Several exchanges in flight on one SimulatorLink (a simulator running K episodes at once,
-README.md "Concurrent episodes"), against a real ManagerLink over real Zenoh sessions."""
+protocol/README.md "Concurrent episodes"), against a real ManagerLink over real Zenoh sessions."""
 
 from __future__ import annotations
 

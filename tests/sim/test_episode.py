@@ -90,8 +90,7 @@ def test_branching_from_a_snapshot_equals_a_replay_from_the_start():
     point = ep.next_point()
     ep.delegate("human")
     point = ep.next_point()
-    if point.terminal:
-        pytest.skip("the episode ended at its first violation")
+    assert not point.terminal, "the episode ended at its first violation: pick another seed"
     snap = ep.snapshot()
     outcomes = {}
     for choice in ("human", "ai"):
