@@ -72,10 +72,29 @@ def add_wall_time(out: Path, seconds: float) -> dict[str, float | int]:
 
 
 def cell_complete(path: Path, expected: int) -> bool:
+    """Whether ``path`` records at least ``expected`` finished episodes (a cell just run)."""
     if not path.exists():
         return False
     _, eps = read_results(path)
     return sum(e["outcome"] != "aborted" for e in eps) >= expected
+
+
+def holds_test_cell(path: Path, suite: Suite, team_spec: dict[str, Any]) -> bool:
+    """Whether ``path`` is this suite's cell of this team, finished: its finished episodes
+    are exactly the suite's (task, seed) pairs, and its run is of this team definition. A
+    folder resumed with other test seeds or tasks, or after a team file was edited, runs the
+    cell again: reusing it would report another experiment's episodes as this one's."""
+    if not path.exists():
+        return False
+    runs, eps = read_results(path)
+    pairs = {(e["task"], e["seed"]) for e in eps if e["outcome"] != "aborted"}
+    wanted = {(t, s) for s in range(*suite.test_seeds) for t in suite.tasks}
+    return pairs == wanted and bool(runs) and runs[-1].get("team_spec") == _plain(team_spec)
+
+
+def _plain(value: Any) -> Any:
+    """``value`` as JSON gives it back (tuples as lists), to compare with a file's record."""
+    return json.loads(json.dumps(value))
 
 
 def toml_text(top: dict[str, Any], sac: dict[str, Any]) -> str:
@@ -202,9 +221,7 @@ def run_reference_cell(
 
 def ran_with(path: Path, settings: dict[str, Any]) -> bool:
     runs, _ = read_results(path)
-    return bool(runs) and all(
-        runs[-1].get(k) == json.loads(json.dumps(v)) for k, v in settings.items()
-    )
+    return bool(runs) and all(runs[-1].get(k) == _plain(v) for k, v in settings.items())
 
 
 def write_atomically(path: Path, lines: list[str]) -> None:

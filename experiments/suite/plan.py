@@ -23,8 +23,8 @@ from typing import Any
 
 from experiments.suite.cells import (
     CHOICE_FILE,
-    cell_complete,
     choice_kept,
+    holds_test_cell,
     lookahead_settings,
     ran_with,
     reference_settings,
@@ -245,9 +245,10 @@ def is_done(cell: Cell, folder: Path) -> bool:
     settings; read when the cells it needs are done."""
     suite = cell.suite
     if cell.kind == "sim":
-        return cell_complete(folder / cell.job["results"], cell.episodes)
+        return holds_test_cell(folder / cell.job["results"], suite, _team_spec(cell))
     if cell.kind == "sac-train":
-        return trained_with(cell.job, folder)
+        results = folder / cell.job["results"]
+        return trained_with(cell.job, folder) and ran_with(results, {"team_spec": _team_spec(cell)})
     if cell.kind == "sb3-train":
         return (folder / cell.job["model"]).exists()
     if cell.kind == "curve":
@@ -255,7 +256,7 @@ def is_done(cell: Cell, folder: Path) -> bool:
     if cell.kind == "choice":
         return choice_kept(suite, folder) is not None
     path = folder / cell.outputs[-1]
-    if not cell_complete(path, suite.n_test):
+    if not holds_test_cell(path, suite, _team_spec(cell)):
         return False
     choice = choice_kept(suite, folder)
     if cell.kind == "task-best":
@@ -265,6 +266,11 @@ def is_done(cell: Cell, folder: Path) -> bool:
             return False
         return ran_with(path, reference_settings(suite, lookahead_settings(suite, choice)))
     return ran_with(path, reference_settings(suite, {"budget": suite.oracle_budget}))
+
+
+def _team_spec(cell: Cell) -> dict[str, Any]:
+    """The definition of the cell's team now (its file read again: it may have been edited)."""
+    return load_team(cell.context.team).spec
 
 
 def trained_with(job: dict[str, Any], folder: Path) -> bool:

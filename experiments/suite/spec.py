@@ -17,12 +17,13 @@ from __future__ import annotations
 import tomllib
 from dataclasses import MISSING, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 from experiments.seeds import CALIBRATION_SEEDS as CALIBRATION
 from experiments.seeds import check_training_seeds
 from experiments.suite.curves import CURVE_PER_TASK, CURVE_POINTS
 from protocol import ASKING_RULES
+from protocol.keys import check_id
 from sim_server.config import is_int
 from sim_server.episodes import Scenario, load_scenario
 from sim_server.teams import load_team
@@ -33,6 +34,46 @@ NON_INFERIORITY = 0.05  # points: "not worse than the error-free solo driver by 
 CALIBRATION_SEEDS = (CALIBRATION.start, CALIBRATION.start + 200)
 TRAIN_SEED_STRIDE = 10_000  # training seed k trains from train_seed0 + k * this
 PATH_SUFFIXES = ("_path", "_dir")  # the [sac] settings that name files or folders
+
+
+def check_team_names(teams: list[str]) -> None:
+    """Each team loads, and its name can be a folder of ``out/cells/``: key-safe, not hidden
+    (no ``..``), and no two teams of a suite share one (their cells would be one folder)."""
+    seen: dict[str, str] = {}
+    for team in teams:
+        name = load_team(team).name
+        check_id(name, f"team {team!r}: its name")
+        if name.startswith("."):
+            raise ValueError(f"team {team!r}: its name {name!r} may not start with '.'")
+        if name in seen:
+            raise ValueError(f"teams {seen[name]!r} and {team!r} have the same name {name!r}")
+        seen[name] = team
+
+
+def check_sac_table(sac: dict[str, Any]) -> None:
+    """The ``[sac]`` table: SACConfig's settings, checked as the manager will check them (so
+    torch is imported: a suite with SAC needs it anyway)."""
+    try:
+        from manager_agent.policies.sac import SACConfig
+    except ImportError as exc:
+        raise ValueError(f"controls: 'sac' needs torch ({exc})") from None
+    try:
+        SACConfig.from_dict(sac)
+    except ValueError as exc:
+        raise ValueError(f"[sac]: {exc}") from None
+
+
+def check_sim_args(args: list[str]) -> None:
+    """``sim_args`` as sim-server will parse them (beside each cell's own arguments)."""
+    from sim_server.cli import run_parser
+
+    parser = run_parser("sim_args")
+
+    def error(message: str) -> NoReturn:
+        raise ValueError(f"sim_args {args}: {' '.join(message.split())}")
+
+    parser.error = error  # type: ignore[method-assign]
+    parser.parse_args(args)
 
 
 def _against(base: Path, value: object) -> object:
@@ -193,7 +234,10 @@ class Suite:
 
     @classmethod
     def load(cls, path: Path) -> Suite:
-        text = path.read_text(encoding="utf-8")
+        try:
+            text = path.read_text(encoding="utf-8")
+        except UnicodeDecodeError as exc:
+            raise ValueError(f"suite {path}: not UTF-8 text ({exc.reason})") from None
         try:
             raw = tomllib.loads(text)
         except tomllib.TOMLDecodeError as exc:
@@ -226,11 +270,13 @@ class Suite:
             suite = cls(**{**raw, **pairs, "source": text})
         except ValueError as exc:
             raise ValueError(f"suite {path}: {exc}") from None
-        for team in suite.teams:
-            try:
-                load_team(team)  # fail now, not an hour in
-            except ValueError as exc:
-                raise ValueError(f"suite {path}: {exc}") from None
+        try:  # fail now, not an hour in
+            check_team_names(suite.teams)
+            if "sac" in suite.controls:
+                check_sac_table(suite.sac)
+            check_sim_args(suite.sim_args)
+        except ValueError as exc:
+            raise ValueError(f"suite {path}: {exc}") from None
         offered = suite.build_scenario().tasks
         missing = [t for t in suite.tasks if t not in offered]
         if missing:

@@ -231,6 +231,55 @@ def test_a_suite_on_another_map_with_a_three_driver_team_file(tmp_path, capsys):
         Suite.load(suite_file)
 
 
+def test_resuming_after_a_team_file_or_the_test_seeds_changed_runs_the_cells_again(tmp_path):
+    """A finished cell is reused only if it is this team's, on these (task, seed) pairs: an
+    edited team file or other test seeds would otherwise be reported from the old episodes."""
+    team_file = tmp_path / "pair.toml"
+    team_file.write_text(THREE_DRIVERS.split("[drivers.copilot]")[0])
+    text = TINY.format(extra="").replace('["distracted_none"]', json.dumps([str(team_file)]))
+    text = text.replace(
+        '["solo", "task-best", "random", "sac", "sac-first", "lookahead", "oracle"]',
+        '["solo", "random"]',
+    )
+    suite_file, out = tmp_path / "s.toml", tmp_path / "out"
+    suite_file.write_text(text)
+
+    def header(cell: str) -> dict:
+        path = out / "cells" / "three_on_a_t" / f"{cell}.jsonl"
+        return json.loads(path.read_text().splitlines()[0])
+
+    assert main([str(suite_file), "--out", str(out)]) == 0
+    team_file.write_text(team_file.read_text().replace("p0 = 0.35", "p0 = 0.5"))
+    assert main([str(suite_file), "--out", str(out)]) == 0
+    for cell in ("solo-ai", "random"):
+        assert header(cell)["team_spec"]["drivers"]["ai"]["context"]["p0"] == 0.5, cell
+    suite_file.write_text(text.replace("test_seeds = [0, 3]", "test_seeds = [0, 2]"))
+    assert main([str(suite_file), "--out", str(out)]) == 0
+    per = json.loads((out / "results.json").read_text())["teams"][0]["controls"]
+    assert {c: per[c]["all"]["n"] for c in per} == dict.fromkeys(per, 4)
+    assert header("solo-human")["seeds"] == "0:2"
+
+
+def test_team_names_that_cannot_be_a_cells_folder_are_one_clear_error(tmp_path):
+    base = TINY.format(extra="")
+    for body, message in (
+        ('name = "../../escaped"', "its name must match"),
+        ('name = "..x"', "may not start with '.'"),
+    ):
+        team = tmp_path / "bad_team.toml"
+        team.write_text(THREE_DRIVERS.replace('name = "three_on_a_t"', body))
+        path = tmp_path / "bad.toml"
+        path.write_text(base.replace('["distracted_none"]', json.dumps([str(team)])))
+        with pytest.raises(ValueError, match=message):
+            Suite.load(path)
+    twin = tmp_path / "twin.toml"
+    twin.write_text(THREE_DRIVERS.replace('name = "three_on_a_t"', 'name = "distracted_none"'))
+    path = tmp_path / "twins.toml"
+    path.write_text(base.replace('["distracted_none"]', json.dumps(["distracted_none", str(twin)])))
+    with pytest.raises(ValueError, match="have the same name 'distracted_none'"):
+        Suite.load(path)
+
+
 @pytest.mark.parametrize(
     ("old", "new", "message"),
     [
@@ -257,6 +306,10 @@ def test_a_suite_on_another_map_with_a_three_driver_team_file(tmp_path, capsys):
             "lookahead_screen = 2\nlookahead_holds = [0, 30, 0]",
             "lookahead_holds must be a non-empty list of distinct integers",
         ),
+        # checked at load as the programs will check them, not when the first cell fails
+        ("random_episodes = 4", 'credit = "bogus"', r"\[sac\]: .*credit"),
+        ("random_episodes = 4", "nosuch = 1", r"\[sac\]: unknown SAC setting\(s\) \['nosuch'\]"),
+        ("reference_processes = 2", 'sim_args = ["--bogus"]', r"sim_args \['--bogus'\]: "),
     ],
 )
 def test_a_badly_typed_suite_is_one_clear_error(tmp_path, old, new, message):
