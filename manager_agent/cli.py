@@ -19,7 +19,7 @@ import uuid
 from collections.abc import Sequence
 
 from manager_agent.agent import Agent
-from manager_agent.managers import load_manager
+from manager_agent.managers import Manager, load_manager
 from manager_agent.managers.loading import manager_kwargs, manager_names
 from protocol import KeySpace, ManagerLink, TransportConfig
 from protocol.process import StopSignals, exit_with_parent
@@ -107,20 +107,31 @@ def serve_batch(link: ManagerLink, agent: Agent, timeout_s: float) -> None:
             link.reply(got.event, driver)
 
 
+def close_manager(manager: Manager) -> bool:
+    """Close (a learning manager saves): False, after one line saying why, if it failed, for
+    what it could not save is lost."""
+    try:
+        manager.close()
+    except OSError as exc:
+        log.error("manager-agent: closing %s failed: %s", manager.name, exc)
+        return False
+    return True
+
+
 @quiet_broken_pipe
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     setup_logging(args)
     try:
         kwargs = manager_kwargs(args.seed, args.manager_config)
-    except (OSError, tomllib.TOMLDecodeError) as exc:
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
         log.error("manager-agent: bad --manager-config %s: %s", args.manager_config, exc)
         return 2
     try:
         manager = load_manager(args.manager, **kwargs)
         transport = TransportConfig.from_namespace(args)
         keys = KeySpace(args.prefix)
-    except ValueError as exc:
+    except (ValueError, OSError) as exc:  # OSError: a log or TensorBoard path it cannot open
         log.error("manager-agent: %s", exc)
         return 2
     manager_id = args.manager_id or f"manager-{uuid.uuid4().hex[:8]}"
@@ -153,7 +164,9 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         signals.disarm()
         link.close()
-        manager.close()
+        closed = close_manager(manager)
+    if not closed:
+        return 1
     st = agent.stats
     log.info(
         f"manager-agent: {manager_id} done: {st.decisions} decisions, {st.episodes_ended} episodes "

@@ -30,6 +30,8 @@ def parse_seeds(text: str) -> range | list[int]:
         ) from None
     if not seeds:
         raise argparse.ArgumentTypeError(f"no seeds in {text!r} (A:B runs A..B-1, so B > A)")
+    if (seeds.start if isinstance(seeds, range) else min(seeds)) < 0:  # numpy draws the layout
+        raise argparse.ArgumentTypeError(f"seeds must be >= 0, got {text!r}")  # numpy's rule
     return seeds
 
 

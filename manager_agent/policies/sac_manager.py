@@ -93,9 +93,9 @@ class SACManager(Manager):
             if not isinstance(flag, bool):
                 raise ValueError(f"{name} must be true or false, got {flag!r}")
         if first_choice and not greedy:
-            raise ValueError(
-                f"first_choice must be true or false and needs greedy, got {first_choice!r}"
-            )
+            raise ValueError("first_choice needs greedy")
+        if save_path and Path(save_path).is_dir():  # found now, not when close() saves
+            raise ValueError(f"save_path {str(save_path)!r} is a directory: name a file")
         ckpt.check_periodic(checkpoint_every, checkpoint_dir)
         self.first_choice, self.greedy = first_choice, greedy
         self.checkpoint_every = checkpoint_every

@@ -15,6 +15,8 @@ CASES = [
     ("hybrid-bench", ["sim_steps", "--episodes", "0"], "must be an integer > 0, got '0'"),
     ("hybrid-bench", ["road_queries", "--bogus"], "unrecognized arguments: --bogus"),
     ("sim-server", ["--seeds", "5:2"], "no seeds in '5:2'"),
+    ("sim-server", ["--seeds=0,-1"], "seeds must be >= 0, got '0,-1'"),
+    ("hybrid-run", ["--seeds=-3:2"], "seeds must be >= 0, got '-3:2'"),
     ("sim-server", ["--solo", "bob", "--seeds", "0:1"], "has no driver 'bob'"),
     ("sim-server", ["describe", "--team", "nosuch"], "unknown team 'nosuch'"),
     ("sim-server", ["--bogus"], "unrecognized arguments: --bogus"),
@@ -63,3 +65,28 @@ def test_hybrid_run_refuses_to_append_to_a_file_that_is_not_a_results_file(tmp_p
     assert done.returncode == 2 and len(stderr_lines(done)) == 1, done.stderr
     assert "not a results file" in done.stderr
     assert notes.read_text() == '{"my": "notes"}\n'
+
+
+FILE_CASES = [
+    ("binary.toml", b"\xff\xfe", "bad --manager-config"),
+    ("save_dir.toml", b'save_path = "SCRATCH"', "is a directory: name a file"),
+    ("log_dir.toml", b'log_path = "SCRATCH"', "Is a directory"),
+]
+
+
+@pytest.mark.parametrize(("name", "body", "message"), FILE_CASES, ids=[c[0] for c in FILE_CASES])
+def test_a_manager_config_that_cannot_be_used_is_one_line_before_anything_runs(
+    tmp_path: Path, name: str, body: bytes, message: str
+) -> None:
+    """Found at start (not when the manager closes, where a trained model would be lost)."""
+    scratch = tmp_path / "scratch"
+    scratch.mkdir()
+    config = tmp_path / name
+    config.write_bytes(body.replace(b"SCRATCH", str(scratch).encode()))
+    args = ("--manager", "sac", "--manager-config", str(config), "--connect", "tcp/127.0.0.1:9")
+    done = run("manager-agent", *args, cwd=tmp_path, timeout=60)
+    lines = stderr_lines(done)
+    assert done.returncode == 2, done.stderr
+    assert len(lines) == 1 and message in lines[0] and lines[0].startswith("manager-agent"), lines
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([name, "scratch"])
+    assert list(scratch.iterdir()) == []
