@@ -59,7 +59,11 @@ def main(argv: list[str] | None = None) -> int:
     names = available()
     if argv and argv[0] in names:  # the benchmark parses the rest itself (--help included)
         module = importlib.import_module(f"benchmarks.{argv[0]}")
-        return int(module.main(argv[1:]) or 0)
+        try:
+            return int(module.main(argv[1:]) or 0)
+        except ValueError as exc:  # bad input a benchmark found past its parser (a team, a file)
+            print(f"hybrid-bench {argv[0]}: {exc}", file=sys.stderr)
+            return 2
     parser(names).parse_args(argv)  # --help, --version, or a one-line usage error
     return 2
 

@@ -17,7 +17,7 @@ import time
 
 from experiments.references import default_workers
 from protocol.program import ProgramParser, positive
-from sim_server.arguments import add_asking_rule
+from sim_server.arguments import add_asking_rule, holds_arg
 from sim_server.episodes import Episode, Scenario
 from sim_server.references import LookaheadBudget, lookahead
 from sim_server.teams import load_team
@@ -33,11 +33,13 @@ def main(argv: list[str]) -> int:
         "--rollouts", type=positive(int), default=16, help="K paired rollouts per driver"
     )
     ap.add_argument("--screen", type=positive(int), default=4, help="rollouts first at every point")
-    ap.add_argument("--holds", default="0", help="comma-separated continuations, in steps")
+    ap.add_argument(
+        "--holds", type=holds_arg, default=[0], help="comma list of continuations, in steps"
+    )
     add_asking_rule(ap)
     args = ap.parse_args(argv)
     scenario, team = Scenario(), load_team(args.team)
-    holds = tuple(int(h) for h in args.holds.split(","))
+    holds = tuple(args.holds)
     budget = LookaheadBudget(args.rollouts, args.screen, holds=holds)
     jobs = [(t, s) for t in scenario.tasks for s in range(SEED0, SEED0 + args.seeds)]
     base = team.driver_names[0]

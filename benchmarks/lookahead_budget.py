@@ -16,6 +16,7 @@ exactly that of the lookahead with that budget, paired with the reference's on t
 
 from __future__ import annotations
 
+import argparse
 import time
 from collections.abc import Sequence
 
@@ -23,7 +24,7 @@ from experiments.calibrate import solo_outcomes, task_best
 from experiments.seeds import CALIBRATION_SEEDS, VALIDATION_SEEDS
 from experiments.stats import wilson
 from protocol.program import ProgramParser, positive
-from sim_server.arguments import add_asking_rule
+from sim_server.arguments import add_asking_rule, holds_arg
 from sim_server.episodes import Episode, Scenario
 from sim_server.references import LookaheadBudget
 from sim_server.references.lookahead import Branch, choose
@@ -104,8 +105,16 @@ def paired_episode(
 
 
 def _pair(text: str) -> tuple[int, int]:
-    k, s = text.split(":")
+    """An argparse type: ``K:screen``, two integers >= 1."""
+    k, _, s = text.partition(":")
+    if not (k.isdigit() and s.isdigit() and int(k) >= 1 and int(s) >= 1):
+        raise argparse.ArgumentTypeError(f"must be K:screen (integers >= 1), got {text!r}")
     return int(k), int(s)
+
+
+def _pairs(text: str) -> list[tuple[int, int]]:
+    """An argparse type: a comma list of ``K:screen``."""
+    return [_pair(b) for b in text.split(",")]
 
 
 def _choice(text: str) -> dict[str, str]:
@@ -125,8 +134,10 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--seeds", type=positive(int), default=20, help="validation seeds per task")
     ap.add_argument("--seed0", type=int, default=SEED0, help="the first validation seed")
     ap.add_argument("--reference", type=_pair, default=(32, 4), help="K:screen")
-    ap.add_argument("--budgets", default="4:2,8:2,8:4,16:2,16:4", help="K:screen,...")
-    ap.add_argument("--holds", default="0", help="comma-separated continuations, in steps")
+    ap.add_argument("--budgets", type=_pairs, default="4:2,8:2,8:4,16:2,16:4", help="K:screen,...")
+    ap.add_argument(
+        "--holds", type=holds_arg, default=[0], help="comma list of continuations, in steps"
+    )
     add_asking_rule(ap)
     ap.add_argument("--observe-detections", action="store_true", help="keep glances in progress")
     ap.add_argument(
@@ -136,7 +147,7 @@ def main(argv: list[str]) -> int:
     seeds = range(args.seed0, args.seed0 + args.seeds)
     if seeds.start not in VALIDATION_SEEDS or seeds[-1] not in VALIDATION_SEEDS:
         ap.error(f"seeds must be validation seeds ({VALIDATION_SEEDS.start}..)")
-    holds = tuple(int(h) for h in args.holds.split(","))
+    holds = tuple(args.holds)
     if args.base is not None and set(args.base) != set(Scenario().tasks):
         ap.error(f"--base must give a driver for each of the tasks {Scenario().tasks}")
     kg = args.observe_detections
@@ -145,7 +156,7 @@ def main(argv: list[str]) -> int:
         return LookaheadBudget(k, s, keep_glance=kg, holds=holds)
 
     ref = budget(*args.reference)
-    budgets = [budget(*_pair(b)) for b in args.budgets.split(",")]
+    budgets = [budget(*b) for b in args.budgets]
     if any(b.rollouts > ref.rollouts or b.screen > ref.screen for b in budgets):
         ap.error("every budget's K and screen must be at most the reference's")
     scenario, team = Scenario(), load_team(args.team)

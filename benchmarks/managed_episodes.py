@@ -113,7 +113,7 @@ class _Bench:
             obs_units=observer.units,
             reply_timeout_s=2.0,
         )
-        self.episodes = [(t, s) for s in parse_seeds(args.seeds) for t in parse_tasks(args.tasks)]
+        self.episodes = [(t, s) for s in args.seeds for t in args.tasks]
         self.prefix = f"benchme{os.getpid()}"
         self.ref_prefix = f"benchref{os.getpid()}"  # the reference responders: kept apart
         self.endpoint = f"tcp/127.0.0.1:{free_port()}"
@@ -300,8 +300,10 @@ def _ks(text: str) -> list[int]:
 def main(argv: list[str]) -> int:
     parser = ProgramParser(prog="hybrid-bench managed_episodes", description=__doc__)
     parser.add_argument("--team", default="night1_colorblind1", help="built-in team or .toml")
-    parser.add_argument("--seeds", default="0:10", help="A:B or a comma list")
-    parser.add_argument("--tasks", default="left,right,straight", help="comma list")
+    parser.add_argument("--seeds", type=parse_seeds, default="0:10", help="A:B or a comma list")
+    parser.add_argument(
+        "--tasks", type=parse_tasks, default="left,right,straight", help="comma list"
+    )
     parser.add_argument(
         "--rounds", type=positive(int), default=3, help="rounds of the three passes"
     )

@@ -110,6 +110,14 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--rounds", type=positive(int), default=3, help="trainings per side")
     ap.add_argument("--against", type=Path, default=None, metavar="TREE", help="baseline tree")
     args = ap.parse_args(argv)
+    from sim_server.teams import load_team
+
+    try:
+        drivers = len(load_team(args.team).driver_names)
+    except ValueError as exc:
+        ap.error(str(exc))
+    if args.episodes <= 20 * drivers + 20:  # train_once's schedule: no update before
+        ap.error(f"--episodes must be > {20 * drivers + 20} (20 solo per driver, 20 random)")
     if args.against is not None and not (args.against / "manager_agent").is_dir():
         ap.error(f"--against {args.against}: not a source tree of this project (no manager_agent)")
     sides = {"this": THIS_TREE, **({"against": args.against} if args.against else {})}

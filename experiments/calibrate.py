@@ -23,6 +23,8 @@ from __future__ import annotations
 
 import argparse
 import logging
+import shlex
+import sys
 import time
 from pathlib import Path
 
@@ -37,7 +39,7 @@ from protocol.program import (
     quiet_broken_pipe,
     setup_logging,
 )
-from sim_server.arguments import add_asking_rule
+from sim_server.arguments import add_asking_rule, holds_arg
 from sim_server.episodes import Episode, Scenario, load_scenario
 from sim_server.references import LookaheadBudget
 from sim_server.teams import Team, load_team, team_names
@@ -106,17 +108,6 @@ def lookahead_check(
     )
 
 
-def holds_arg(text: str) -> list[int]:
-    """An argparse type: a comma list of integers >= 0 (steps)."""
-    try:
-        holds = [int(x) for x in text.split(",")]
-    except ValueError:
-        holds = []
-    if not holds or min(holds) < 0:
-        raise argparse.ArgumentTypeError(f"must be a comma list of integers >= 0, got {text!r}")
-    return holds
-
-
 def parser() -> argparse.ArgumentParser:
     ap = ProgramParser(prog="python -m experiments.calibrate", description=__doc__)
     add_common_options(ap)
@@ -175,6 +166,8 @@ def main(argv: list[str] | None = None) -> int:
     setup_logging(args)
     if not 0 <= args.lookahead_episodes <= args.episodes:
         ap.error("--lookahead-episodes must be in [0, --episodes]")
+    if args.episodes > len(CALIBRATION_SEEDS):  # beyond them lie the validation seeds
+        ap.error(f"--episodes must be <= {len(CALIBRATION_SEEDS)}, the calibration seeds")
     try:
         budget = LookaheadBudget(
             args.rollouts, args.screen, keep_glance=args.observe_detections, holds=args.holds
@@ -185,6 +178,8 @@ def main(argv: list[str] | None = None) -> int:
         scenario = Scenario(load_scenario(args.scenario))
         if args.out and not Path(args.out).parent.is_dir():
             raise ValueError(f"--out {args.out}: no folder {Path(args.out).parent}")
+        if args.out and Path(args.out).is_dir():
+            raise ValueError(f"--out {args.out} is a folder: name a file")
     except ValueError as exc:
         log.error("%s: %s", ap.prog, exc)
         return 2
@@ -256,16 +251,8 @@ def main(argv: list[str] | None = None) -> int:
             *lookahead_rows,
         ]
     lines.append("")
-    lines.append(
-        f"Measured in {time.perf_counter() - t0:.0f} s with `python -m experiments.calibrate "
-        f"--episodes {args.episodes}"
-        + (f" --scenario {args.scenario}" if args.scenario else "")
-        + (f" --lookahead-episodes {args.lookahead_episodes}" if args.lookahead_episodes else "")
-        + (f" --asking-rule {args.asking_rule}" if args.asking_rule != "every_step" else "")
-        + (" --observe-detections" if args.observe_detections else "")
-        + (f" --holds {','.join(map(str, args.holds))}" if args.holds != [0] else "")
-        + "`."
-    )
+    command = shlex.join(["python", "-m", "experiments.calibrate", *(argv or sys.argv[1:])])
+    lines.append(f"Measured in {time.perf_counter() - t0:.0f} s with `{command}`.")
     text = "\n".join(lines)
     print(text)
     if args.out:

@@ -120,3 +120,14 @@ def add_asking_rule(ap: argparse.ArgumentParser) -> None:
         default="every_step",
         help="when β asks the manager (docs/delegation.md)",
     )
+
+
+def holds_arg(text: str) -> list[int]:
+    """An argparse type: the lookahead's continuations, a comma list of integers >= 0 (steps)."""
+    try:
+        holds = [int(x) for x in text.split(",")]
+    except ValueError:
+        holds = []
+    if not holds or min(holds) < 0:
+        raise argparse.ArgumentTypeError(f"must be a comma list of integers >= 0, got {text!r}")
+    return holds

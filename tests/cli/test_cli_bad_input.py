@@ -14,6 +14,11 @@ CASES = [
     ("hybrid-bench", ["bare", "--help"], "invalid choice: 'bare'"),
     ("hybrid-bench", ["sim_steps", "--episodes", "0"], "must be an integer > 0, got '0'"),
     ("hybrid-bench", ["road_queries", "--bogus"], "unrecognized arguments: --bogus"),
+    ("hybrid-bench", ["sim_steps", "--team", "nosuch"], "unknown team 'nosuch'"),
+    ("hybrid-bench", ["lookahead", "--holds", "a"], "--holds: must be a comma list"),
+    ("hybrid-bench", ["lookahead_budget", "--budgets", "4:x"], "--budgets: must be K:screen"),
+    ("hybrid-bench", ["managed_episodes", "--seeds", "x:y"], "--seeds: seeds must be A:B"),
+    ("hybrid-bench", ["sac_training", "--episodes", "50"], "--episodes must be > 60"),
     ("sim-server", ["--seeds", "5:2"], "no seeds in '5:2'"),
     ("sim-server", ["--seeds=0,-1"], "seeds must be >= 0, got '0,-1'"),
     ("hybrid-run", ["--seeds=-3:2"], "seeds must be >= 0, got '-3:2'"),
@@ -41,6 +46,8 @@ CASES = [
     ("calibrate", ["--teams", "nosuch"], "unknown team 'nosuch'"),
     ("calibrate", ["--holds", "x"], "--holds: must be a comma list"),
     ("calibrate", ["--out", "no/such/t.md"], "no folder no/such"),
+    ("calibrate", ["--out", "."], "is a folder: name a file"),
+    ("calibrate", ["--episodes", "100001"], "--episodes must be <= 100000"),
 ]
 
 
