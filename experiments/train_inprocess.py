@@ -25,7 +25,8 @@ import sys
 import time
 import tomllib
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 from experiments.seeds import TRAIN_SEEDS, VALIDATION_SEEDS
@@ -33,7 +34,7 @@ from experiments.stats import wilson
 from manager_agent.learning.reward import EpisodeTally, episodic_reward
 from manager_agent.managers.base import Decision, Manager
 from protocol import Hello, Intervention
-from protocol.program import ProgramParser
+from protocol.program import ProgramParser, count, positive
 from sim_server import wire
 from sim_server.arguments import add_asking_rule
 from sim_server.episodes import TASKS, DecisionPoint, Episode, Scenario, load_scenario
@@ -244,34 +245,15 @@ def write_goals(
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap = ProgramParser(prog="train_inprocess", description=__doc__)
     ap.add_argument("--team", default="distracted_none", help="team name or file")
-    ap.add_argument(
-        "--seed",
-        type=int,
-        default=None,
-        help="manager seed (default 0; on --resume, the checkpoint's)",
-    )
-    ap.add_argument(
-        "--solo",
-        type=int,
-        default=None,
-        help="solo episodes per driver (default 20; on --resume, the checkpoint's)",
-    )
-    ap.add_argument(
-        "--random",
-        type=int,
-        default=None,
-        help="random-choice episodes (default 20; on --resume, the checkpoint's)",
-    )
-    ap.add_argument("--learn", type=int, default=150, help="learning episodes")
-    ap.add_argument(
-        "--test-per-task",
-        type=int,
-        default=50,
-        help="held-out episodes per task",
-    )
+    resumed = "on --resume, the checkpoint's"
+    ap.add_argument("--seed", type=count, help=f"manager seed (default 0; {resumed})")
+    ap.add_argument("--solo", type=count, help=f"solo episodes per driver (default 20; {resumed})")
+    ap.add_argument("--random", type=count, help=f"random-choice episodes (default 20; {resumed})")
+    ap.add_argument("--learn", type=count, default=150, help="learning episodes")
+    ap.add_argument("--test-per-task", type=positive(int), default=50, help="held-out per task")
     ap.add_argument(
         "--eval-every",
-        type=int,
+        type=count,
         default=0,
         help="greedy evaluation every N episodes into the log (0: none)",
     )
@@ -285,7 +267,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     )
     ap.add_argument(
         "--checkpoint-every",
-        type=int,
+        type=count,
         default=0,
         metavar="N",
         help="periodic checkpoints every N finished episodes (with --checkpoint-dir)",
@@ -328,15 +310,25 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     )
     args = ap.parse_args(argv)
     args.settings = settings(args.set, ap)
+    if args.goals_out and (
+        Path(args.goals_out).is_dir() or not Path(args.goals_out).parent.is_dir()
+    ):  # found now, not after the training
+        ap.error(f"--goals-out {args.goals_out}: not a file in an existing folder")
     return args
 
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     try:
+        from manager_agent.policies.sac import SACConfig
         from manager_agent.policies.sac_manager import SACManager
     except ImportError as exc:
         print(f"train_inprocess: needs torch ({exc}): pip install 'hybrid-delegation[manager]'",
+              file=sys.stderr)  # fmt: skip
+        return 2
+    known = {f.name for f in fields(SACConfig)}
+    if unknown := sorted(set(args.settings) - known):  # e.g. seed: an option of its own
+        print(f"train_inprocess: --set takes SAC settings, not {unknown}; known: {sorted(known)}",
               file=sys.stderr)  # fmt: skip
         return 2
 
@@ -359,8 +351,7 @@ def main(argv: list[str] | None = None) -> int:
             checkpoint_every=args.checkpoint_every,
             checkpoint_dir=args.checkpoint_dir,
             save_path=args.save,
-            **schedule,
-            **args.settings,
+            **{**schedule, **args.settings},
         )
     except (OSError, ValueError) as exc:
         print(f"train_inprocess: {exc}", file=sys.stderr)
@@ -369,28 +360,30 @@ def main(argv: list[str] | None = None) -> int:
     total = cfg.solo_episodes * len(team.driver_names) + cfg.random_episodes + args.learn
     seeds = heldout_seeds(args.test_per_task, scenario.tasks)
     t0 = time.perf_counter()
-    train(
-        manager,
-        team,
-        scenario,
-        total,
-        eval_every=args.eval_every,
-        eval_seeds=seeds,
-        progress=True,
-        rules=rules,
-        start=manager.episodes_done,
-    )
-    wall = time.perf_counter() - t0
-    hello = hello_for(team, scenario, rules)
-    manager.greedy = True
-    mine = manager_goals(manager, hello, team, scenario, seeds, rules)
-    solos = {d: solo_goals(team, scenario, d, seeds) for d in team.driver_names}
-    for driver, theirs in solos.items():
-        print(comparison_line(mine, theirs, driver))
-    print(f"training: {total} episodes in {wall:.1f} s")
-    if args.goals_out:
-        write_goals(args.goals_out, seeds, mine, solos, manager.cfg.to_dict(), total)
-    manager.close()
+    try:
+        train(
+            manager,
+            team,
+            scenario,
+            total,
+            eval_every=args.eval_every,
+            eval_seeds=seeds,
+            progress=True,
+            rules=rules,
+            start=manager.episodes_done,
+        )
+        wall = time.perf_counter() - t0
+        hello = hello_for(team, scenario, rules)
+        manager.greedy = True
+        mine = manager_goals(manager, hello, team, scenario, seeds, rules)
+        solos = {d: solo_goals(team, scenario, d, seeds) for d in team.driver_names}
+        for driver, theirs in solos.items():
+            print(comparison_line(mine, theirs, driver))
+        print(f"training: {total} episodes in {wall:.1f} s")
+        if args.goals_out:
+            write_goals(args.goals_out, seeds, mine, solos, manager.cfg.to_dict(), total)
+    finally:  # the trained manager is saved whatever failed after its training
+        manager.close()
     return 0
 
 

@@ -47,6 +47,9 @@ CASES = [
     ("calibrate", ["--holds", "x"], "--holds: must be a comma list"),
     ("calibrate", ["--out", "no/such/t.md"], "no folder no/such"),
     ("calibrate", ["--out", "."], "is a folder: name a file"),
+    ("train_inprocess", ["--test-per-task", "0"], "must be an integer > 0, got '0'"),
+    ("train_inprocess", ["--set", "seed=3"], "--set takes SAC settings, not ['seed']"),
+    ("train_inprocess", ["--goals-out", "."], "not a file in an existing folder"),
     ("calibrate", ["--episodes", "100001"], "--episodes must be <= 100000"),
 ]
 
