@@ -126,19 +126,25 @@ def _ends_without_newline(path: Path) -> bool:
 
 
 def _records(path: str | Path) -> Iterator[dict]:
-    """The file's records in order. A line that is not JSON (a write cut short) is skipped, and
-    said once per file on stderr when it is not the last line."""
-    with open(path, encoding="utf-8") as f:
-        lines = f.readlines()
+    """The file's records in order. A line that is not a JSON object (a write cut short, a
+    hand edit) is skipped, and said once per file on stderr unless it is a last line cut short."""
+    try:
+        with open(path, encoding="utf-8") as f:
+            lines = f.readlines()
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{path}: not a results file (not UTF-8 text: {exc.reason})") from None
     broken = []
     for n, line in enumerate(lines, 1):
         try:
-            yield json.loads(line)
+            rec = json.loads(line)
         except json.JSONDecodeError:
-            if n < len(lines):
-                broken.append(n)
+            rec = None
+        if isinstance(rec, dict):
+            yield rec
+        elif n < len(lines) or rec is not None:  # a last line cut short is the usual kill
+            broken.append(n)
     if broken:
-        log.warning("%s: line(s) %s are not JSON (a write cut short?); skipped", path, broken[:5])
+        log.warning("%s: line(s) %s are not JSON objects; skipped", path, broken[:5])
 
 
 def read_results(path: str | Path) -> tuple[list[dict], list[dict]]:

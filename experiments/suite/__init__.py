@@ -100,7 +100,10 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as exc:
         log.error("hybrid-suite: --out %s: %s", out, exc.strerror or exc)
         return 2
-    problem = claim_scenario(out, suite)
+    try:
+        problem = claim_scenario(out, suite)
+    except ValueError as exc:  # a damaged record of the folder
+        problem = str(exc)
     if problem:
         log.error("hybrid-suite: %s", problem)
         return 2
@@ -135,6 +138,16 @@ def main(argv: list[str] | None = None) -> int:
                 return 130
             log.error("hybrid-suite: %s: %s", out, exc)  # e.g. a cell folder of an older release
             return 2
+    try:
+        write_report(suite, path, out, executor, time.perf_counter() - t0)
+    except (ValueError, OSError) as exc:  # a damaged record the report reads
+        log.error("hybrid-suite: %s", exc)
+        return 2
+    return 0
+
+
+def write_report(suite: Suite, path: Path, out: Path, executor: Any, wall_s: float) -> None:
+    """``results.json``, the figures and ``results.md`` from the finished cells in ``out``."""
     report = {
         "suite": {
             "name": suite.name,
@@ -160,7 +173,7 @@ def main(argv: list[str] | None = None) -> int:
         },
         "provenance": provenance(),
         "executor": {"kind": executor.name, "slots": executor.slots},
-        **add_wall_time(out, time.perf_counter() - t0),
+        **add_wall_time(out, wall_s),
         "time_profile": time_profile(out, [load_team(t).name for t in suite.teams]),
         "teams": [analyse_team(suite, team, out) for team in suite.teams],
     }
@@ -171,7 +184,6 @@ def main(argv: list[str] | None = None) -> int:
     for t in report["teams"]:
         for sac, v in t["targets"].items():
             print(f"  {t['team']} {sac}: target {VERDICT_WORDS[v['verdict']]}")
-    return 0
 
 
 def make_executor(args: argparse.Namespace, suite: Suite) -> Any:

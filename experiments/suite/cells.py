@@ -10,7 +10,6 @@ only once complete (written aside, then renamed).
 from __future__ import annotations
 
 import json
-import os
 from collections.abc import Callable
 from dataclasses import asdict
 from pathlib import Path
@@ -19,6 +18,7 @@ from typing import Any
 from experiments.calibrate import rate, solo_outcomes, task_best
 from experiments.references import run_reference
 from experiments.suite.curves import validation_seeds
+from experiments.suite.records import read_json, write_atomically, write_json
 from experiments.suite.spec import Suite
 from sim_server.episodes import ScenarioConfig
 from sim_server.references import LookaheadBudget
@@ -43,7 +43,7 @@ def claim_scenario(out: Path, suite: Suite) -> str | None:
     if suite.observe_detections:
         mine["observe_detections"] = True
     if record.exists():
-        theirs = json.loads(record.read_text(encoding="utf-8"))
+        theirs = read_json(record)
     elif (out / "cells").exists():
         theirs = ScenarioConfig().to_mapping()
     else:
@@ -62,7 +62,7 @@ def add_wall_time(out: Path, seconds: float) -> dict[str, float | int]:
     """The wall time of every invocation that ran in ``out``, this one included: a resumed
     suite reports what all its cells took, not only the last (often empty) invocation."""
     record = out / "wall_time.json"
-    past = json.loads(record.read_text(encoding="utf-8")) if record.exists() else {}
+    past = read_json(record) if record.exists() else {}
     total = {
         "wall_s": past.get("wall_s", 0.0) + seconds,
         "invocations": past.get("invocations", 0) + 1,
@@ -84,10 +84,12 @@ def holds_test_cell(path: Path, suite: Suite, team_spec: dict[str, Any]) -> bool
     are exactly the suite's (task, seed) pairs, and its run is of this team definition. A
     folder resumed with other test seeds or tasks, or after a team file was edited, runs the
     cell again: reusing it would report another experiment's episodes as this one's."""
+    if path.is_dir():
+        raise ValueError(f"{path} is a folder where a cell's results go: move it away")
     if not path.exists():
         return False
     runs, eps = read_results(path)
-    pairs = {(e["task"], e["seed"]) for e in eps if e["outcome"] != "aborted"}
+    pairs = {(e.get("task"), e.get("seed")) for e in eps if e.get("outcome") != "aborted"}
     wanted = {(t, s) for s in range(*suite.test_seeds) for t in suite.tasks}
     return pairs == wanted and bool(runs) and runs[-1].get("team_spec") == _plain(team_spec)
 
@@ -138,7 +140,7 @@ def per_task_choice(suite: Suite, team_name: str, cells: Path) -> dict[str, Any]
         "calibration_seeds": list(suite.calibration_seeds),
         "calibration_n_g": {d: {t: rate(v) for t, v in per.items()} for d, per in res.items()},
     }
-    write_atomically(path, [json.dumps(record, indent=1)])
+    write_json(path, record)
     return record
 
 
@@ -147,7 +149,7 @@ def choice_kept(suite: Suite, cells: Path) -> dict[str, Any] | None:
     path = cells / CHOICE_FILE
     if not path.exists():
         return None
-    kept = json.loads(path.read_text(encoding="utf-8"))
+    kept = read_json(path)
     return kept if kept["calibration_seeds"] == list(suite.calibration_seeds) else None
 
 
@@ -222,9 +224,3 @@ def run_reference_cell(
 def ran_with(path: Path, settings: dict[str, Any]) -> bool:
     runs, _ = read_results(path)
     return bool(runs) and all(runs[-1].get(k) == _plain(v) for k, v in settings.items())
-
-
-def write_atomically(path: Path, lines: list[str]) -> None:
-    tmp = path.with_name(path.name + ".part")
-    tmp.write_text("\n".join(lines) + "\n", encoding="utf-8")
-    os.replace(tmp, path)

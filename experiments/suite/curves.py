@@ -18,15 +18,14 @@ For the report: ``team_curves(cells)`` gives what ``curve_lines(t)`` (markdown) 
 
 from __future__ import annotations
 
-import json
 import math
-import os
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from experiments.stats import wilson
+from experiments.suite.records import read_json, write_json
 from experiments.train_inprocess import VALIDATION_SEED0, Rules, hello_for, manager_goals
 
 if TYPE_CHECKING:
@@ -112,8 +111,8 @@ def evaluate_curve(
             if on_point is not None:
                 on_point(episodes)
         record["points"].append(done[episodes])
-        _write_json(path, record)  # after every point: an interrupted suite keeps them
-    _write_json(path, record)
+        write_json(path, record)  # after every point: an interrupted suite keeps them
+    write_json(path, record)
     return record
 
 
@@ -146,7 +145,7 @@ def curve_complete(suite: Suite, cells: Path, k: int) -> bool:
 
 
 def _kept_points(path: Path, settings: dict[str, Any]) -> dict[int, dict[str, Any]]:
-    kept = json.loads(path.read_text(encoding="utf-8")) if path.exists() else {}
+    kept = read_json(path) if path.exists() else {}
     if kept.get("settings") != settings:
         return {}
     return {p["episodes"]: p for p in kept.get("points", [])}
@@ -176,7 +175,7 @@ def point(episodes: int, seeds: list[tuple[str, int]], goals: list[int]) -> dict
 def team_curves(cells: Path) -> dict[str, dict[str, Any]]:
     """Every cached curve of a team's cells folder, by SAC control name (``sac-s0``, ...)."""
     return {
-        p.name[: -len(CURVE_SUFFIX)]: json.loads(p.read_text(encoding="utf-8"))
+        p.name[: -len(CURVE_SUFFIX)]: read_json(p)
         for p in sorted(cells.glob(f"sac-s*{CURVE_SUFFIX}"))
     }
 
@@ -257,9 +256,3 @@ def curve_figure(plt: Any, t: dict[str, Any]) -> Any | None:
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
     fig.tight_layout()
     return fig
-
-
-def _write_json(path: Path, record: dict[str, Any]) -> None:
-    tmp = path.with_name(path.name + ".part")
-    tmp.write_text(json.dumps(record, indent=1), encoding="utf-8")
-    os.replace(tmp, path)

@@ -27,8 +27,8 @@ from typing import Any, Protocol
 from tqdm import tqdm
 
 from experiments.references import default_workers
-from experiments.suite.cells import write_atomically
 from experiments.suite.plan import Cell, is_done, time_record
+from experiments.suite.records import write_atomically
 from experiments.suite.work import CellFailed, execute, prepare
 from protocol.process import exit_when_orphaned
 

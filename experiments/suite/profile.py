@@ -8,9 +8,10 @@ an earlier run keeps the time of the run that made it.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
+
+from experiments.suite.records import read_json
 
 #: The control cases in the order the report lists them.
 CASES = (
@@ -34,7 +35,7 @@ def time_profile(out: Path, teams: list[str]) -> dict[str, Any]:
     by_case: dict[str, dict[str, Any]] = {}
     for team in teams:
         for path in sorted((out / "cells" / team).glob("*.time.json")):
-            rec = json.loads(path.read_text(encoding="utf-8"))
+            rec = read_json(path)
             case = by_case.setdefault(
                 rec["case"], {"cells": 0, "wall_s": 0.0, "core_s": 0.0, "longest_s": 0.0}
             )

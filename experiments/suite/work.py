@@ -18,11 +18,12 @@ import sys
 import tempfile
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from experiments.processes import run_cell
+from experiments.processes import TAIL_LINES, run_cell
 from experiments.suite.cells import (
     cell_complete,
     choice_kept,
@@ -122,6 +123,7 @@ def _sim(
     results = folder / job["results"]
     part = results.with_name(results.name + ".part")
     part.unlink(missing_ok=True)
+    said: deque[str] = deque(maxlen=TAIL_LINES)  # the programs' last lines: why, if it fails
     code = run_cell(
         team=team,
         tasks=",".join(cell.context.tasks),
@@ -132,7 +134,7 @@ def _sim(
         manager_seed=job.get("manager_seed", 0),
         manager_config=Path(config["name"]) if config else None,
         on_progress=on_progress,
-        quiet=True,
+        on_output=said.append,
         extra_sim_args=[
             *sim_args,
             *(MANAGED_ARGS if job.get("manager") else ()),
@@ -145,7 +147,12 @@ def _sim(
         env=CELL_THREADS,
     )
     if code != 0 or not cell_complete(part, cell.episodes):
-        raise CellFailed(f"cell {cell.key} failed (sim-server exit code {code})")
+        prepare(cell, folder)  # nothing half-written stays: a rerun starts from scratch anyway
+        why = next(  # its last word before the summary line (which names the link's stats)
+            (x for x in reversed(said) if x.startswith("sim-server: ") and "link " not in x), ""
+        )
+        why = f": {why.removeprefix('sim-server: ')}" if why else ""
+        raise CellFailed(f"cell {cell.key} failed (sim-server exit code {code}{why})")
     os.replace(part, results)
     if cell.kind == "sac-train":
         os.replace(folder / job["part"], folder / job["checkpoint"])

@@ -15,6 +15,41 @@ from typing import Any
 #: wall times (a SAC training's log, CSV and checkpoint).
 BY_NATURE = ("provenance", "wall_s")
 
+#: A tiny suite of every control case (``{extra}``: more controls).
+TINY = """
+name = "tiny"
+teams = ["distracted_none"]
+tasks = ["left", "straight"]
+controls = ["solo", "task-best", "random", "sac", "sac-first", "lookahead", "oracle"{extra}]
+test_seeds = [0, 3]
+train_seed0 = 100_000
+train_episodes = 24
+training_seeds = [0, 1]
+oracle_budget = 300
+calibration_seeds = [900_000, 900_010]
+lookahead_rollouts = 4
+lookahead_screen = 2
+reference_processes = 2
+sb3_timesteps = 300
+
+[sac]
+solo_episodes = 4
+random_episodes = 4
+"""
+
+#: A team file of three drivers (not a built-in team).
+THREE_DRIVERS = """
+name = "three_on_a_t"
+[drivers.human]
+context = { kind = "night", x_tau = 20.0, y_tau = 0.3 }
+glance_steps = 5
+[drivers.ai]
+context = { kind = "color_blind", blind_color = [200, 30, 30], p0 = 0.35 }
+glance_steps = 40
+[drivers.copilot]
+context = { kind = "fog" }
+"""
+
 
 def cell_files(out: Path) -> dict[str, Any]:
     """Every file under ``out/cells`` (each file of a folder too) by relative path, read back

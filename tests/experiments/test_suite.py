@@ -7,6 +7,7 @@ import json
 from pathlib import Path
 
 import pytest
+from suite_testlib import THREE_DRIVERS, TINY
 
 from experiments.stats import mcnemar
 from experiments.suite import Suite, main
@@ -15,27 +16,6 @@ from experiments.suite.targets import targets
 from protocol import CUE_COSTS
 from sim_server.episodes import ScenarioConfig
 from sim_server.teams import load_team
-
-TINY = """
-name = "tiny"
-teams = ["distracted_none"]
-tasks = ["left", "straight"]
-controls = ["solo", "task-best", "random", "sac", "sac-first", "lookahead", "oracle"{extra}]
-test_seeds = [0, 3]
-train_seed0 = 100_000
-train_episodes = 24
-training_seeds = [0, 1]
-oracle_budget = 300
-calibration_seeds = [900_000, 900_010]
-lookahead_rollouts = 4
-lookahead_screen = 2
-reference_processes = 2
-sb3_timesteps = 300
-
-[sac]
-solo_episodes = 4
-random_episodes = 4
-"""
 
 
 def write_suite(tmp_path: Path, extra: str = "", training_seeds: str = "[0, 1]") -> Path:
@@ -172,19 +152,6 @@ def test_every_shipped_suite_file_loads(path: Path) -> None:
     assert suite.train_seed0 >= suite.test_seeds[1]  # training never touches a test seed
 
 
-THREE_DRIVERS = """
-name = "three_on_a_t"
-[drivers.human]
-context = { kind = "night", x_tau = 20.0, y_tau = 0.3 }
-glance_steps = 5
-[drivers.ai]
-context = { kind = "color_blind", blind_color = [200, 30, 30], p0 = 0.35 }
-glance_steps = 40
-[drivers.copilot]
-context = { kind = "fog" }
-"""
-
-
 def test_a_suite_on_another_map_with_a_three_driver_team_file(tmp_path, capsys):
     """No built-in team, not the paper's map: the suite follows the scenario and the team."""
     team_file = tmp_path / "three.toml"
@@ -229,55 +196,6 @@ def test_a_suite_on_another_map_with_a_three_driver_team_file(tmp_path, capsys):
     suite_file.write_text(text.replace('"straight"]', '"right"]'))
     with pytest.raises(ValueError, match=r"task\(s\) \['right'\] not offered"):
         Suite.load(suite_file)
-
-
-def test_resuming_after_a_team_file_or_the_test_seeds_changed_runs_the_cells_again(tmp_path):
-    """A finished cell is reused only if it is this team's, on these (task, seed) pairs: an
-    edited team file or other test seeds would otherwise be reported from the old episodes."""
-    team_file = tmp_path / "pair.toml"
-    team_file.write_text(THREE_DRIVERS.split("[drivers.copilot]")[0])
-    text = TINY.format(extra="").replace('["distracted_none"]', json.dumps([str(team_file)]))
-    text = text.replace(
-        '["solo", "task-best", "random", "sac", "sac-first", "lookahead", "oracle"]',
-        '["solo", "random"]',
-    )
-    suite_file, out = tmp_path / "s.toml", tmp_path / "out"
-    suite_file.write_text(text)
-
-    def header(cell: str) -> dict:
-        path = out / "cells" / "three_on_a_t" / f"{cell}.jsonl"
-        return json.loads(path.read_text().splitlines()[0])
-
-    assert main([str(suite_file), "--out", str(out)]) == 0
-    team_file.write_text(team_file.read_text().replace("p0 = 0.35", "p0 = 0.5"))
-    assert main([str(suite_file), "--out", str(out)]) == 0
-    for cell in ("solo-ai", "random"):
-        assert header(cell)["team_spec"]["drivers"]["ai"]["context"]["p0"] == 0.5, cell
-    suite_file.write_text(text.replace("test_seeds = [0, 3]", "test_seeds = [0, 2]"))
-    assert main([str(suite_file), "--out", str(out)]) == 0
-    per = json.loads((out / "results.json").read_text())["teams"][0]["controls"]
-    assert {c: per[c]["all"]["n"] for c in per} == dict.fromkeys(per, 4)
-    assert header("solo-human")["seeds"] == "0:2"
-
-
-def test_team_names_that_cannot_be_a_cells_folder_are_one_clear_error(tmp_path):
-    base = TINY.format(extra="")
-    for body, message in (
-        ('name = "../../escaped"', "its name must match"),
-        ('name = "..x"', "may not start with '.'"),
-    ):
-        team = tmp_path / "bad_team.toml"
-        team.write_text(THREE_DRIVERS.replace('name = "three_on_a_t"', body))
-        path = tmp_path / "bad.toml"
-        path.write_text(base.replace('["distracted_none"]', json.dumps([str(team)])))
-        with pytest.raises(ValueError, match=message):
-            Suite.load(path)
-    twin = tmp_path / "twin.toml"
-    twin.write_text(THREE_DRIVERS.replace('name = "three_on_a_t"', 'name = "distracted_none"'))
-    path = tmp_path / "twins.toml"
-    path.write_text(base.replace('["distracted_none"]', json.dumps(["distracted_none", str(twin)])))
-    with pytest.raises(ValueError, match="have the same name 'distracted_none'"):
-        Suite.load(path)
 
 
 @pytest.mark.parametrize(

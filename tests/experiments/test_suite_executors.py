@@ -39,19 +39,21 @@ def test_one_worker_and_two_give_the_same_cells(local_runs: dict[str, Path]) -> 
 def test_a_failing_cell_is_one_line_and_the_finished_cells_stay(
     small_suite: Path, tmp_path: Path, capsys
 ) -> None:
-    """A SAC manager that cannot start (an unknown setting) fails its cell at once; the
-    cells beside it finish or stop, the finished ones are kept, nothing half-written."""
+    """A SAC cell whose simulator gives up (a reply timeout no manager meets, one attempt
+    allowed) fails at once; the cells beside it finish or stop, the finished ones are kept,
+    nothing half-written. (A bad setting is found before any cell: test_suite.py.)"""
     text = small_suite.read_text().replace(
         '["solo", "task-best", "random", "sac", "sac-first", "lookahead", "oracle"]',
         '["solo", "sac"]',
     )
-    small_suite.write_text(text + "no_such_setting = 1\n")
+    args = 'sim_args = ["--reply-timeout", "0.000001", "--max-attempts", "1"]\n'
+    small_suite.write_text(args + text)
     out = tmp_path / "out"
     assert main([str(small_suite), "--out", str(out), "--workers", "2", "-q"]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1, err
     assert err[0].startswith("hybrid-suite: cell night1_colorblind1/sac-s0.train failed")
-    assert "run again to resume" in err[0]
+    assert "run again to resume" in err[0] and "does not answer" in err[0]  # the reason
     cells = out / "cells" / "night1_colorblind1"
     assert not (cells / "sac-s0.pt").exists() and not list(cells.glob("*.part"))
     spent = json.loads((out / "wall_time.json").read_text())  # a resumed run counts it too
