@@ -15,7 +15,6 @@ exits before the simulator is done stops the run at once, with the manager's own
 from __future__ import annotations
 
 import argparse
-import json
 import logging
 import time
 import tomllib
@@ -62,24 +61,13 @@ def parser() -> argparse.ArgumentParser:
 def episodes_in(path: Path) -> int:
     """Episode lines a results file holds already (0 when there is none); ValueError when the
     path is not a results file, so that a run never appends to something else."""
-    if not path.exists():
-        return 0
-    if path.is_dir():
-        raise ValueError(f"--results {path}: is a folder")
-    from sim_server.results import read_results
+    from sim_server.results import ResultsError, check_results_file, read_results
 
     try:
-        with open(path, encoding="utf-8") as f:
-            first = f.readline()
-        if first and json.loads(first).get("type") != "run":
-            raise ValueError
-        return len(read_results(path)[1])
-    except OSError as exc:
-        raise ValueError(f"--results {path}: {exc.strerror}") from None
-    except (ValueError, AttributeError, UnicodeDecodeError):
-        raise ValueError(
-            f"--results {path}: not a results file (its first line is not a run header)"
-        ) from None
+        check_results_file(path)
+    except ResultsError as exc:
+        raise ValueError(f"--results {exc}") from None
+    return len(read_results(path)[1]) if path.exists() else 0
 
 
 def check(args: argparse.Namespace) -> list[str]:

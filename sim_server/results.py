@@ -58,6 +58,26 @@ class ResultsError(OSError):
     """The results file cannot be written: one line naming the file and the cause."""
 
 
+def check_results_file(path: Path) -> None:
+    """ResultsError unless ``path`` is absent or a results file (its first line a run
+    header): a run appends, and must never append to something else."""
+    if not path.exists():
+        return
+    if path.is_dir():
+        raise ResultsError(f"{path}: is a folder, not a results file")
+    try:
+        with open(path, encoding="utf-8") as f:
+            first = f.readline()
+        if first and json.loads(first).get("type") != "run":
+            raise ValueError
+    except OSError as exc:
+        raise _one_line(path, exc) from None
+    except (ValueError, AttributeError, UnicodeDecodeError):
+        raise ResultsError(
+            f"{path}: not a results file (its first line is not a run header)"
+        ) from None
+
+
 def _one_line(path: Path, exc: OSError) -> ResultsError:
     return ResultsError(f"cannot write results to {path}: {exc.strerror or exc}")
 
@@ -73,6 +93,10 @@ class ResultsWriter:
 
     def __init__(self, path: str | Path, header: dict[str, Any]) -> None:
         self.path = Path(path)
+        try:
+            check_results_file(self.path)
+        except ResultsError as exc:
+            raise ResultsError(f"cannot write results to {exc}") from None
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             existed = self.path.exists()

@@ -33,6 +33,7 @@ from sim_server.perception import make_context
 
 _HERE = Path(__file__).parent
 _REGISTERED: dict[str, dict[str, Any]] = {}
+_TEAM_KEYS = {"name", "plugins", "drivers", "highlighted_cars"}
 _DRIVER_KEYS = {"policy", "context", "glance_steps", "policy_params"}
 
 
@@ -61,6 +62,9 @@ def build_team(spec: dict[str, Any], default_glance: int = 1) -> Team:
     name = spec.get("name")
     if not isinstance(name, str) or not name:
         raise ValueError("team config: 'name' (a non-empty string) is required")
+    unknown = sorted(set(spec) - _TEAM_KEYS)
+    if unknown:  # a misspelt key must not be ignored in silence
+        raise ValueError(f"team {name!r}: unknown key(s) {unknown}; known: {sorted(_TEAM_KEYS)}")
     try:
         import_plugins(spec.get("plugins", []))
     except ValueError as exc:

@@ -68,10 +68,12 @@ def test_bad_input_is_one_line_exit_2_and_writes_nothing(
     assert list(tmp_path.iterdir()) == []  # nothing half-written
 
 
-def test_hybrid_run_refuses_to_append_to_a_file_that_is_not_a_results_file(tmp_path: Path):
+@pytest.mark.parametrize("program", ["hybrid-run", "sim-server"])
+def test_no_program_appends_to_a_file_that_is_not_a_results_file(tmp_path: Path, program: str):
     notes = tmp_path / "notes.jsonl"
     notes.write_text('{"my": "notes"}\n')
-    done = run("hybrid-run", "--results", str(notes), cwd=tmp_path, timeout=60)
+    solo = ["--solo", "ai", "--seeds", "0:1"] if program == "sim-server" else []
+    done = run(program, "--results", str(notes), *solo, cwd=tmp_path, timeout=60)
     assert done.returncode == 2 and len(stderr_lines(done)) == 1, done.stderr
     assert "not a results file" in done.stderr
     assert notes.read_text() == '{"my": "notes"}\n'

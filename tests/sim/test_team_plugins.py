@@ -87,6 +87,13 @@ def test_a_badly_typed_driver_is_one_clear_error_naming_it(tmp_path, line, messa
         load_team(str(team_file))
 
 
+def test_an_unknown_top_level_key_of_a_team_file_is_an_error(tmp_path):
+    team_file = tmp_path / "typo.toml"
+    team_file.write_text('name = "typo"\nhighlighted_car = 1\n[drivers.human]\n[drivers.ai]\n')
+    with pytest.raises(ValueError, match=r"team 'typo': unknown key\(s\) \['highlighted_car'\]"):
+        load_team(str(team_file))
+
+
 @pytest.mark.parametrize(
     ("register", "table", "what"),
     [
