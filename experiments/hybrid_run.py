@@ -25,7 +25,14 @@ from tqdm import tqdm
 from experiments.processes import ManagerExited, TqdmLogHandler, run_cell
 from manager_agent.cli import add_manager_options, check_manager_name
 from protocol.process import StopSignals
-from protocol.program import ProgramParser, add_common_options, quiet_broken_pipe, setup_logging
+from protocol.program import (
+    ProgramParser,
+    add_common_options,
+    count,
+    positive,
+    quiet_broken_pipe,
+    setup_logging,
+)
 from sim_server.arguments import add_scenario_options, check_tasks, parse_seeds, parse_tasks
 
 log = logging.getLogger("experiments.hybrid_run")
@@ -47,7 +54,15 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument(
         "--tasks", type=parse_tasks, default=None, help="comma list (default: the map's tasks)"
     )
-    ap.add_argument("--seed", type=int, default=0, help="the manager's seed")
+    ap.add_argument("--seed", type=count, default=0, help="the manager's seed")
+    ap.add_argument(
+        "--reply-timeout",
+        type=positive(float),
+        default=30.0,
+        metavar="S",
+        help="s the simulator waits for a delegation (sim-server's own default, 2 s, is for a "
+        "manager already running: a learning manager's first decision may take longer)",
+    )
     ap.add_argument(
         "--results",
         type=Path,
@@ -128,7 +143,11 @@ def main(argv: list[str] | None = None) -> int:
                 manager_config=Path(args.manager_config) if args.manager_config else None,
                 manager_seed=args.seed,
                 on_progress=bar.update,
-                extra_sim_args=["--scenario", args.scenario] if args.scenario else (),
+                extra_sim_args=[
+                    "--reply-timeout",
+                    str(args.reply_timeout),
+                    *(["--scenario", args.scenario] if args.scenario else []),
+                ],
                 on_output=children.info,
                 fail_fast=True,
             )
@@ -152,7 +171,10 @@ def summarise(args: argparse.Namespace, results: Path, before: int, code: int) -
     if not episodes:
         log.error("hybrid-run: no episodes were recorded (sim-server exit code %d)", code)
         return code or 1
-    print(f"\nteam {args.team}, manager {args.manager}: {len(episodes)} episodes -> {results}")
+    aborted = sum(e["outcome"] == "aborted" for e in episodes)  # attempts, run again
+    again = f" (and {aborted} aborted attempts)" if aborted else ""
+    what = f"{len(episodes) - aborted} episodes{again}"
+    print(f"\nteam {args.team}, manager {args.manager}: {what} -> {results}")
     print(format_summary(summarize(episodes)))
     return code
 

@@ -87,10 +87,10 @@ class Agent:
             ep.tally.decisions += 1
             self.stats.decisions += 1
 
-    def _manager_failed(self, exc: Exception, n: int) -> None:
+    def _manager_failed(self, exc: Exception, n: int, what: str = "decide") -> None:
         self.stats.manager_errors += n
         self._log(
-            f"manager-agent: {self.manager.name} failed to decide ({type(exc).__name__}: {exc})"
+            f"manager-agent: {self.manager.name} failed to {what} ({type(exc).__name__}: {exc})"
         )
 
     def _track(self, hello: Hello, event: Intervention) -> _Open | None:
@@ -103,7 +103,11 @@ class Agent:
             for old in mine[: max(0, len(mine) + 1 - hello.episodes_at_once)]:
                 self._drop(old, "the simulator started another episode")
             self._open[key] = _Open(EpisodeTally(), complete=True)
-            self.manager.episode_start(hello, event)
+            try:
+                self.manager.episode_start(hello, event)
+            except Exception as exc:  # as in decide: never learned from, one line, go on
+                self._open[key].complete = False
+                self._manager_failed(exc, 1, "start the episode")
         elif key not in self._open:
             self._open[key] = _Open(EpisodeTally(), complete=False)
         ep = self._open[key]

@@ -138,12 +138,11 @@ class SACManager(Manager):
 
     # ------------------------------------------------------------------ set-up
     def _build(self, obs_dim: int, drivers: tuple[str, ...], input_dim: int | None = None) -> None:
-        """Nets and replay for ``obs_dim`` observations (``input_dim`` network inputs, by
-        default the same: no features)."""
-        self.drivers, self.obs_dim = tuple(drivers), obs_dim
+        """Nets and replay for ``obs_dim`` observations (``input_dim`` inputs, by default the
+        same: no features); all or nothing: no half-built manager answers as if it learned."""
         input_dim = obs_dim if input_dim is None else input_dim
-        self.nets = SACNets(input_dim, len(drivers), self.cfg)
-        self.replay = PrioritizedReplay(
+        nets = SACNets(input_dim, len(drivers), self.cfg)
+        replay = PrioritizedReplay(
             self.cfg.buffer_size,
             input_dim,
             alpha=self.cfg.per_alpha,
@@ -152,6 +151,7 @@ class SACManager(Manager):
             eps=self.cfg.per_eps,
             seed=self.seed,
         )
+        self.drivers, self.obs_dim, self.nets, self.replay = tuple(drivers), obs_dim, nets, replay
 
     def _ensure(self, hello: Hello) -> None:
         if self.nets is None:
