@@ -229,9 +229,12 @@ def main(argv: list[str] | None = None) -> int:
     except BadSettings as exc:  # a value the algorithm refuses (its own checks)
         print(f"train_sb3: {exc}", file=sys.stderr)
         return 2
+    wall = time.perf_counter() - t0
+    done = SB3Manager(path).model.num_timesteps  # PPO and A2C round up to whole rollouts
+    asked = "" if done == args.timesteps else f" (--timesteps {args.timesteps})"
     print(
-        f"trained {args.algo} on {env.team.name}: {args.timesteps} decisions in "
-        f"{time.perf_counter() - t0:.1f} s -> {path} (run folder {run_dir})"
+        f"trained {args.algo} on {env.team.name}: {done} decisions{asked} in "
+        f"{wall:.1f} s -> {path} (run folder {run_dir})"
     )
     if args.eval_per_task > 0:
         seeds = validation_episodes(args.eval_per_task * len(env.tasks), env.tasks)
