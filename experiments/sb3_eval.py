@@ -9,11 +9,11 @@ from collections.abc import Mapping, Sequence
 
 from experiments.seeds import validation_seeds
 from experiments.stats import mcnemar, wilson
-from experiments.train_inprocess import to_event
+from experiments.train_inprocess import SIM_ID, play_episode
 from gym_env.inprocess import ManagerEnv
-from manager_agent.learning.reward import EpisodeTally, episodic_reward
-from manager_agent.managers.base import Decision, Manager
-from protocol import Hello, make_hello
+from manager_agent.managers.base import Manager
+from protocol import Hello
+from sim_server import wire
 from sim_server.episodes import Episode
 
 
@@ -25,17 +25,9 @@ def validation_episodes(n_episodes: int, tasks: Sequence[str]) -> list[tuple[str
     return pairs[:n_episodes]
 
 
-def hello_for(env: ManagerEnv, sim_id: str = "inprocess") -> Hello:
+def hello_for(env: ManagerEnv) -> Hello:
     """The hello a ``sim-server`` of this env's team and settings would send."""
-    return make_hello(
-        sim_id,
-        team=env.team.name,
-        drivers=env.driver_names,
-        tasks=env.scenario.tasks,
-        obs_names=env.obs_names,
-        obs_units=env.obs_units,
-        asking_rule=env.asking_rule,
-    )
+    return wire.hello_for(SIM_ID, env.team, env.scenario, env.asking_rule)
 
 
 def play_manager(
@@ -43,25 +35,8 @@ def play_manager(
 ) -> tuple[str, float, list[str]]:
     """One episode of ``env``'s team and settings through the Manager interface, as
     ``manager-agent`` would drive it: (outcome, R, decisions)."""
-    hello = hello_for(env)
     ep = Episode(env.scenario, env.team, task, seed, env.asking_rule, env.observe_contexts)
-    tally = EpisodeTally()
-    point = ep.next_point()
-    event = to_event(index, ep, point)
-    manager.episode_start(hello, event)
-    decisions: list[str] = []
-    while True:
-        tally.add(event.onsets)
-        if event.terminal:
-            break
-        driver = manager.decide(Decision(hello, event))
-        decisions.append(driver)
-        ep.delegate(driver)
-        point = ep.next_point()
-        event = to_event(index, ep, point)
-    reward = episodic_reward(event.outcome == "goal", tally.onsets)
-    manager.episode_end(hello, event, reward)
-    return event.outcome or "", reward, decisions
+    return play_episode(manager, hello_for(env), ep, index)
 
 
 def evaluate(

@@ -74,6 +74,28 @@ def to_event(index: int, ep: Episode, point: DecisionPoint) -> Intervention:
     return wire.to_event(SIM_ID, index, ep, point)
 
 
+def play_episode(
+    manager: Manager, hello: Hello, ep: Episode, index: int
+) -> tuple[str, float, list[str]]:
+    """One episode through the Manager interface, as ``manager-agent`` drives it: the
+    outcome, the episodic reward R and the drivers named (every in-process harness plays
+    episodes with this one loop)."""
+    tally = EpisodeTally()
+    event = to_event(index, ep, ep.next_point())
+    manager.episode_start(hello, event)
+    decisions: list[str] = []
+    while True:
+        tally.add(event.onsets)
+        if event.terminal:
+            break
+        decisions.append(manager.decide(Decision(hello, event)))
+        ep.delegate(decisions[-1])
+        event = to_event(index, ep, ep.next_point())
+    reward = episodic_reward(event.outcome == "goal", tally.onsets)
+    manager.episode_end(hello, event, reward)
+    return event.outcome or "", reward, decisions
+
+
 def play(
     manager: Manager,
     hello: Hello,
@@ -84,24 +106,11 @@ def play(
     index: int,
     rules: Rules = PAPER,
 ) -> tuple[bool, float, int]:
-    """One episode through the Manager interface, as the agent drives it: (goal, R, decisions)."""
-    ep = rules.episode(scenario, team, task, seed)
-    tally = EpisodeTally()
-    point = ep.next_point()
-    event = to_event(index, ep, point)
-    manager.episode_start(hello, event)
-    while True:
-        tally.add(event.onsets)
-        if event.terminal:
-            break
-        ep.delegate(manager.decide(Decision(hello, event)))
-        tally.decisions += 1
-        point = ep.next_point()
-        event = to_event(index, ep, point)
-    goal = event.outcome == "goal"
-    reward = episodic_reward(goal, tally.onsets)
-    manager.episode_end(hello, event, reward)
-    return goal, reward, tally.decisions
+    """One episode of ``rules``: (goal, R, decisions)."""
+    outcome, reward, decisions = play_episode(
+        manager, hello, rules.episode(scenario, team, task, seed), index
+    )
+    return outcome == "goal", reward, len(decisions)
 
 
 def heldout_seeds(n_per_task: int, tasks: Sequence[str] = TASKS) -> list[tuple[str, int]]:

@@ -51,7 +51,6 @@ class Agent:
         except Exception as exc:  # a user's manager must not take the agent down
             self._manager_failed(exc, 1)
             return None
-        ep.tally.decisions += 1
         self.stats.decisions += 1
         return driver
 
@@ -63,28 +62,27 @@ class Agent:
         do not depend on how the events were split into batches (several episodes of one
         simulator in flight, protocol/README.md "Concurrent episodes")."""
         answers: list[str | None] = [None] * len(items)
-        asked: list[tuple[int, _Open, Decision]] = []
+        asked: list[tuple[int, Decision]] = []
         for i, (hello, event) in enumerate(items):
             if event.terminal and asked:
                 self._decide(asked, answers)
                 asked = []
             ep = self._track(hello, event)
             if ep is not None:
-                asked.append((i, ep, Decision(hello, event)))
+                asked.append((i, Decision(hello, event)))
         if asked:
             self._decide(asked, answers)
         return answers
 
-    def _decide(self, asked: list[tuple[int, _Open, Decision]], answers: list[str | None]) -> None:
+    def _decide(self, asked: list[tuple[int, Decision]], answers: list[str | None]) -> None:
         """One ``decide_batch`` for ``asked``, written into ``answers`` by position."""
         try:
-            drivers = self.manager.decide_batch([d for _, _, d in asked])
+            drivers = self.manager.decide_batch([d for _, d in asked])
         except Exception as exc:  # a user's manager must not take the agent down
             self._manager_failed(exc, len(asked))
             return
-        for (i, ep, _), driver in zip(asked, drivers, strict=True):
+        for (i, _), driver in zip(asked, drivers, strict=True):
             answers[i] = driver
-            ep.tally.decisions += 1
             self.stats.decisions += 1
 
     def _manager_failed(self, exc: Exception, n: int, what: str = "decide") -> None:
