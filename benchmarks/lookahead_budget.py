@@ -21,8 +21,9 @@ import time
 from collections.abc import Sequence
 
 from experiments.calibrate import solo_outcomes, task_best
-from experiments.seeds import CALIBRATION_SEEDS, VALIDATION_SEEDS
+from experiments.seeds import VALIDATION_SEEDS
 from experiments.stats import wilson
+from experiments.suite.spec import TASK_BEST_SEEDS
 from protocol.program import ProgramParser, positive
 from sim_server.arguments import add_asking_rule, holds_arg
 from sim_server.episodes import Episode, Scenario
@@ -160,7 +161,7 @@ def main(argv: list[str]) -> int:
     if any(b.rollouts > ref.rollouts or b.screen > ref.screen for b in budgets):
         ap.error("every budget's K and screen must be at most the reference's")
     scenario, team = Scenario(), load_team(args.team)
-    cal = range(CALIBRATION_SEEDS.start, CALIBRATION_SEEDS.start + 200)
+    cal = range(*TASK_BEST_SEEDS)  # the suite's per-task choice
     t0 = time.perf_counter()
     base = args.base or task_best(
         {

@@ -17,7 +17,7 @@ from typing import Any
 
 from experiments.calibrate import rate, solo_outcomes, task_best
 from experiments.references import run_reference
-from experiments.suite.curves import validation_seeds
+from experiments.suite.curves import curve_seeds
 from experiments.suite.records import read_json, write_atomically, write_json
 from experiments.suite.spec import Suite
 from sim_server.episodes import ScenarioConfig
@@ -33,7 +33,7 @@ def claim_scenario(out: Path, suite: Suite) -> str | None:
     the SAC learning curves' validation seeds would meet the suite's own seeds."""
     if "sac" in suite.controls:
         try:
-            validation_seeds(suite)
+            curve_seeds(suite)
         except ValueError as exc:
             return str(exc)
     record = out / "scenario.json"

@@ -54,7 +54,7 @@ def checkpoint_every(suite: Suite) -> int:
     return max(1, math.ceil(suite.training_episodes / max(1, CurveBudget.of(suite).points)))
 
 
-def validation_seeds(suite: Suite) -> tuple[int, int]:
+def curve_seeds(suite: Suite) -> tuple[int, int]:
     """[first, end) of the validation seeds; a ValueError if they meet any seed the suite
     tests, trains or calibrates on."""
     first, end = VALIDATION_SEED0, VALIDATION_SEED0 + CurveBudget.of(suite).per_task
@@ -88,7 +88,7 @@ def evaluate_curve(
     from manager_agent.policies.sac_manager import SACManager
     from sim_server.teams import load_team
 
-    first, end = validation_seeds(suite)
+    first, end = curve_seeds(suite)
     settings = curve_settings(suite)
     path = cells / f"sac-s{k}{CURVE_SUFFIX}"
     done = _kept_points(path, settings)
@@ -118,7 +118,7 @@ def evaluate_curve(
 
 def curve_settings(suite: Suite) -> dict[str, Any]:
     """What a cached curve was drawn with: a change draws it again."""
-    first, end = validation_seeds(suite)
+    first, end = curve_seeds(suite)
     return {
         "validation_seeds": [first, end],
         "tasks": list(suite.tasks),

@@ -19,8 +19,7 @@ from dataclasses import MISSING, dataclass, field
 from pathlib import Path
 from typing import Any, NoReturn
 
-from experiments.seeds import CALIBRATION_SEEDS as CALIBRATION
-from experiments.seeds import check_training_seeds
+from experiments.seeds import CALIBRATION_SEEDS, check_training_seeds
 from experiments.suite.curves import CURVE_PER_TASK, CURVE_POINTS
 from protocol import ASKING_RULES
 from protocol.keys import check_id
@@ -31,7 +30,7 @@ from sim_server.teams import load_team
 CONTROLS = ("solo", "task-best", "random", "sac", "sac-first", "sb3", "lookahead", "oracle")
 NON_INFERIORITY = 0.05  # points: "not worse than the error-free solo driver by more than 5"
 # The per-task choice's seeds: the first 200 calibration seeds (experiments.seeds), never test seeds.
-CALIBRATION_SEEDS = (CALIBRATION.start, CALIBRATION.start + 200)
+TASK_BEST_SEEDS = (CALIBRATION_SEEDS.start, CALIBRATION_SEEDS.start + 200)
 TRAIN_SEED_STRIDE = 10_000  # training seed k trains from train_seed0 + k * this
 PATH_SUFFIXES = ("_path", "_dir")  # the [sac] settings that name files or folders
 
@@ -132,7 +131,7 @@ class Suite:
     # the drivers' detections in the observation (beyond the paper); the lookahead then knows
     # them too (its glances in progress keep their draws)
     observe_detections: bool = False
-    calibration_seeds: tuple[int, int] = CALIBRATION_SEEDS  # [first, end): picks task-best
+    calibration_seeds: tuple[int, int] = TASK_BEST_SEEDS  # [first, end): picks task-best
     lookahead_rollouts: int = 16  # K paired rollouts per driver at a contested point
     lookahead_screen: int = 4  # rollouts first at every point
     lookahead_holds: list[int] = field(default_factory=lambda: [0])  # continuations (steps)
@@ -227,9 +226,9 @@ class Suite:
                 raise ValueError(f"controls: {control!r} needs {needed!r}")
         for k in self.training_seeds:  # training never sees a test, calibration or validation seed
             check_training_seeds(self.training_seed_range(k))
-        if not set(range(*self.calibration_seeds)) <= set(CALIBRATION):
+        if not set(range(*self.calibration_seeds)) <= set(CALIBRATION_SEEDS):
             raise ValueError(
-                f"calibration_seeds must lie in {CALIBRATION.start}..{CALIBRATION.stop - 1}"
+                f"calibration_seeds must lie in {CALIBRATION_SEEDS.start}..{CALIBRATION_SEEDS.stop - 1}"
             )
 
     @classmethod

@@ -236,14 +236,14 @@ class Actor(nn.Module):
 class SACNets(nn.Module):
     """The actor, the twin critics, their targets and log(alpha), with their optimizers."""
 
-    def __init__(self, obs_dim: int, n_actions: int, cfg: SACConfig) -> None:
+    def __init__(self, input_dim: int, n_actions: int, cfg: SACConfig) -> None:
         super().__init__()
-        self.obs_dim, self.n_actions, self.cfg = obs_dim, n_actions, cfg
-        self.actor = Actor(obs_dim, n_actions, cfg.hidden)
-        self.q1 = mlp(obs_dim, cfg.hidden, n_actions)
-        self.q2 = mlp(obs_dim, cfg.hidden, n_actions)
-        self.q1_targ = mlp(obs_dim, cfg.hidden, n_actions)
-        self.q2_targ = mlp(obs_dim, cfg.hidden, n_actions)
+        self.input_dim, self.n_actions, self.cfg = input_dim, n_actions, cfg
+        self.actor = Actor(input_dim, n_actions, cfg.hidden)
+        self.q1 = mlp(input_dim, cfg.hidden, n_actions)
+        self.q2 = mlp(input_dim, cfg.hidden, n_actions)
+        self.q1_targ = mlp(input_dim, cfg.hidden, n_actions)
+        self.q2_targ = mlp(input_dim, cfg.hidden, n_actions)
         self.q1_targ.load_state_dict(self.q1.state_dict())
         self.q2_targ.load_state_dict(self.q2.state_dict())
         for p in [*self.q1_targ.parameters(), *self.q2_targ.parameters()]:

@@ -165,7 +165,7 @@ class SACManager(Manager):
                 f"{list(self.drivers)} and {self.obs_dim}"
             )
         if self.features is None:  # a restored manager: its net's input must be these
-            self._features_for(hello, self.nets.obs_dim)
+            self._features_for(hello, self.nets.input_dim)
 
     def _features_for(self, hello: Hello, input_dim: int | None = None) -> Features:
         """The network's input for this hello's layout (``SACConfig.features``)."""
@@ -353,7 +353,7 @@ class SACManager(Manager):
             "config": self.cfg.to_dict(),
             "seed": self.seed,
             "obs_dim": self.obs_dim,
-            "input_dim": n.obs_dim,
+            "input_dim": n.input_dim,
             "drivers": list(self.drivers),
             "episodes_done": self.episodes_done,
             "updates": self.updates,

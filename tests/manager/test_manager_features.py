@@ -161,10 +161,10 @@ def test_sac_with_detection_features_trains_saves_and_reloads(tmp_path):
 
     m, team = _sac_run(tmp_path, features="detection")
     hello = hello_for(team, Scenario(), Rules("periodic", True))
-    assert m.nets.obs_dim == len(hello.obs_names) + len(m.features.extra_names)
+    assert m.nets.input_dim == len(hello.obs_names) + len(m.features.extra_names)
     m.save(tmp_path / "m.pt")
     st = torch.load(tmp_path / "m.pt", weights_only=True)
-    assert (st["format"], st["obs_dim"], st["input_dim"]) == (3, m.obs_dim, m.nets.obs_dim)
+    assert (st["format"], st["obs_dim"], st["input_dim"]) == (3, m.obs_dim, m.nets.input_dim)
     g = SACManager(checkpoint=tmp_path / "m.pt", greedy=True)
     seeds = [("left", 1_000_000), ("straight", 1_000_001)]
     rules = Rules("periodic", True)
