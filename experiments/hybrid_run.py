@@ -24,6 +24,7 @@ from tqdm import tqdm
 
 from experiments.processes import ManagerExited, TqdmLogHandler, run_cell
 from manager_agent.cli import add_manager_options, check_manager_name
+from manager_agent.managers.loading import manager_kwargs
 from protocol.process import StopSignals
 from protocol.program import (
     ProgramParser,
@@ -95,16 +96,16 @@ def check(args: argparse.Namespace) -> list[str]:
     scenario = Scenario(load_scenario(args.scenario))
     tasks = check_tasks(args.tasks, scenario)
     check_manager_name(args.manager, team.driver_names)
-    if args.manager_config:
-        try:
-            with open(args.manager_config, "rb") as f:
-                tomllib.load(f)
-        except OSError as exc:
-            raise ValueError(f"--manager-config {args.manager_config}: {exc.strerror}") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise ValueError(
-                f"--manager-config {args.manager_config}: not valid TOML: {exc}"
-            ) from None
+    try:  # read as manager-agent will read it
+        manager_kwargs(args.seed, args.manager_config)
+    except OSError as exc:
+        raise ValueError(f"--manager-config {args.manager_config}: {exc.strerror}") from None
+    except UnicodeDecodeError as exc:
+        raise ValueError(
+            f"--manager-config {args.manager_config}: not UTF-8 ({exc.reason})"
+        ) from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"--manager-config {args.manager_config}: not valid TOML: {exc}") from None
     return tasks
 
 
