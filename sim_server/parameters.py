@@ -38,7 +38,8 @@ class DrivingParams:
         return (self.accel, 0.0, self.decel)
 
     def limit(self, section: int) -> float:
-        """Maximum speed of a road section (0 straight, 1 left turn, 2 right turn)."""
+        """Maximum speed of a road section (``roads.geometry.Section``: 0 straight, 1 left
+        turn, 2 right turn; these fields in that order)."""
         return (self.v_max_straight, self.v_max_left, self.v_max_right)[section]
 
     @classmethod

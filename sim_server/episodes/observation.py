@@ -23,15 +23,16 @@ from sim_server.cars.interaction import CROSS, closest_contact
 from sim_server.episodes.scenario import TASKS
 from sim_server.perception import CONTEXT_FEATURE_NAMES, context_features
 from sim_server.perception.features import CONTEXT_FEATURE_UNITS
+from sim_server.roads.geometry import Section
 
 if TYPE_CHECKING:
     from sim_server.episodes.episode import Episode
     from sim_server.episodes.scenario import Scenario
     from sim_server.teams import Team
 
-DIST = 50.0  # m, the sensing radius: the scale of every distance
+DIST = 50.0  # m, the scale of every distance (the default sensing radius's length)
 TIME = 10.0  # s, the scale of arrival times
-SECTIONS = ("straight", "left", "right")
+SECTIONS = tuple(s.name.lower() for s in Section)  # in Section's order: a one-hot's index
 SECTION_KINDS = {"straight": "no turn", "left": "a left turn", "right": "a right turn"}
 #: Each other car's entries: (name, unit). A unit string is the unit or scale before the first
 #: ": " (``bool`` 0/1, ``1`` a plain number, ``m/50`` metres over 50, ...), then what it is.
