@@ -37,6 +37,30 @@ CURVE_SUFFIX = ".curve.json"
 
 
 @dataclass(frozen=True)
+class SacFiles:
+    """The names of training seed ``k``'s files in a team's cells folder (written once here:
+    the planner, the curves and the report all find them by these)."""
+
+    k: int
+
+    @property
+    def base(self) -> str:
+        return f"sac-s{self.k}"
+
+    @property
+    def checkpoint(self) -> str:  # the trained model
+        return f"{self.base}.pt"
+
+    @property
+    def snapshots(self) -> str:  # the folder of periodic checkpoints
+        return f"{self.base}.checkpoints"
+
+    @property
+    def curve(self) -> str:
+        return f"{self.base}{CURVE_SUFFIX}"
+
+
+@dataclass(frozen=True)
 class CurveBudget:
     """How densely and how precisely a curve is drawn (a suite's ``curve_points`` and
     ``curve_per_task``, when its file gives them)."""
@@ -62,7 +86,7 @@ def curve_seeds(suite: Suite) -> tuple[int, int]:
         "test_seeds": tuple(suite.test_seeds),
         "calibration_seeds": tuple(suite.calibration_seeds),
         **{
-            f"training seeds of sac-s{k}": (r.start, r.stop)
+            f"training seeds of {SacFiles(k).base}": (r.start, r.stop)
             for k in suite.training_seeds
             for r in [suite.training_seed_range(k)]
         },
@@ -90,7 +114,7 @@ def evaluate_curve(
 
     first, end = curve_seeds(suite)
     settings = curve_settings(suite)
-    path = cells / f"sac-s{k}{CURVE_SUFFIX}"
+    path = cells / SacFiles(k).curve
     done = _kept_points(path, settings)
     models = curve_models(suite, cells, k)
     team, scenario = load_team(team_name), suite.build_scenario()
@@ -131,8 +155,8 @@ def curve_models(suite: Suite, cells: Path, k: int) -> dict[int, Path]:
     """The policies a curve evaluates, by training episodes: the snapshots and the final model."""
     from manager_agent.learning.checkpoints import snapshots
 
-    models = dict(snapshots(cells / f"sac-s{k}.checkpoints"))
-    final = cells / f"sac-s{k}.pt"
+    models = dict(snapshots(cells / SacFiles(k).snapshots))
+    final = cells / SacFiles(k).checkpoint
     if final.exists():
         models.setdefault(suite.training_episodes, final)
     return models
@@ -140,7 +164,7 @@ def curve_models(suite: Suite, cells: Path, k: int) -> dict[int, Path]:
 
 def curve_complete(suite: Suite, cells: Path, k: int) -> bool:
     """Whether ``sac-s<k>.curve.json`` holds every point, of these settings."""
-    done = _kept_points(cells / f"sac-s{k}{CURVE_SUFFIX}", curve_settings(suite))
+    done = _kept_points(cells / SacFiles(k).curve, curve_settings(suite))
     return bool(done) and set(done) == set(curve_models(suite, cells, k))
 
 

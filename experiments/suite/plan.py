@@ -30,7 +30,7 @@ from experiments.suite.cells import (
     reference_settings,
     toml_text,
 )
-from experiments.suite.curves import checkpoint_every, curve_complete
+from experiments.suite.curves import SacFiles, checkpoint_every, curve_complete
 from experiments.suite.spec import Suite
 from sim_server.scenarios import builtin_scenario_files
 from sim_server.teams import load_team
@@ -181,8 +181,9 @@ EVAL_CONCURRENT = 4
 
 def _sac_cells(suite: Suite, k: int, add: Any, sim: Any) -> None:
     """Training seed ``k``: its training, learning curve, and greedy evaluations."""
-    base = f"sac-s{k}"
-    ckpt, part, snaps = f"{base}.pt", f"{base}.pt.part", f"{base}.checkpoints"
+    files = SacFiles(k)
+    base, ckpt, snaps, curve = files.base, files.checkpoint, files.snapshots, files.curve
+    part = f"{ckpt}.part"
     seeds = suite.training_seed_range(k)
     logs = {"log_path": f"{base}.train.log.jsonl", "csv_path": f"{base}.train.csv"}
     settings = {"save_path": part, **logs, "checkpoint_every": checkpoint_every(suite)}
@@ -202,7 +203,7 @@ def _sac_cells(suite: Suite, k: int, add: Any, sim: Any) -> None:
             "part": part,
             "snapshots": snaps,
             # what the old checkpoint made: a new training evaluates itself afresh
-            "stale": (f"{base}.curve.json", f"{base}.jsonl", f"{base}-first.jsonl"),
+            "stale": (curve, f"{base}.jsonl", f"{base}-first.jsonl"),
         },
         outputs=(
             f"{base}.train.toml",
@@ -217,8 +218,8 @@ def _sac_cells(suite: Suite, k: int, add: Any, sim: Any) -> None:
         "curve",
         "SAC curve evaluation",
         needs=(f"{base}.train",),
-        inputs=(ckpt, snaps, f"{base}.curve.json"),
-        outputs=(f"{base}.curve.json",),
+        inputs=(ckpt, snaps, curve),
+        outputs=(curve,),
         job={"k": k},
     )
     variants = {"": ("SAC evaluation", {}), "-first": ("sac-first", {"first_choice": True})}
