@@ -50,7 +50,7 @@ from experiments.netns import Hosts, NetnsUnavailable, sweep_stale
 from experiments.processes import count_episodes, free_port
 from experiments.soak import reconcile
 from experiments.topology import Stack, client_config, manager_summary, parse_stats
-from protocol.program import ProgramParser, positive
+from protocol.program import ProgramParser, int_list, positive
 
 TASKS = "left,right,straight"
 PROG = "hybrid-bench scale"
@@ -156,16 +156,6 @@ def run_once(
     }
 
 
-def _counts(text: str) -> list[int]:
-    try:
-        ns = [int(x) for x in text.split(",")]
-    except ValueError:
-        ns = []
-    if not ns or min(ns) < 1:
-        raise ValueError(f"--sims: a comma list of simulator counts >= 1, got {text!r}")
-    return ns
-
-
 def _delays(text: str) -> list[float]:
     try:
         ds = [float(x) for x in text.split(",")]
@@ -249,7 +239,9 @@ def measure(args: Any, ns: list[int], arms: list[Arm], log_dir: Path) -> list[di
 
 def main(argv: list[str] | None = None) -> int:
     ap = ProgramParser(prog=PROG, description=__doc__)
-    ap.add_argument("--sims", default="1,2,4", help="comma list of simulator counts")
+    ap.add_argument(
+        "--sims", type=int_list(1), default="1,2,4", help="comma list of simulator counts"
+    )
     ap.add_argument(
         "--episodes-per-sim", type=positive(int), default=90, help="a multiple of 3 (tasks)"
     )
@@ -287,8 +279,8 @@ def main(argv: list[str] | None = None) -> int:
         help="arguments for every sim-server, shell-split (repeatable)",
     )
     args = ap.parse_args(argv)
+    ns = args.sims
     try:
-        ns = _counts(args.sims)
         delays = _delays(args.delay_ms)
     except ValueError as exc:
         ap.error(str(exc))

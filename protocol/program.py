@@ -88,6 +88,23 @@ def count(text: str) -> int:
     return int(text)
 
 
+def int_list(minimum: int) -> Callable[[str], list[int]]:
+    """An argparse type: a comma list of integers >= ``minimum``."""
+
+    def parse(text: str) -> list[int]:
+        try:
+            values = [int(x) for x in text.split(",")]
+        except ValueError:
+            values = []
+        if not values or min(values) < minimum:
+            raise argparse.ArgumentTypeError(
+                f"must be a comma list of integers >= {minimum}, got {text!r}"
+            )
+        return values
+
+    return parse
+
+
 def add_common_options(parser: argparse.ArgumentParser) -> None:
     """``--version``, ``-q/--quiet`` and ``-v/--verbose`` (both repeatable)."""
     parser.add_argument("--version", action="version", version=f"%(prog)s {version()}")

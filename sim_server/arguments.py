@@ -8,7 +8,7 @@ from __future__ import annotations
 import argparse
 
 from protocol.messages import MAX_CONCURRENT
-from protocol.program import add_list_option
+from protocol.program import add_list_option, int_list
 from protocol.vocabulary import ASKING_RULES
 from sim_server.episodes import TASKS, Scenario, load_scenario
 from sim_server.scenarios import builtin_scenario_files
@@ -122,12 +122,5 @@ def add_asking_rule(ap: argparse.ArgumentParser) -> None:
     )
 
 
-def holds_arg(text: str) -> list[int]:
-    """An argparse type: the lookahead's continuations, a comma list of integers >= 0 (steps)."""
-    try:
-        holds = [int(x) for x in text.split(",")]
-    except ValueError:
-        holds = []
-    if not holds or min(holds) < 0:
-        raise argparse.ArgumentTypeError(f"must be a comma list of integers >= 0, got {text!r}")
-    return holds
+#: An argparse type: the lookahead's continuations, a comma list of integers >= 0 (steps).
+holds_arg = int_list(0)
