@@ -83,7 +83,7 @@ def episodes_in(path: Path) -> int:
         check_results_file(path)
     except ResultsError as exc:
         raise ValueError(f"--results {exc}") from None
-    return len(read_results(path)[1]) if path.exists() else 0
+    return len(read_results(path)[1]) if path.is_file() else 0
 
 
 def check(args: argparse.Namespace) -> list[str]:
@@ -168,7 +168,7 @@ def summarise(args: argparse.Namespace, results: Path, before: int, code: int) -
     from experiments.stats import format_summary, summarize  # scipy: only for the table
     from sim_server.results import read_results
 
-    episodes = read_results(results)[1][before:] if results.exists() else []
+    episodes = read_results(results)[1][before:] if results.is_file() else []
     if not episodes:
         log.error("hybrid-run: no episodes were recorded (sim-server exit code %d)", code)
         return code or 1

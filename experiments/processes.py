@@ -119,7 +119,7 @@ def program(name: str) -> str:
 
 def count_episodes(path: Path) -> int:
     """Finished episodes so far; aborted attempts are re-run, so they are not progress."""
-    if not path.exists():
+    if not path.is_file():  # absent, or a device (/dev/null): nothing to count
         return 0
     with open(path, encoding="utf-8") as f:
         return sum(

@@ -61,10 +61,10 @@ class ResultsError(OSError):
 def check_results_file(path: Path) -> None:
     """ResultsError unless ``path`` is absent or a results file (its first line a run
     header): a run appends, and must never append to something else."""
-    if not path.exists():
-        return
     if path.is_dir():
         raise ResultsError(f"{path}: is a folder, not a results file")
+    if not path.is_file():  # absent, or a device (/dev/null, /dev/full): nothing to read
+        return
     try:
         with open(path, encoding="utf-8") as f:
             first = f.readline()

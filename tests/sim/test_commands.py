@@ -100,7 +100,7 @@ def test_calibration_on_another_map_has_its_tasks(tmp_path):
     assert calibrate_main([*argv, "--out", str(out)]) == 0
     text = out.read_text()
     assert "| team | driver | context | left | right | only (L/R) |" in text
-    assert f"--scenario {scenario}`" in text
+    assert f"--scenario {scenario} --out {out}`" in text  # the command as typed
 
 
 @pytest.mark.parametrize(
