@@ -227,9 +227,8 @@ class Suite:
         for k in self.training_seeds:  # training never sees a test, calibration or validation seed
             check_training_seeds(self.training_seed_range(k))
         if not set(range(*self.calibration_seeds)) <= set(CALIBRATION_SEEDS):
-            raise ValueError(
-                f"calibration_seeds must lie in {CALIBRATION_SEEDS.start}..{CALIBRATION_SEEDS.stop - 1}"
-            )
+            cal = CALIBRATION_SEEDS
+            raise ValueError(f"calibration_seeds must lie in {cal.start}..{cal.stop - 1}")
 
     @classmethod
     def load(cls, path: Path) -> Suite:

@@ -1,8 +1,8 @@
 """Where each entry the features need sits in an event's ``obs``, read from the hello.
 
 Why from the hello's names and units, never from positions or constants of the simulator: a
-manager knows only the wire (protocol/README.md, "The observation of sim_server"), and the features must
-work for any team, context and map. Entries are found by name (``car{k}.rel_x``,
+manager knows only the wire (protocol/README.md, "The observation of sim_server"), and the
+features must work for any team, context and map. Entries are found by name (``car{k}.rel_x``,
 ``context.{driver}.decay_tau``, ``detects.{driver}.car{k}``) and their scales read from the
 unit strings (the number after the last ``/`` of the part before ``: ``, e.g. ``m/50`` -> 50,
 ``1/764.8`` -> 764.8, ``deg/180`` -> 180). A hello without an entry the features need is a
