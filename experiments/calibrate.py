@@ -251,7 +251,8 @@ def main(argv: list[str] | None = None) -> int:
             *lookahead_rows,
         ]
     lines.append("")
-    command = shlex.join(["python", "-m", "experiments.calibrate", *(argv or sys.argv[1:])])
+    typed = sys.argv[1:] if argv is None else argv
+    command = shlex.join(["python", "-m", "experiments.calibrate", *typed])
     lines.append(f"Measured in {time.perf_counter() - t0:.0f} s with `{command}`.")
     text = "\n".join(lines)
     print(text)
