@@ -33,7 +33,7 @@ def test_resuming_after_a_team_file_or_the_test_seeds_changed_runs_the_cells_aga
     text = TINY.format(extra="").replace('["distracted_none"]', json.dumps([str(team_file)]))
     text = text.replace(
         '["solo", "task-best", "random", "sac", "sac-first", "lookahead", "oracle"]',
-        '["solo", "random"]',
+        '["solo"]',
     )
     suite_file, out = tmp_path / "s.toml", tmp_path / "out"
     suite_file.write_text(text)
@@ -45,7 +45,7 @@ def test_resuming_after_a_team_file_or_the_test_seeds_changed_runs_the_cells_aga
     assert main([str(suite_file), "--out", str(out)]) == 0
     team_file.write_text(team_file.read_text().replace("p0 = 0.35", "p0 = 0.5"))
     assert main([str(suite_file), "--out", str(out)]) == 0
-    for cell in ("solo-ai", "random"):
+    for cell in ("solo-ai", "solo-human"):  # the whole team's cells, not only the edited driver's
         assert header(cell)["team_spec"]["drivers"]["ai"]["context"]["p0"] == 0.5, cell
     suite_file.write_text(text.replace("test_seeds = [0, 3]", "test_seeds = [0, 2]"))
     assert main([str(suite_file), "--out", str(out)]) == 0
