@@ -9,8 +9,8 @@ greedily (and frozen after its first decision), all on the same test seeds; and 
 that bound delegation, in-process on every core: the lookahead (causal) and the oracle
 (clairvoyant). Writes ``results.json`` (everything, with provenance), ``results.md`` (tables
 with Wilson intervals, paired McNemar tests, target verdicts, switches within episodes) and
-``figures/``. Resumable: a finished cell (a results file with every test episode) is not run
-again; an unfinished one is run again from scratch.
+``figures/``. Resumable: a finished cell (a results file with every test episode, of the
+team's current definition) is not run again; an unfinished one is run again from scratch.
 
 Cells that do not depend on each other run at the same time (``--workers``, default every
 core), or as tasks on a Ray cluster (``--ray ADDRESS``); either can resume the other's folder.

@@ -2,9 +2,10 @@
 time), a cell's completeness, the per-task choice, the task-best composition and the
 in-process references; ``experiments.suite.plan`` lists the cells and ``.work`` runs one.
 
-A cell is a results file under ``out/cells/<team>/``. A finished cell (every test episode
-recorded) is not run again; an unfinished one is run again from scratch; every cell appears
-only once complete (written aside, then renamed).
+A cell is a results file under ``out/cells/<team>/``. A finished cell (every test episode of
+the suite's pairs recorded, by the team's current definition: ``holds_test_cell``) is not run
+again; an unfinished one is run again from scratch; every cell appears only once complete
+(written aside, then renamed: ``records``).
 """
 
 from __future__ import annotations
