@@ -27,6 +27,7 @@ import time
 from pathlib import Path
 
 THIS_TREE = Path(__file__).resolve().parents[1]
+SOLO, RANDOM = 20, 20  # the suite's schedule: solo episodes per driver, then random ones
 
 
 def digest(value: object, h: hashlib._Hash | None = None) -> str:
@@ -62,7 +63,7 @@ def train_once(team_name: str, episodes: int, seed: int) -> dict[str, object]:
     from sim_server.episodes import Scenario
     from sim_server.teams import load_team
 
-    manager = SACManager(seed=seed, solo_episodes=20, random_episodes=20)
+    manager = SACManager(seed=seed, solo_episodes=SOLO, random_episodes=RANDOM)
     inner, spent, cpu = manager.train, [0.0], [0.0]
 
     def timed(steps: int) -> dict[str, float]:
@@ -116,8 +117,8 @@ def main(argv: list[str]) -> int:
         drivers = len(load_team(args.team).driver_names)
     except ValueError as exc:
         ap.error(str(exc))
-    if args.episodes <= 20 * drivers + 20:  # train_once's schedule: no update before
-        ap.error(f"--episodes must be > {20 * drivers + 20} (20 solo per driver, 20 random)")
+    if args.episodes <= (before := SOLO * drivers + RANDOM):  # no update before these
+        ap.error(f"--episodes must be > {before} ({SOLO} solo per driver, {RANDOM} random)")
     if args.against is not None and not (args.against / "manager_agent").is_dir():
         ap.error(f"--against {args.against}: not a source tree of this project (no manager_agent)")
     sides = {"this": THIS_TREE, **({"against": args.against} if args.against else {})}

@@ -70,8 +70,8 @@ def check_results_file(path: Path) -> None:
             first = f.readline()
         if first and json.loads(first).get("type") != "run":
             raise ValueError
-    except OSError as exc:
-        raise _one_line(path, exc) from None
+    except OSError as exc:  # the writer and hybrid-run each say what could not be done
+        raise ResultsError(f"{path}: {exc.strerror or exc}") from None
     except (ValueError, AttributeError, UnicodeDecodeError):
         raise ResultsError(
             f"{path}: not a results file (its first line is not a run header)"
