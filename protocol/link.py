@@ -30,6 +30,7 @@ from protocol.auth import Signer, attachment_of
 from protocol.codec import decode_error
 from protocol.errors import AUTH, ProtocolError
 from protocol.messages import ErrorMessage
+from protocol.process import hold_stops, release_stops
 from protocol.transport import TransportConfig, open_session
 
 log = logging.getLogger("protocol")
@@ -88,8 +89,14 @@ class BaseLink:
         secret (``auth_key_file``) unless given a ``signer``. The other arguments are the
         constructor's, after the session."""
         kwargs.setdefault("signer", transport.signer())
-        session = open_session(transport)
+        held = hold_stops()
         try:
+            session = open_session(transport)
+        except BaseException:
+            release_stops(held)
+            raise
+        try:
+            release_stops(held)  # a stop during the open is raised here, and closes the session
             link = cls(session, *args, **kwargs)
         except BaseException:
             session.close()

@@ -16,6 +16,23 @@ from typing import Final
 PARENT_ENV: Final = "HYBRID_PARENT_PID"
 
 
+#: The signals that stop a process (:class:`StopSignals`).
+STOPS: Final = frozenset({signal.SIGINT, signal.SIGTERM})
+
+
+def hold_stops() -> set[int]:
+    """Hold SIGINT and SIGTERM in this thread (the OS keeps them pending) and return the mask
+    to give to :func:`release_stops`. For acquiring what must be released (a Zenoh session, a
+    file and its header): a stop raised as the native call returns, before the result is
+    assigned, would lose it. Release *inside* the ``try`` that frees it, where a stop held
+    meanwhile is then raised."""
+    return signal.pthread_sigmask(signal.SIG_BLOCK, STOPS)
+
+
+def release_stops(mask: set[int]) -> None:
+    signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+
+
 class StopSignals:
     """Clean shutdown of a process that holds a Zenoh session.
 

@@ -209,26 +209,27 @@ def run_main(argv: list[str], prog: str = "sim-server run") -> int:
         header["concurrent"] = args.concurrent
     from sim_server.results import ResultsError, ResultsWriter
 
-    try:
-        writer = ResultsWriter(args.results, header) if args.results else None
-    except ResultsError as exc:
-        log.error("sim-server: %s", exc)
-        return 2
     runner = EpisodeRunner(
         scenario,
         team,
-        writer,
+        None,  # its results writer is opened below, once a stop ends in the cleanup
         asking_rule=args.asking_rule,
         observe_contexts=not args.no_context_estimate,
         observe_detections=args.observe_detections,
         log=log.info,
     )
-
+    # Armed before the results file exists: a stop (a runner's SIGINT) at any moment from here
+    # on ends in the cleanup below, which takes back a header that no episode followed.
     signals = StopSignals().arm()
-    exit_with_parent()  # a job's simulator never outlives the job that started it
     link = None
     code = 0
     try:
+        try:
+            runner.writer = ResultsWriter(args.results, header) if args.results else None
+        except ResultsError as exc:  # one line, and nothing ran
+            log.error("sim-server: %s", exc)
+            return 2
+        exit_with_parent()  # a job's simulator never outlives the job that started it
         if args.solo:
             runner.run_solo(episodes, args.solo)
         else:
@@ -280,8 +281,8 @@ def run_main(argv: list[str], prog: str = "sim-server run") -> int:
         signals.disarm()  # the link and the results file must close
         if link is not None:
             link.close()
-        if writer is not None:
-            writer.close()
+        if runner.writer is not None:
+            runner.writer.close()
     st = runner.stats
     log.info(
         "sim-server: %d episodes finished, %d reached the goal, %d attempts aborted%s",

@@ -20,6 +20,7 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any, TextIO
 
+from protocol.process import hold_stops, release_stops
 from sim_server.episodes import EpisodeResult
 
 log = logging.getLogger("sim_server.results")
@@ -97,21 +98,35 @@ class ResultsWriter:
             check_results_file(self.path)
         except ResultsError as exc:
             raise ResultsError(f"cannot write results to {exc}") from None
+        head = {"type": "run", **header, "provenance": provenance()}
+        # Stops are held while the file is opened: one raised before ``self._f`` is assigned
+        # would leave a file that nothing removes.
+        held = hold_stops()
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             existed = self.path.exists()
             cut = existed and _ends_without_newline(self.path)
             self._f: TextIO = open(self.path, "a", encoding="utf-8")  # noqa: SIM115
-            self._start = self._f.tell()
+            self._start = self._after_header = self._f.tell()
         except OSError as exc:
+            release_stops(held)
             raise _one_line(self.path, exc) from None
+        except BaseException:
+            release_stops(held)
+            raise
         self._created = not existed
         self._records = 0
-        head = {"type": "run", **header, "provenance": provenance()}
         if cut:
             head["after_truncated_line"] = True
-        self._put(("\n" if cut else "") + json.dumps(head, separators=(",", ":")) + "\n")
-        self._after_header = self._f.tell()
+        try:
+            release_stops(held)  # a stop held meanwhile is raised here, and takes the file back
+            self._put(("\n" if cut else "") + json.dumps(head, separators=(",", ":")) + "\n")
+            self._after_header = self._f.tell()
+        except BaseException:  # a failed write, or a stop in the middle of it
+            with contextlib.suppress(OSError):  # the header's part that was written
+                self._f.truncate(self._start)
+            self.close()
+            raise
 
     def write(self, record: dict[str, Any]) -> None:
         self._put(json.dumps(record, separators=(",", ":")) + "\n")

@@ -120,3 +120,19 @@ def test_ctrl_c_on_hybrid_run_stops_both_processes_and_summarises(lab):
     assert f"{len(episodes)} episodes -> {results}" in run.out()
     # Neither child outlives the runner (they are found by the runner's key prefix).
     assert _alive_with(f"--prefix run{run.pid} ") == []
+
+
+def test_a_stop_during_the_simulators_start_leaves_nothing_and_ends_it_at_once(lab):
+    """A runner stops a simulator whose manager died at start (hybrid-run does): the SIGINT
+    lands while the results header is written or the Zenoh session opens. Each moment must
+    end the process promptly (an unclosed session would hang it until it is killed) and take
+    the header back (no episode followed it). No manager ever comes, so no episode can."""
+    endpoint = lab.endpoint()
+    for i, delay_s in enumerate((0.0, 0.002, 0.01, 0.03, 0.1, 0.3)):
+        results = lab.tmp / f"r{i}.jsonl"
+        sim = lab.sim(sim_id=f"sim-{i}", connect=[endpoint], results=results, manager_wait=30.0)
+        lab.wait_for(results.exists, 30, "the results header", sim)
+        time.sleep(delay_s)
+        sim.send(signal.SIGINT)
+        assert sim.wait(8) == 130, (delay_s, sim.tail())
+        assert not results.exists(), (delay_s, results.read_text())
