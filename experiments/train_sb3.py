@@ -30,14 +30,14 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from experiments.sb3_eval import (
+from experiments.sb3.evaluation import (
     comparison_lines,
     evaluate,
     hello_for,
     play_manager,
     validation_episodes,
 )
-from experiments.sb3_train import DEFAULTS, BadSettings, Settings, check_hyperparameters, train
+from experiments.sb3.training import DEFAULTS, BadSettings, Settings, check_hyperparameters, train
 from gym_env.common import REWARD_MODES
 from gym_env.inprocess import ManagerEnv
 from manager_agent.managers.builtin import AlwaysManager

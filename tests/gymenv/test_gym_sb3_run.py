@@ -18,9 +18,9 @@ sb3 = pytest.importorskip("stable_baselines3")
 from stable_baselines3.common.logger import Logger  # noqa: E402
 
 from experiments import train_sb3  # noqa: E402
-from experiments.sb3_callbacks import EVAL_COLUMNS, ValidationEval, eval_row  # noqa: E402
-from experiments.sb3_eval import validation_episodes  # noqa: E402
-from experiments.sb3_train import _eval_env  # noqa: E402
+from experiments.sb3.callbacks import EVAL_COLUMNS, ValidationEval, eval_row  # noqa: E402
+from experiments.sb3.evaluation import validation_episodes  # noqa: E402
+from experiments.sb3.training import _eval_env  # noqa: E402
 from experiments.seeds import VALIDATION_SEEDS  # noqa: E402
 from gym_env.inprocess import ManagerEnv  # noqa: E402
 from manager_agent.managers.sb3 import SB3Manager  # noqa: E402

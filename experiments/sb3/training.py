@@ -202,7 +202,7 @@ def _callbacks(
     """The run's SB3 callbacks: progress bar, validation evaluations, checkpoints."""
     from stable_baselines3.common.callbacks import CheckpointCallback
 
-    from experiments.sb3_callbacks import ProgressBar, ValidationEval
+    from experiments.sb3.callbacks import ProgressBar, ValidationEval
 
     out: list[Any] = []
     if settings.progress:
