@@ -16,6 +16,10 @@ range                   seeds                 used by
                                               (``train_inprocess``, ``train_sb3``, curves)
 ======================  ====================  ===============================================
 
+Not to be confused with a manager's *training seed* (``--seed``; the 0, 1, 2 of a suite's
+``seeds``): that seeds the manager's own random streams (its nets, its draws); the episodes it
+trains on come from the training range above.
+
 Test, calibration and validation seeds are *reserved*: the env refuses to train on them
 unless told ``allow_reserved_seeds=True`` (an evaluation env that plays validation seeds on
 purpose). Pure Python, no simulator: the remote env and any tool may import it.

@@ -9,7 +9,7 @@ then run it as a manager beside SAC, in-process or over Zenoh::
     # sb3.toml:  model = "results/sb3/night1_colorblind1_dqn.zip"
 
 Timesteps are *decisions* (one env step is one delegation), not simulator steps. Training
-episodes come from the training seeds (``experiments.seeds.TRAIN_SEEDS``), all of the team's tasks,
+episodes come from the training range (``experiments.seeds.TRAIN_SEEDS``), all of the team's tasks,
 drawn reproducibly from ``--seed``. The run folder (``--run-dir``, default: the model path
 without ``.zip``) gets ``monitor.csv`` (one row per training episode, with ``is_success``),
 ``eval/`` (every ``--eval-every`` decisions a greedy evaluation on validation seeds:

@@ -1,4 +1,4 @@
-"""The seed ranges (experiments.seeds): the env trains only on training seeds unless told, and the
+"""The seed ranges (experiments.seeds): the env trains only on the training range unless told, and the
 ranges agree with every other place of the project that names seeds."""
 
 from __future__ import annotations
@@ -57,7 +57,7 @@ def test_the_env_refuses_reserved_training_seeds_unless_told():
             ManagerEnv(team=TEAM, episode_seeds=reserved)
         env = ManagerEnv(team=TEAM, episode_seeds=reserved, allow_reserved_seeds=True)
         assert env.reset(seed=0)[1]["seed"] in reserved
-    env = ManagerEnv(team=TEAM)  # the default trains on training seeds only
+    env = ManagerEnv(team=TEAM)  # the default trains on the training range only
     assert env.episode_seeds is seeds.TRAIN_SEEDS
     draws = {env.reset(seed=0 if k == 0 else None)[1]["seed"] for k in range(20)}
     assert all(s in seeds.TRAIN_SEEDS for s in draws)

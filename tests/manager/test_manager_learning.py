@@ -4,7 +4,7 @@ solo driver by more than 5 points of n_g (the lower end of the paired exact 95 %
 experiments.stats.mcnemar: the suite's rule).
 
 Trained in-process through the Manager interface (experiments.train_inprocess), over all three
-tasks, on training seeds disjoint from the test seeds."""
+tasks, on seeds of the training range, disjoint from the test seeds."""
 
 from __future__ import annotations
 
