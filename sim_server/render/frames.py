@@ -75,14 +75,11 @@ def _paste_inset(img: Image.Image, scene: tuple) -> None:
     draw_scene(d, view, *scene, tags=False)
     zoom = view.k / View(scenario, size).k
     d.rectangle((0, 0, side - 1, side - 1), outline=marks.TEXT, width=marks.scale(size, 2))
-    d.text(
-        (6, 4),
-        f"zoom x{zoom:.1f}",
-        fill=marks.TEXT,
-        font=marks.font(size, 15),
-        stroke_width=2,
-        stroke_fill=(0, 0, 0),
-    )
+    # On a box of its own: a car in the inset's corner (a T junction's road) would cross it.
+    label, font = f"zoom x{zoom:.1f}", marks.font(size, 15)
+    *_, right, bottom = d.textbbox((6, 4), label, font=font)
+    d.rectangle((0, 0, right + 4, bottom + 3), fill=marks.PANEL, outline=marks.TEXT)
+    d.text((6, 4), label, fill=marks.TEXT, font=font)
     m = marks.scale(size, 8)
     img.paste(part, (m, size - side - m))
 
