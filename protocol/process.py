@@ -16,27 +16,47 @@ from typing import Final
 PARENT_ENV: Final = "HYBRID_PARENT_PID"
 
 
-#: The signals that stop a process (:class:`StopSignals`).
-STOPS: Final = frozenset({signal.SIGINT, signal.SIGTERM})
+class _Holds:
+    """Acquisitions in progress in the main thread (``hold_stops``), and whether a stop came
+    during one."""
+
+    depth = 0
+    pending = False
 
 
-def hold_stops() -> set[int]:
-    """Hold SIGINT and SIGTERM in this thread (the OS keeps them pending) and return the mask
-    to give to :func:`release_stops`. For acquiring what must be released (a Zenoh session, a
-    file and its header): a stop raised as the native call returns, before the result is
-    assigned, would lose it. Release *inside* the ``try`` that frees it, where a stop held
-    meanwhile is then raised."""
-    return signal.pthread_sigmask(signal.SIG_BLOCK, STOPS)
+_HOLDS = _Holds()
 
 
-def release_stops(mask: set[int]) -> None:
-    signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+def hold_stops() -> bool:
+    """From here to :func:`release_stops`, a stop that :class:`StopSignals` catches waits.
+
+    For acquiring what must be given back (a Zenoh session, a results file and its header): a
+    KeyboardInterrupt raised as the native call returns, before its result is assigned, would
+    lose it. Blocking the signals would not do: the kernel then delivers them to another
+    thread, and Python still runs the handler in the main thread at once. Returns whether the
+    hold applies (only the main thread is interrupted by a signal); give it to
+    ``release_stops``, *inside* the ``try`` that frees what was acquired."""
+    if threading.current_thread() is not threading.main_thread():
+        return False
+    _HOLDS.depth += 1
+    return True
+
+
+def release_stops(held: bool) -> None:
+    """End a :func:`hold_stops`; a stop that came meanwhile is raised now."""
+    if not held:
+        return
+    _HOLDS.depth -= 1
+    if _HOLDS.depth == 0 and _HOLDS.pending:
+        _HOLDS.pending = False
+        raise KeyboardInterrupt
 
 
 class StopSignals:
     """Clean shutdown of a process that holds a Zenoh session.
 
-    ``arm()``: SIGINT and SIGTERM raise KeyboardInterrupt in the main thread, once. Installed
+    ``arm()``: SIGINT and SIGTERM raise KeyboardInterrupt in the main thread, once (during a
+    :func:`hold_stops`, when it ends). Installed
     explicitly, so a SIGINT inherited as ignored (a background job of a script) still stops the
     process; one-shot, because a terminal and a parent runner often send one each.
     ``disarm()``: from the start of the cleanup on, both are ignored at the OS level (Python
@@ -51,6 +71,9 @@ class StopSignals:
         def on_stop(_signum: int, _frame: object) -> None:
             if not self.stopping:
                 self.stopping = True
+                if _HOLDS.depth:  # raised by release_stops, once the thing is held
+                    _HOLDS.pending = True
+                    return
                 raise KeyboardInterrupt
 
         signal.signal(signal.SIGINT, on_stop)

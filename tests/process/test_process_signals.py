@@ -15,6 +15,8 @@ import sys
 import time
 from pathlib import Path
 
+from protocol.process import PARENT_ENV
+
 SEEDS = range(40)  # far more than the tests let run: the signal always lands mid-run
 TASKS = ("left", "right", "straight")
 PLANNED = [(s, t) for s in SEEDS for t in TASKS]
@@ -128,6 +130,9 @@ def test_a_stop_during_the_simulators_start_leaves_nothing_and_ends_it_at_once(l
     end the process promptly (an unclosed session would hang it until it is killed) and take
     the header back (no episode followed it). No manager ever comes, so no episode can."""
     endpoint = lab.endpoint()
+    # As a runner starts it: the simulator then watches its parent from a thread of its own,
+    # and a signal may be delivered to that thread.
+    lab.env = {**lab.env, PARENT_ENV: str(os.getpid())}
     for i, delay_s in enumerate((0.0, 0.002, 0.01, 0.03, 0.1, 0.3)):
         results = lab.tmp / f"r{i}.jsonl"
         sim = lab.sim(sim_id=f"sim-{i}", connect=[endpoint], results=results, manager_wait=30.0)
