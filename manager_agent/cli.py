@@ -147,7 +147,11 @@ def main(argv: list[str] | None = None) -> int:
             sims=args.sims,
             on_sim_lost=agent.sim_lost,
         )
+    except KeyboardInterrupt:  # stopped while joining: the session is closed already
+        signals.disarm()
+        return 0 if close_manager(manager) else 1
     except Exception as exc:
+        signals.disarm()
         log.error("manager-agent: cannot open the Zenoh link: %s", zenoh_error_text(exc))
         return 2
     log.info(

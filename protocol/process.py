@@ -55,10 +55,10 @@ def release_stops(held: bool) -> None:
 class StopSignals:
     """Clean shutdown of a process that holds a Zenoh session.
 
-    ``arm()``: SIGINT and SIGTERM raise KeyboardInterrupt in the main thread, once (during a
-    :func:`hold_stops`, when it ends). Installed
-    explicitly, so a SIGINT inherited as ignored (a background job of a script) still stops the
-    process; one-shot, because a terminal and a parent runner often send one each.
+    ``arm()``: SIGINT and SIGTERM raise KeyboardInterrupt in the main thread, once (during
+    a :func:`hold_stops`, when it ends). Installed explicitly, so a SIGINT inherited as
+    ignored (a background job of a script) still stops the process; one-shot, because a
+    terminal and a parent runner often send one each.
     ``disarm()``: from the start of the cleanup on, both are ignored at the OS level (Python
     restores the default SIGINT action while it finalizes, and a late signal would kill the
     exit): an unclosed session hangs the process, so the cleanup must run to its end.
@@ -68,6 +68,8 @@ class StopSignals:
         self.stopping = False
 
     def arm(self) -> StopSignals:
+        _HOLDS.pending = False
+
         def on_stop(_signum: int, _frame: object) -> None:
             if not self.stopping:
                 self.stopping = True
@@ -82,6 +84,7 @@ class StopSignals:
 
     def disarm(self) -> None:
         self.stopping = True
+        _HOLDS.pending = False  # the cleanup has begun: a stop held until now is moot
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
 

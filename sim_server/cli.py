@@ -212,14 +212,14 @@ def run_main(argv: list[str], prog: str = "sim-server run") -> int:
     runner = EpisodeRunner(
         scenario,
         team,
-        None,  # its results writer is opened below, once a stop ends in the cleanup
+        None,  # the results writer: opened in the try below, whose cleanup closes it
         asking_rule=args.asking_rule,
         observe_contexts=not args.no_context_estimate,
         observe_detections=args.observe_detections,
         log=log.info,
     )
-    # Armed before the results file exists: a stop (a runner's SIGINT) at any moment from here
-    # on ends in the cleanup below, which takes back a header that no episode followed.
+    # Armed before the results file exists: a stop (a runner's SIGINT) once the file is being
+    # made ends in the cleanup below, which takes back a header that no episode followed.
     signals = StopSignals().arm()
     link = None
     code = 0

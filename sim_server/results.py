@@ -18,7 +18,7 @@ from collections.abc import Iterator
 from dataclasses import asdict
 from importlib import metadata
 from pathlib import Path
-from typing import Any, TextIO
+from typing import Any, BinaryIO
 
 from protocol.process import hold_stops, release_stops
 from sim_server.episodes import EpisodeResult
@@ -99,14 +99,24 @@ class ResultsWriter:
         except ResultsError as exc:
             raise ResultsError(f"cannot write results to {exc}") from None
         head = {"type": "run", **header, "provenance": provenance()}
-        # Stops are held while the file is opened: one raised before ``self._f`` is assigned
-        # would leave a file that nothing removes.
-        held = hold_stops()
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             existed = self.path.exists()
-            cut = existed and _ends_without_newline(self.path)
-            self._f: TextIO = open(self.path, "a", encoding="utf-8")  # noqa: SIM115
+            # Only a regular file is read: reading a FIFO would wait for its writer.
+            cut = self.path.is_file() and _ends_without_newline(self.path)
+        except OSError as exc:
+            raise _one_line(self.path, exc) from None
+        if cut:
+            head["after_truncated_line"] = True
+        text = ("\n" if cut else "") + json.dumps(head, separators=(",", ":")) + "\n"
+        # A stop while the file is created waits until ``self._f`` holds it: raised before,
+        # it would leave a file that nothing removes. Only then: opening an existing FIFO or
+        # device may wait for its other end, and must stay stoppable.
+        held = hold_stops() if not existed else False
+        try:
+            # Unbuffered: a write that fails leaves nothing in a buffer for a later flush (a
+            # full disk would otherwise refuse the truncation that takes the header back).
+            self._f: BinaryIO = open(self.path, "ab", buffering=0)  # noqa: SIM115
             self._start = self._after_header = self._f.tell()
         except OSError as exc:
             release_stops(held)
@@ -116,16 +126,12 @@ class ResultsWriter:
             raise
         self._created = not existed
         self._records = 0
-        if cut:
-            head["after_truncated_line"] = True
         try:
             release_stops(held)  # a stop held meanwhile is raised here, and takes the file back
-            self._put(("\n" if cut else "") + json.dumps(head, separators=(",", ":")) + "\n")
+            self._put(text)
             self._after_header = self._f.tell()
         except BaseException:  # a failed write, or a stop in the middle of it
-            with contextlib.suppress(OSError):  # the header's part that was written
-                self._f.truncate(self._start)
-            self.close()
+            self._take_back_header(len(text.encode("utf-8")))
             raise
 
     def write(self, record: dict[str, Any]) -> None:
@@ -147,12 +153,21 @@ class ResultsWriter:
             self.path.unlink(missing_ok=True)
 
     def _put(self, text: str) -> None:
+        data = memoryview(text.encode("utf-8"))
         try:
-            self._f.write(text)
-            self._f.flush()
+            while data:  # an unbuffered write may take part of it
+                data = data[self._f.write(data) :]
             os.fsync(self._f.fileno())
         except OSError as exc:
             raise _one_line(self.path, exc) from None
+
+    def _take_back_header(self, size: int) -> None:
+        """Cut what was written of a header that failed, and close: never past it, where
+        another writer's lines would be."""
+        with contextlib.suppress(OSError):
+            if os.fstat(self._f.fileno()).st_size <= self._start + size:
+                self._f.truncate(self._start)
+        self.close()
 
 
 def _ends_without_newline(path: Path) -> bool:

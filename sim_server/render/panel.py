@@ -158,9 +158,6 @@ def draw_legend(d: ImageDraw.ImageDraw, pen: _Pen, team: Team) -> None:
     # a third too large for the text rows they sit in, overlapping each other and the text.
     u = size / marks.BASE
 
-    def px(n: float) -> int:  # a stroke width: whole pixels, at least 1
-        return max(1, round(n * u))
-
     x = pen.x + marks.scale(size, 14)
     ring = marks.driver_color(0)
     pen.line("legend", marks.TEXT, 17)
@@ -183,7 +180,7 @@ def draw_legend(d: ImageDraw.ImageDraw, pen: _Pen, team: Team) -> None:
                 (px + (3 * u if px > cx else -3 * u), py + (3 * u if py > cy else -3 * u))
                 for px, py in box
             ]
-            marks.outline(d, grown, ring, style, max(2, px(2)))
+            marks.outline(d, grown, ring, style, max(2, marks.scale(size, 2)))
 
         return draw
 
@@ -201,7 +198,7 @@ def draw_legend(d: ImageDraw.ImageDraw, pen: _Pen, team: Team) -> None:
             ],
             fill=(30, 90, 200),
             outline=ring,
-            width=max(2, px(3)),
+            width=max(2, marks.scale(size, 3)),
         ),
     )
     entry(
@@ -221,19 +218,19 @@ def draw_legend(d: ImageDraw.ImageDraw, pen: _Pen, team: Team) -> None:
     entry(
         "trail: the team car's path, by driver",
         lambda cx, cy: d.line(
-            [(cx - 10 * u, cy), (cx + 10 * u, cy)], fill=ring, width=max(2, px(3))
+            [(cx - 10 * u, cy), (cx + 10 * u, cy)], fill=ring, width=max(2, marks.scale(size, 3))
         ),
     )
     entry(
         "circle: sensing radius (dashed: not driving)",
         lambda cx, cy: d.arc(
-            (cx - 8 * u, cy - 8 * u, cx + 8 * u, cy + 8 * u), 0, 360, fill=ring, width=px(2)
+            (cx - 8 * u, cy - 8 * u, cx + 8 * u, cy + 8 * u), 0, 360, fill=ring, width=marks.scale(size, 2)
         ),
     )
     entry(
         "dotted circle: 50 % detection (night, fog)",
         lambda cx, cy: marks.dashed(
-            d, marks.circle_pts(cx, cy, 8 * u, 24), ring, px(2), 2 * u, 3 * u
+            d, marks.circle_pts(cx, cy, 8 * u, 24), ring, marks.scale(size, 2), 2 * u, 3 * u
         ),
     )
     entry(

@@ -141,3 +141,30 @@ def test_a_stop_during_the_simulators_start_leaves_nothing_and_ends_it_at_once(l
         sim.send(signal.SIGINT)
         assert sim.wait(8) == 130, (delay_s, sim.tail())
         assert not results.exists(), (delay_s, results.read_text())
+
+
+def test_manager_agent_stopped_while_it_joins_exits_cleanly(monkeypatch) -> None:
+    """A stop while manager-agent opens its Zenoh link: the link takes the stop once it holds
+    its session, closes it and raises; the program then closes its manager and exits 0, as
+    after a stop in its loop (no traceback)."""
+    import signal as sig
+
+    import protocol.link
+    from experiments.processes import free_port
+    from manager_agent import cli
+
+    real = protocol.link.open_session
+
+    def open_then_stopped(cfg):
+        session = real(cfg)
+        os.kill(os.getpid(), sig.SIGINT)
+        return session
+
+    monkeypatch.setattr(protocol.link, "open_session", open_then_stopped)
+    before = sig.getsignal(sig.SIGINT), sig.getsignal(sig.SIGTERM)
+    try:
+        argv = ["--manager", "random", "--listen", f"tcp/127.0.0.1:{free_port()}", "-q"]
+        assert cli.main(argv) == 0
+    finally:
+        sig.signal(sig.SIGINT, before[0])
+        sig.signal(sig.SIGTERM, before[1])

@@ -407,3 +407,38 @@ def test_stats_are_snapshots(net: Net) -> None:
         snap.accepted = 99
         assert sim.stats.accepted == 0 and sim.stats.rejected_by_code == {}
         assert dataclasses.asdict(sim.stats)["requests"] == 0
+
+
+@pytest.mark.parametrize("link", ["simulator", "manager"])
+def test_a_stop_as_the_session_opens_closes_it(net: Net, monkeypatch, link: str) -> None:
+    """A SIGINT whose KeyboardInterrupt would be raised as ``zenoh.open`` returns (before the
+    session is assigned) must not lose the session: an unclosed one hangs the process at exit.
+    The stop is deferred until the link holds the session, then raised, and the session closed."""
+    import os
+    import signal
+
+    import protocol.link
+    from protocol.process import StopSignals
+    from protocol.transport import TransportConfig, open_session
+
+    opened: list[zenoh.Session] = []
+
+    def open_then_stopped(cfg: TransportConfig) -> zenoh.Session:
+        opened.append(open_session(cfg))
+        os.kill(os.getpid(), signal.SIGINT)  # handled at the next bytecode: still in here
+        return opened[-1]
+
+    monkeypatch.setattr(protocol.link, "open_session", open_then_stopped)
+    before = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)
+    cfg = TransportConfig(connect=(net.endpoint,))
+    try:
+        StopSignals().arm()
+        with pytest.raises(KeyboardInterrupt):
+            if link == "simulator":
+                SimulatorLink.open(cfg, net.keys, make_test_hello())
+            else:
+                ManagerLink.open(cfg, net.keys, "mgr-stopped", first_driver)
+    finally:
+        signal.signal(signal.SIGINT, before[0])
+        signal.signal(signal.SIGTERM, before[1])
+    assert len(opened) == 1 and opened[0].is_closed()

@@ -72,3 +72,38 @@ def test_a_broken_line_inside_the_file_is_said_not_hidden(tmp_path, caplog) -> N
         pairs = read_episodes_with_runs(path)
     assert [ep["seed"] for _, ep in pairs] == [3]
     assert "line(s) [2] are not JSON" in caplog.text
+
+
+_FULL_DISK = """
+import resource, signal, sys
+from sim_server.results import ResultsError, ResultsWriter
+signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # a write past the limit fails (EFBIG) instead
+size = int(sys.argv[2])
+resource.setrlimit(resource.RLIMIT_FSIZE, (size + 40, size + 40))  # room for part of a header
+try:
+    ResultsWriter(sys.argv[1], {"team": "b"})
+except ResultsError as exc:
+    print(exc)
+"""
+
+
+def test_a_header_that_cannot_be_written_whole_is_taken_back(tmp_path) -> None:
+    """A disk that fills in the middle of the header (here a file-size limit, as a full disk
+    does): the file is left byte for byte as it was, and the failure is one line."""
+    import subprocess
+    import sys
+
+    path = tmp_path / "r.jsonl"
+    w = ResultsWriter(path, {"team": "a"})
+    w.write({"type": "episode", "seed": 1})
+    w.close()
+    before = path.read_bytes()
+    done = subprocess.run(
+        [sys.executable, "-c", _FULL_DISK, str(path), str(len(before))],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.startswith("cannot write results to") and done.stdout.count("\n") == 1
+    assert path.read_bytes() == before
