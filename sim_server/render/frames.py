@@ -75,13 +75,16 @@ def _paste_inset(img: Image.Image, scene: tuple) -> None:
     draw_scene(d, view, *scene, tags=False)
     zoom = view.k / View(scenario, size).k
     d.rectangle((0, 0, side - 1, side - 1), outline=marks.TEXT, width=marks.scale(size, 2))
-    # On a box of its own: a car in the inset's corner (a T junction's road) would cross it.
-    label, font = f"zoom x{zoom:.1f}", marks.font(size, 15)
-    *_, right, bottom = d.textbbox((6, 4), label, font=font)
-    d.rectangle((0, 0, right + 4, bottom + 3), fill=marks.PANEL, outline=marks.TEXT)
-    d.text((6, 4), label, fill=marks.TEXT, font=font)
     m = marks.scale(size, 8)
     img.paste(part, (m, size - side - m))
+    # Above the inset, on a box of its own: inside, a car in its corner would be hidden.
+    label, font = f"zoom x{zoom:.1f}", marks.font(size, 15)
+    d = ImageDraw.Draw(img)
+    pad = marks.scale(size, 3)
+    left, top, right, bottom = d.textbbox((0, 0), label, font=font)
+    lx, ly = m, size - side - m - (bottom - top) - 2 * pad
+    d.rectangle((lx, ly, lx + right - left + 2 * pad, size - side - m), fill=marks.PANEL)
+    d.text((lx + pad - left, ly + pad - top), label, fill=marks.TEXT, font=font)
 
 
 def frame_array(

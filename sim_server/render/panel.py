@@ -224,7 +224,11 @@ def draw_legend(d: ImageDraw.ImageDraw, pen: _Pen, team: Team) -> None:
     entry(
         "circle: sensing radius (dashed: not driving)",
         lambda cx, cy: d.arc(
-            (cx - 8 * u, cy - 8 * u, cx + 8 * u, cy + 8 * u), 0, 360, fill=ring, width=marks.scale(size, 2)
+            (cx - 8 * u, cy - 8 * u, cx + 8 * u, cy + 8 * u),
+            0,
+            360,
+            fill=ring,
+            width=marks.scale(size, 2),
         ),
     )
     entry(

@@ -51,6 +51,7 @@ def draw_scene(
     _draw_cars(d, view, ep, frame, ctrl, size)
     if frame.sights is not None:
         _draw_sights(d, view, ep, frame, size, tags)
+    _draw_team_label(d, view, ep, frame, ctrl, size)
     _draw_flash(d, view, team, events, frame, size)
 
 
@@ -122,18 +123,6 @@ def _draw_cars(
         if car.is_team:
             color = marks.driver_color(ctrl) if ctrl is not None else marks.TEXT
             d.polygon(corners, fill=tuple(car.color), outline=color, width=marks.scale(size, 4))
-            who = ep.team.drivers[ctrl].name if ctrl is not None else "?"
-            cx, cy = view.px(*pose[:2])
-            f = marks.font(size, 16)
-            d.text(
-                (cx, cy - marks.scale(size, 14)),
-                who,
-                fill=color,
-                font=f,
-                anchor="md",
-                stroke_width=2,
-                stroke_fill=(0, 0, 0),
-            )
         else:
             d.polygon(corners, fill=tuple(car.color), outline=(0, 0, 0))
             cx, cy = view.px(*pose[:2])
@@ -146,6 +135,23 @@ def _draw_cars(
                 stroke_width=2,
                 stroke_fill=(0, 0, 0),
             )
+
+
+def _draw_team_label(
+    d: ImageDraw.ImageDraw, view: View, ep: Episode, frame: Frame, ctrl: int | None, size: int
+) -> None:
+    """Who drives, above the team car: drawn last, so no other car's ring crosses it."""
+    color = marks.driver_color(ctrl) if ctrl is not None else marks.TEXT
+    cx, cy = view.px(*frame.poses[0][:2])
+    d.text(
+        (cx, cy - marks.scale(size, 14)),
+        ep.team.drivers[ctrl].name if ctrl is not None else "?",
+        fill=color,
+        font=marks.font(size, 16),
+        anchor="md",
+        stroke_width=2,
+        stroke_fill=(0, 0, 0),
+    )
 
 
 def _car_box(view: View, pose: Sequence[float]) -> tuple[float, float, float, float]:
