@@ -85,7 +85,8 @@ def run_parser(prog: str = "sim-server run") -> argparse.ArgumentParser:
         "--results",
         default=None,
         metavar="FILE",
-        help="JSON Lines results file, appended to (default: none, nothing is recorded)",
+        help="JSON Lines results file, appended to; a pipe or device too (/dev/stdout) "
+        "(default: none, nothing is recorded)",
     )
     ap.add_argument(
         "--solo",

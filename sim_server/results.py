@@ -12,6 +12,7 @@ import json
 import logging
 import os
 import platform
+import stat
 import subprocess
 import sys
 from collections.abc import Iterator
@@ -90,6 +91,9 @@ class ResultsWriter:
     found it: its header is taken back (a file it created is removed). A file whose last line
     was cut (a killed writer, a full disk) gets its newline first, so the new header never
     joins the broken line; the header then says ``after_truncated_line``.
+
+    A pipe or a device (``--results /dev/stdout | jq``, ``/dev/null``) is written the same
+    lines, but nothing can be taken back there: it keeps a header that no episode followed.
     """
 
     def __init__(self, path: str | Path, header: dict[str, Any]) -> None:
@@ -117,7 +121,9 @@ class ResultsWriter:
             # Unbuffered: a write that fails leaves nothing in a buffer for a later flush (a
             # full disk would otherwise refuse the truncation that takes the header back).
             self._f: BinaryIO = open(self.path, "ab", buffering=0)  # noqa: SIM115
-            self._start = self._after_header = self._f.tell()
+            # Only a regular file has a position to cut back to, and can be synced.
+            self._regular = stat.S_ISREG(os.fstat(self._f.fileno()).st_mode)
+            self._start = self._after_header = self._f.tell() if self._regular else 0
         except OSError as exc:
             release_stops(held)
             raise _one_line(self.path, exc) from None
@@ -129,7 +135,7 @@ class ResultsWriter:
         try:
             release_stops(held)  # a stop held meanwhile is raised here, and takes the file back
             self._put(text)
-            self._after_header = self._f.tell()
+            self._after_header = self._f.tell() if self._regular else 0
         except BaseException:  # a failed write, or a stop in the middle of it
             self._take_back_header(len(text.encode("utf-8")))
             raise
@@ -144,7 +150,8 @@ class ResultsWriter:
     def close(self) -> None:
         with contextlib.suppress(OSError):  # a failed write was reported when it failed
             # No episode: take the header back, unless another writer appended since.
-            if self._records == 0 and os.fstat(self._f.fileno()).st_size == self._after_header:
+            size = os.fstat(self._f.fileno()).st_size
+            if self._records == 0 and self._regular and size == self._after_header:
                 self._f.truncate(self._start)
             else:
                 self._created = False  # keep the file: it holds another writer's lines
@@ -157,7 +164,8 @@ class ResultsWriter:
         try:
             while data:  # an unbuffered write may take part of it
                 data = data[self._f.write(data) :]
-            os.fsync(self._f.fileno())
+            if self._regular:  # a pipe or device cannot be synced (EINVAL)
+                os.fsync(self._f.fileno())
         except OSError as exc:
             raise _one_line(self.path, exc) from None
 
@@ -165,7 +173,7 @@ class ResultsWriter:
         """Cut what was written of a header that failed, and close: never past it, where
         another writer's lines would be."""
         with contextlib.suppress(OSError):
-            if os.fstat(self._f.fileno()).st_size <= self._start + size:
+            if self._regular and os.fstat(self._f.fileno()).st_size <= self._start + size:
                 self._f.truncate(self._start)
         self.close()
 

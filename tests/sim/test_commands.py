@@ -3,6 +3,7 @@ results file, and the calibration table."""
 
 from __future__ import annotations
 
+import json
 import re
 import subprocess
 import sys
@@ -175,3 +176,21 @@ def test_manager_agent_says_why_it_cannot_start_in_one_line(args, message):
     assert done.returncode == 2, done.stderr
     lines = done.stderr.strip().splitlines()
     assert len(lines) == 1 and message in lines[0] and ".rs:" not in lines[0], lines
+
+
+def test_results_to_a_pipe_or_a_device(tmp_path):
+    """``--results /dev/stdout`` into a pipe gives the run's lines there (a pipe has no
+    position to cut back to, nor a disk to sync); ``/dev/null`` discards them."""
+    run = [str(BIN / "sim-server"), *SOLO, "--seeds", "0:2", "-q", "--results"]
+    piped = subprocess.run(
+        [*run, "/dev/stdout"], capture_output=True, text=True, timeout=60, cwd=tmp_path
+    )
+    assert piped.returncode == 0, piped.stderr
+    lines = [json.loads(line) for line in piped.stdout.splitlines()]
+    assert [r["type"] for r in lines] == ["run", "episode", "episode"]
+    assert [r["seed"] for r in lines[1:]] == [0, 1]
+    discarded = subprocess.run(
+        [*run, "/dev/null"], capture_output=True, text=True, timeout=60, cwd=tmp_path
+    )
+    assert discarded.returncode == 0 and discarded.stderr == "", discarded.stderr
+    assert list(tmp_path.iterdir()) == []
