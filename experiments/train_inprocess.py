@@ -391,6 +391,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"training: {total} episodes in {wall:.1f} s")
         if args.goals_out:
             write_goals(args.goals_out, seeds, mine, solos, manager.cfg.to_dict(), total)
+    except ValueError as exc:  # e.g. a resumed network that does not fit this team's hello
+        print(f"train_inprocess: {exc}", file=sys.stderr)
+        return 2
     finally:  # the trained manager is saved whatever failed after its training
         manager.close()
     return 0

@@ -75,15 +75,25 @@ class Agent:
         return answers
 
     def _decide(self, asked: list[tuple[int, Decision]], answers: list[str | None]) -> None:
-        """One ``decide_batch`` for ``asked``, written into ``answers`` by position."""
+        """One ``decide_batch`` for ``asked``, written into ``answers`` by position. If it
+        fails, each decision is asked alone: one simulator's event that the manager cannot
+        decide must not leave the other simulators of the batch without an answer."""
         try:
             drivers = self.manager.decide_batch([d for _, d in asked])
         except Exception as exc:  # a user's manager must not take the agent down
-            self._manager_failed(exc, len(asked))
-            return
+            if len(asked) == 1:
+                self._manager_failed(exc, 1)
+                return
+            drivers = []
+            for _, decision in asked:
+                try:
+                    drivers.append(self.manager.decide(decision))
+                except Exception as one:
+                    self._manager_failed(one, 1)
+                    drivers.append(None)
         for (i, _), driver in zip(asked, drivers, strict=True):
             answers[i] = driver
-            self.stats.decisions += 1
+            self.stats.decisions += driver is not None
 
     def _manager_failed(self, exc: Exception, n: int, what: str = "decide") -> None:
         self.stats.manager_errors += n
@@ -128,8 +138,11 @@ class Agent:
             self._dropped(event.sim_id, event.episode, why)
         else:
             reward = episodic_reward(event.outcome == "goal", ep.tally.onsets, self.reward)
-            self.manager.episode_end(hello, event, reward)
             st.goals += event.outcome == "goal"
+            try:
+                self.manager.episode_end(hello, event, reward)
+            except Exception as exc:  # as in decide: one line, and the episode still ended
+                self._manager_failed(exc, 1, "end the episode")
         with self.ended:
             st.episodes_ended += 1
             self.ended.notify_all()

@@ -51,8 +51,11 @@ def tau_from_severity(x_tau: float, y_tau: float) -> float:
 def exp_decay(x: float, tau: float) -> float:
     """Detection probability f(x) = exp(-x/τ) at distance x of the paper's Eq. (exp_decay).
 
-    τ = inf gives 1 everywhere (no decay), which is how a context without decay can share code.
+    τ = inf gives 1 everywhere (no decay), which is how a context without decay can share code;
+    τ = 0 (a wire feature of 0, which a peer may send) is the limit: 1 at x = 0, else 0.
     """
+    if tau <= 0.0:
+        return 1.0 if x <= 0.0 else 0.0
     return math.exp(-x / tau)
 
 

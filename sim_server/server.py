@@ -33,7 +33,7 @@ from __future__ import annotations
 import contextlib
 import itertools
 import sys
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 
 from protocol import ConcurrentChannel, DelegationChannel, Intervention, NoManagerError
@@ -256,9 +256,19 @@ class ConcurrentRun:
     ) -> None:
         self.runner, self.link = runner, link
         self.manager_wait_s, self.max_attempts = manager_wait_s, max_attempts
+        self._live: list[_Slot] = []  # attempts started and not yet recorded
 
     def run(self, episodes: Iterable[tuple[str, int]], k: int) -> None:
-        plan = iter(episodes)
+        """The plan, ``k`` at a time. When the run ends for want of a manager (none came back,
+        or one that does not answer), every attempt still in flight is recorded ``aborted``
+        first, with its aborted terminal event: none is left unrecorded."""
+        try:
+            self._run(iter(episodes), k)
+        except ManagerUnavailable as exc:
+            self._abort_live(f"{exc}; the run ends")
+            raise
+
+    def _run(self, plan: Iterator[tuple[str, int]], k: int) -> None:
         slots = [self._start(task, seed, 1) for task, seed in itertools.islice(plan, k)]
         i = 0
         while slots:
@@ -294,7 +304,8 @@ class ConcurrentRun:
         ep = runner._episode(task, seed)
         event = to_event(link.hello.sim_id, episode_id, ep, ep.next_point(), link.hello.run)
         link.post(event)
-        return _Slot(task, seed, attempts, episode_id, ep, event)
+        self._live.append(slot := _Slot(task, seed, attempts, episode_id, ep, event))
+        return slot
 
     def _step(self, slot: _Slot, driver: str) -> bool:
         """Apply ``driver`` and step to the next point; True when that ended the episode (it
@@ -311,25 +322,39 @@ class ConcurrentRun:
             return False
         slot.events.append([nxt.seq, nxt.step, list(nxt.cues), None])
         self.runner._record(ep.result(), "managed", episode=slot.episode_id, events=slot.events)
+        self._live.remove(slot)
         self.link.publish(event)  # after the record: see the module docstring
         return True
 
     def _abort_all(self, slots: list[_Slot], failed: int, why: str) -> list[_Slot]:
         """Abort every episode in flight (in slot order), then start each again."""
-        runner, link = self.runner, self.link
+        link = self.link
         for j, slot in enumerate(slots):
             reason = why
             if j != failed:
                 with contextlib.suppress(NoManagerError):
                     link.wait(slot.episode_id, slot.event.seq, 0.0)  # give up on its exchange
                 reason = f"{why} (in flight with episode {slots[failed].episode_id})"
-            runner._record_abort(slot.ep, link, slot.event, slot.episode_id, slot.events, reason)
-            runner.log(
-                f"sim-server: episode {slot.episode_id} (seed {slot.seed}, {slot.task}) "
-                f"aborted: {reason}; it runs again from its start when a manager is back"
-            )
+            self._abort(slot, reason, "it runs again from its start when a manager is back")
         # an attempt counts against the episode whose delegation failed, not against those
         # that were only in flight with it (max_attempts: that episode's failures in a row)
         return [
             self._start(s.task, s.seed, s.attempts + (j == failed)) for j, s in enumerate(slots)
         ]
+
+    def _abort(self, slot: _Slot, reason: str, then: str) -> None:
+        """Record one attempt ``aborted`` (its aborted terminal event published) and say so."""
+        runner = self.runner
+        runner._record_abort(slot.ep, self.link, slot.event, slot.episode_id, slot.events, reason)
+        self._live.remove(slot)
+        runner.log(
+            f"sim-server: episode {slot.episode_id} (seed {slot.seed}, {slot.task}) "
+            f"aborted: {reason}; {then}"
+        )
+
+    def _abort_live(self, reason: str) -> None:
+        """Abort every attempt still in flight, in the order they started."""
+        for slot in list(self._live):
+            with contextlib.suppress(NoManagerError):
+                self.link.wait(slot.episode_id, slot.event.seq, 0.0)  # give up on its exchange
+            self._abort(slot, reason, "not run again")

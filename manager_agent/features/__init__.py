@@ -32,27 +32,46 @@ from protocol import Hello
 
 FEATURE_KINDS = ("none", "detection", "forecast")
 
+#: The largest input magnitude a network takes. The wire's entries are scaled to about
+#: [-1, 1] (their units); a finite value far beyond (1e300 is valid msgpack and a valid
+#: float64) would overflow float32 in the replay and turn a shared learner's nets into NaN
+#: for every simulator it serves. Such an event is refused, so it spoils only its episode.
+INPUT_BOUND = 1e3
+
 
 @dataclass(frozen=True)
 class Features:
     """The network's input for an obs: the obs, then ``extra_names`` computed entries."""
 
     kind: str
-    obs_dim: int
+    obs_names: tuple[str, ...]
     extra_names: tuple[str, ...]
     layout: Layout | None = None
+
+    @property
+    def obs_dim(self) -> int:
+        return len(self.obs_names)
 
     @property
     def input_dim(self) -> int:
         return self.obs_dim + len(self.extra_names)
 
     def __call__(self, obs: Sequence[float]) -> tuple[float, ...]:
-        if self.layout is None:
-            return tuple(obs)
-        extra = detection_features(self.layout, obs)
-        if self.kind == "forecast":
-            extra += forecast_features(self.layout, obs)
-        return (*obs, *extra)
+        """The input; a ValueError naming the first entry beyond ±INPUT_BOUND (or NaN)."""
+        x = tuple(obs)
+        if self.layout is not None:
+            extra = detection_features(self.layout, obs)
+            if self.kind == "forecast":
+                extra += forecast_features(self.layout, obs)
+            x = (*x, *extra)
+        if not all(-INPUT_BOUND <= v <= INPUT_BOUND for v in x):
+            names = self.obs_names + self.extra_names
+            i = next(i for i, v in enumerate(x) if not -INPUT_BOUND <= v <= INPUT_BOUND)
+            raise ValueError(
+                f"input {names[i] if i < len(names) else i} = {x[i]!r} is beyond "
+                f"±{INPUT_BOUND:g} (the wire's entries are scaled to about [-1, 1])"
+            )
+        return x
 
 
 def make_features(
@@ -62,12 +81,12 @@ def make_features(
     if kind not in FEATURE_KINDS:
         raise ValueError(f"unknown features {kind!r}; known: {', '.join(FEATURE_KINDS)}")
     if kind == "none":
-        return Features(kind, len(obs_names), ())
+        return Features(kind, tuple(obs_names), ())
     layout = Layout.from_hello(drivers, obs_names, obs_units)
     names = feature_names(layout)
     if kind == "forecast":
         names += forecast_names(layout)
-    return Features(kind, len(obs_names), names, layout)
+    return Features(kind, tuple(obs_names), names, layout)
 
 
 def features_for(kind: str, hello: Hello, input_dim: int | None = None) -> Features:

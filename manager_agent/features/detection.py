@@ -34,8 +34,6 @@ from protocol.perception import (
     redmean_distance,
 )
 
-#: The interaction distance the observation gives for "none" (its clip, 1 = none, in metres).
-_NONE = 50.0 - 1e-6
 _QUADRANTS = ("masked_front", "masked_left", "masked_rear", "masked_right")
 
 
@@ -86,7 +84,7 @@ def forecast_features(layout: Layout, obs: Sequence[float]) -> list[float]:
     independent draw per half second (the glance lengths are not on the wire: a rough
     horizon, not the simulator's draws). No key car: 1 (nothing to miss)."""
     cars = [_read(c, obs) for c in layout.cars]
-    key = _key_car(cars)
+    key = _key_car(cars, _none(layout))
     if key is None:
         return [1.0] * len(layout.drivers)
     c = cars[key - 1]
@@ -104,20 +102,23 @@ def forecast_features(layout: Layout, obs: Sequence[float]) -> list[float]:
     return out
 
 
-def _key_car(cars: Sequence[Mapping[str, float]]) -> int | None:
+def _none(layout: Layout) -> float:
+    """The interaction distance (m) that means "none": the wire's clip value 1, in metres."""
+    return layout.cars[0]["distance"].scale * (1.0 - 1e-9) if layout.cars else math.inf
+
+
+def _key_car(cars: Sequence[Mapping[str, float]], none: float) -> int | None:
     """The present car whose path crosses or shares the team's with the smallest
     interaction distance (its number k), or None."""
-    conflicting = _conflicting(cars)
+    conflicting = _conflicting(cars, none)
     return min(conflicting, key=lambda k: cars[k - 1]["distance"], default=None)
 
 
-def _conflicting(cars: Sequence[Mapping[str, float]]) -> list[int]:
+def _conflicting(cars: Sequence[Mapping[str, float]], none: float) -> list[int]:
     return [
         k
         for k, c in enumerate(cars, 1)
-        if c["present"] > 0.5
-        and (c["crosses"] > 0.5 or c["shares"] > 0.5)
-        and c["distance"] < _NONE
+        if c["present"] > 0.5 and (c["crosses"] > 0.5 or c["shares"] > 0.5) and c["distance"] < none
     ]
 
 
@@ -153,8 +154,8 @@ def detection_features(layout: Layout, obs: Sequence[float]) -> list[float]:
         for k, c in enumerate(cars, 1)
     }
     out = [p[(d, k)] for d in layout.drivers for k in range(1, len(cars) + 1)]
-    conflicting = _conflicting(cars)
-    key = _key_car(cars)
+    conflicting = _conflicting(cars, _none(layout))
+    key = _key_car(cars, _none(layout))
     if key is None:
         out += [0.0, 0.0] + [1.0] * (2 * len(layout.drivers))
     else:

@@ -76,6 +76,10 @@ class Layout:
             n: Entry(i, unit_scale(u)) for i, (n, u) in enumerate(zip(names, units, strict=True))
         }
         ks = sorted({int(m.group(1)) for n in names if (m := _CAR.fullmatch(n))})
+        if ks != list(range(1, len(ks) + 1)):  # the features number cars by position
+            raise ValueError(
+                f"detection features need cars numbered 1..{len(ks)}; the hello has {ks}"
+            )
 
         def need(name: str) -> Entry:
             if name not in where:
@@ -84,10 +88,7 @@ class Layout:
 
         cars = tuple({f: need(f"car{k}.{f}") for f in CAR_FIELDS} for k in ks)
         contexts = {d: {f: need(f"context.{d}.{f}") for f in CONTEXT_FIELDS} for d in drivers}
-        detects = {
-            (d, k): where[f"detects.{d}.car{k}"]
-            for d in drivers
-            for k in ks
-            if f"detects.{d}.car{k}" in where
-        }
+        detects = {}
+        if any(n.startswith("detects.") for n in names):  # every driver and car, or none
+            detects = {(d, k): need(f"detects.{d}.car{k}") for d in drivers for k in ks}
         return cls(tuple(drivers), cars, contexts, detects, need("team.speed"))

@@ -28,6 +28,8 @@ from typing import Any
 import numpy as np
 import torch
 
+from protocol import Hello
+
 LATEST = "latest.pt"
 _SNAPSHOT = re.compile(r"episode-(\d+)\.pt")
 #: The networks and the optimizers a checkpoint holds, by their attribute names on SACNets.
@@ -41,6 +43,58 @@ def check_periodic(every: object, folder: object) -> None:
         raise ValueError(f"checkpoint_every must be an integer >= 0, got {every!r}")
     if bool(every) != bool(folder):
         raise ValueError("checkpoint_every and checkpoint_dir go together (one needs the other)")
+
+
+def ready_folder(folder: str | Path) -> Path:
+    """The periodic checkpoints' folder, created now: a path that cannot hold them (a file, a
+    folder without permission) is one line at the start, not a failure at the first one."""
+    path = Path(folder)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ValueError(f"checkpoint_dir {str(path)!r}: {exc.strerror or exc}") from None
+    if not os.access(path, os.W_OK | os.X_OK):
+        raise ValueError(f"checkpoint_dir {str(path)!r} is not writable")
+    return path
+
+
+def check_hello(
+    hello: Hello, drivers: tuple[str, ...], obs_dim: int, built: dict[str, Any], training: bool
+) -> None:
+    """A hello against what a manager's network was built for: its ``drivers``, ``obs_dim``
+    and ``built``'s ``obs_names`` and ``asking_rule`` (the hello it first met, or a format-4
+    checkpoint's; an older file holds neither, and only the length is checked). Names, not
+    only their count: two layouts of one length (another team's contexts, detections on or
+    off) mean different things to the network. ``training``: a learner also refuses another
+    asking rule (one run would learn from two kinds of decision point); an evaluation may
+    deliberately run under another."""
+    who = f"simulator {hello.sim_id}"
+    if tuple(hello.drivers) != drivers:
+        raise ValueError(
+            f"{who} has drivers {list(hello.drivers)}; this manager's are {list(drivers)}"
+        )
+    names = tuple(built.get("obs_names") or ())
+    if names and tuple(hello.obs_names) != names:
+        gone = [n for n in names if n not in hello.obs_names]
+        new = [n for n in hello.obs_names if n not in names]
+        what = (
+            f"lacks {gone[0]!r}" + (f" and {len(gone) - 1} more" if len(gone) > 1 else "")
+            if gone
+            else f"adds {new[0]!r}" + (f" and {len(new) - 1} more" if len(new) > 1 else "")
+            if new
+            else "has the same entries in another order"
+        )
+        raise ValueError(f"{who}'s observation {what} against this manager's network")
+    if not names and len(hello.obs_names) != obs_dim:
+        raise ValueError(
+            f"{who} has {len(hello.obs_names)} observations; this manager's network takes {obs_dim}"
+        )
+    rule = built.get("asking_rule")
+    if training and rule and hello.asking_rule != rule:
+        raise ValueError(
+            f"{who} asks under rule {hello.asking_rule!r}; this manager learns under {rule!r} "
+            "(evaluate with greedy = true to run it under another rule)"
+        )
 
 
 def clear_stale(folder: str | Path) -> None:
@@ -98,8 +152,8 @@ def read_checkpoint(path: str | Path, fmt: int | tuple[int, ...]) -> dict[str, A
     if not isinstance(st, dict) or st.get("format") not in formats:
         found = st.get("format") if isinstance(st, dict) else type(st).__name__
         raise ValueError(
-            f"checkpoint {path}: format {found!r} is not supported (this version reads format "
-            f"{' or '.join(map(str, formats))}): train again, or load it with the version that "
+            f"checkpoint {path}: format {found!r} is not supported (this version reads "
+            f"{_either('format', formats)}): train again, or load it with the version that "
             "wrote it"
         )
     return st
@@ -165,3 +219,10 @@ def restore_rng(rng: random.Random, st: dict[str, Any]) -> None:
     version, internal, gauss = st["python"]
     rng.setstate((version, tuple(internal), gauss))
     torch.set_rng_state(st["torch"])
+
+
+def _either(what: str, values: tuple[int, ...]) -> str:
+    """``format 3``, ``formats 2 or 3``, ``formats 2, 3 or 4``."""
+    if len(values) == 1:
+        return f"{what} {values[0]}"
+    return f"{what}s {', '.join(map(str, values[:-1]))} or {values[-1]}"

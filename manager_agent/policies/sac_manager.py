@@ -58,10 +58,11 @@ from manager_agent.replay.prioritized import PrioritizedReplay
 from protocol import Hello, Intervention
 
 #: 2: the replay's contents, the random streams, seed and wall time; 3: the network's input
-#: (``input_dim``) may differ from the obs (``obs_dim``): the ``features`` setting. Format 2
-#: files still load (their input is the obs).
-CHECKPOINT_FORMAT = 3
-READS_FORMATS = (2, 3)
+#: (``input_dim``) may differ from the obs (``obs_dim``): the ``features`` setting; 4: the
+#: hello the network was built for (``obs_names``, ``asking_rule``: ``checkpoints.check_hello``).
+#: Formats 2 and 3 still load (their input is the obs; only its length is checked).
+CHECKPOINT_FORMAT = 4
+READS_FORMATS = (2, 3, 4)
 
 
 class SACManager(Manager):
@@ -97,6 +98,8 @@ class SACManager(Manager):
         if save_path and Path(save_path).is_dir():  # found now, not when close() saves
             raise ValueError(f"save_path {str(save_path)!r} is a directory: name a file")
         ckpt.check_periodic(checkpoint_every, checkpoint_dir)
+        if checkpoint_dir:
+            ckpt.ready_folder(checkpoint_dir)
         self.first_choice, self.greedy = first_choice, greedy
         self.checkpoint_every = checkpoint_every
         self.checkpoint_dir = Path(checkpoint_dir) if checkpoint_dir else None
@@ -107,6 +110,7 @@ class SACManager(Manager):
         self.obs_dim = 0  # the obs' length (the network's input may add features to it)
         self.replay: PrioritizedReplay | None = None
         self.drivers: tuple[str, ...] = ()
+        self.built: dict[str, Any] = {}  # the hello's obs_names and asking_rule the nets fit
         self.episodes_done = 0
         self.updates = 0
         self._open: dict[tuple[str, int], Trace] = {}
@@ -158,12 +162,10 @@ class SACManager(Manager):
             self._log.check_drivers(list(hello.drivers))  # before any episode counts
             feats = self._features_for(hello)
             self._build(feats.obs_dim, hello.drivers, feats.input_dim)
-        elif tuple(hello.drivers) != self.drivers or len(hello.obs_names) != self.obs_dim:
-            raise ValueError(
-                f"simulator {hello.sim_id} has drivers {list(hello.drivers)} and "
-                f"{len(hello.obs_names)} observations; this manager was built for "
-                f"{list(self.drivers)} and {self.obs_dim}"
-            )
+        else:
+            ckpt.check_hello(hello, self.drivers, self.obs_dim, self.built, not self.greedy)
+        if not self.built:  # the first hello met (an older checkpoint kept none)
+            self.built = {"obs_names": list(hello.obs_names), "asking_rule": hello.asking_rule}
         if self.features is None:  # a restored manager: its net's input must be these
             self._features_for(hello, self.nets.input_dim)
 
@@ -202,28 +204,29 @@ class SACManager(Manager):
         return self.decide_batch([decision])[0]
 
     def decide_batch(self, decisions: list[Decision]) -> list[str]:
-        """One actor forward pass for every decision that needs the policy."""
+        """One actor forward pass for every decision that needs the policy. Every input is
+        computed before any trace is written, so a decision that raises changes nothing."""
         actions: list[int | None] = []
+        inputs: list[tuple[float, ...]] = []
         need: list[tuple[int, tuple[float, ...], bool, random.Random]] = []
         traces = []
         for i, decision in enumerate(decisions):
             trace, action = self._schedule(decision)
             traces.append(trace)
             actions.append(action)
+            inputs.append(self._input(decision.event.obs))
             if action is None:
-                need.append(
-                    (i, self._input(decision.event.obs), trace.phase == "greedy", trace.rng)
-                )
+                need.append((i, inputs[-1], trace.phase == "greedy", trace.rng))
         if need:
             _, obs, greedy, rngs = zip(*need, strict=True)
             for (i, *_), a in zip(need, self.act_batch(obs, greedy, rngs), strict=True):
                 actions[i] = a
         out = []
-        for decision, trace, action in zip(decisions, traces, actions, strict=True):
+        for x, trace, action in zip(inputs, traces, actions, strict=True):
             if trace.first is None:
                 trace.first = action
             if trace.phase != "greedy":
-                trace.obs.append(self._input(decision.event.obs))
+                trace.obs.append(x)
                 trace.actions.append(action)
             out.append(self.drivers[action])
         return out
@@ -355,6 +358,7 @@ class SACManager(Manager):
             "obs_dim": self.obs_dim,
             "input_dim": n.input_dim,
             "drivers": list(self.drivers),
+            **self.built,
             "episodes_done": self.episodes_done,
             "updates": self.updates,
             "wall_s": self._wall(),
@@ -385,6 +389,7 @@ class SACManager(Manager):
     def _restore(self, path: Path, st: dict[str, Any]) -> None:
         obs_dim = int(st["obs_dim"])
         self._build(obs_dim, tuple(st["drivers"]), int(st.get("input_dim", obs_dim)))
+        self.built = {k: st[k] for k in ("obs_names", "asking_rule") if k in st}
         n = self.nets
         assert n is not None and self.replay is not None
         ckpt.restore_nets(n, st)

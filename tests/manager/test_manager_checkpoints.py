@@ -117,7 +117,7 @@ def test_an_old_or_foreign_checkpoint_is_one_clear_error(tmp_path):
     old = tmp_path / "old.pt"
     torch.save({"format": 1, "actor": {}}, old)
     with pytest.raises(
-        ValueError, match=r"format 1 is not supported \(this version reads format 2 or 3\)"
+        ValueError, match=r"format 1 is not supported \(this version reads formats 2, 3 or 4\)"
     ):
         SACManager(checkpoint=old)
     foreign = tmp_path / "model.pt"

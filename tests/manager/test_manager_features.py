@@ -141,6 +141,19 @@ def test_a_hello_without_the_entries_is_one_error():
         make_features("what", ("a",), (), ())
 
 
+def test_a_hello_with_some_detections_or_cars_out_of_order_is_one_error():
+    """Detections come for every driver and car or for none; cars are numbered 1..K (the
+    features index them by position): a hello otherwise fails at once, not at an event."""
+    hello = next(_points("night1_colorblind1", seeds=SEEDS[:1]))[0]
+    names, units = list(hello.obs_names), list(hello.obs_units)
+    i = names.index("detects.ai.car1")
+    with pytest.raises(ValueError, match=r"need obs entry 'detects.ai.car1'"):
+        make_features("detection", hello.drivers, names[:i] + names[i + 1 :], units[:-1])
+    renamed = [n.replace("car2.", "car3.") for n in names]
+    with pytest.raises(ValueError, match=r"cars numbered 1..2; the hello has \[1, 3\]"):
+        make_features("detection", hello.drivers, renamed, units)
+
+
 def _sac_run(tmp_path, **kw):
     """A tiny SAC manager trained in-process on the paper-calibrated team, detections observed."""
     from experiments.train_inprocess import Rules, train
@@ -164,7 +177,7 @@ def test_sac_with_detection_features_trains_saves_and_reloads(tmp_path):
     assert m.nets.input_dim == len(hello.obs_names) + len(m.features.extra_names)
     m.save(tmp_path / "m.pt")
     st = torch.load(tmp_path / "m.pt", weights_only=True)
-    assert (st["format"], st["obs_dim"], st["input_dim"]) == (3, m.obs_dim, m.nets.input_dim)
+    assert (st["format"], st["obs_dim"], st["input_dim"]) == (4, m.obs_dim, m.nets.input_dim)
     g = SACManager(checkpoint=tmp_path / "m.pt", greedy=True)
     seeds = [("left", 1_000_000), ("straight", 1_000_001)]
     rules = Rules("periodic", True)

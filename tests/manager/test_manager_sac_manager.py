@@ -257,8 +257,56 @@ def test_mismatched_hello_is_refused() -> None:
         obs_names=("x",) * OBS_DIM,
         obs_units=("1",) * OBS_DIM,
     )
-    with pytest.raises(ValueError, match="built for"):
+    with pytest.raises(ValueError, match=r"has drivers \['a', 'b'\]; this manager's are"):
         m.episode_start(other, event(1, 0))
+
+
+def _like(**changes) -> Hello:
+    """HELLO with some fields changed."""
+    fields = {f: getattr(HELLO, f) for f in ("team", "drivers", "tasks", "obs_names", "obs_units")}
+    return make_hello("sim0", **{**fields, **changes})
+
+
+@pytest.mark.parametrize(
+    ("changes", "message"),
+    [
+        ({"obs_names": ("o0", "o1", "o2", "z")}, r"observation lacks 'o3' against"),
+        ({"obs_names": ("o0", "o1", "o3", "o2")}, "the same entries in another order"),
+        (
+            {"obs_names": (*HELLO.obs_names, "detects.ai.car1"), "obs_units": ("1",) * 5},
+            r"observation adds 'detects.ai.car1' against",
+        ),
+        ({"asking_rule": "periodic"}, r"asks under rule 'periodic'; this manager learns under"),
+    ],
+)
+def test_a_hello_unlike_the_one_the_nets_were_built_for_is_refused(
+    tmp_path: Path, changes: dict, message: str
+) -> None:
+    """By names and rule, not only by length: also after a checkpoint round trip (format 4
+    keeps the hello's obs_names and asking_rule); a greedy evaluation may use another rule."""
+    m = small()
+    play(m, 0)
+    m.save(tmp_path / "m.pt")
+    for manager in (m, SACManager(checkpoint=tmp_path / "m.pt")):
+        with pytest.raises(ValueError, match=message):
+            manager.episode_start(_like(**changes), event(1, 0))
+    greedy = SACManager(checkpoint=tmp_path / "m.pt", greedy=True)
+    play(greedy, 1, hello=_like(asking_rule="periodic"))  # evaluation under another rule
+
+
+def test_an_older_checkpoint_adopts_the_first_hello(tmp_path: Path) -> None:
+    """A format-3 file holds no obs_names: only the length is checked, then the first hello's
+    layout is what later hellos must match (and what a new save keeps)."""
+    m = small()
+    play(m, 0)
+    st = m.state()
+    del st["obs_names"], st["asking_rule"]
+    torch.save({**st, "format": 3}, tmp_path / "old.pt")
+    old = SACManager(checkpoint=tmp_path / "old.pt")
+    play(old, 1)
+    assert old.state()["obs_names"] == list(HELLO.obs_names)
+    with pytest.raises(ValueError, match="observation lacks 'o3'"):
+        old.episode_start(_like(obs_names=("o0", "o1", "o2", "z")), event(2, 0))
 
 
 @pytest.mark.parametrize(
