@@ -198,13 +198,15 @@ def decomposition(controls: dict[str, dict], paired: dict[str, Any]) -> dict[str
 def within_episode(controls: dict[str, dict], keys: list[tuple[str, int]]) -> dict[str, Any]:
     """For every control that delegates: switches per episode, the share of episodes with a
     switch, and where switches happen (task progress in tenths, the nearest interacting car's
-    distance in 5 m bins, the decision point's cues)."""
+    distance in 5 m bins, the decision point's cues). A control that never switches is
+    listed with 0: a manager that does not delegate within the episode is a result to see.
+    Left out: solo drivers, task-best and ``-first`` cells, which cannot switch."""
     out: dict[str, Any] = {}
     for name, recs in controls.items():
+        if name.startswith("solo-") or name == "task-best" or name.endswith("-first"):
+            continue
         eps = [recs[k] for k in keys]
         points = [w for e in eps for w in e.get("switch_points", [])]
-        if name.startswith("solo-") or name == "task-best" or not points:
-            continue
         out[name] = {
             "switches_per_episode": sum(e["switches"] for e in eps) / len(eps),
             "episodes_with_switch": sum(e["switches"] > 0 for e in eps) / len(eps),
@@ -249,5 +251,5 @@ def car_colours(suite: Suite, team) -> str:
     return (
         f"{n} background car(s) painted in the blindness colour of {', '.join(blind)} ({who})"
         if n
-        else "left as the scenario's palette draws them (the team's choice)"
+        else f"left as the scenario's palette draws them ({who})"
     )

@@ -127,10 +127,10 @@ def per_task_choice(suite: Suite, team_name: str, cells: Path) -> dict[str, Any]
     seeds), run in-process; kept in :data:`CHOICE_FILE` so that a resumed suite and the
     lookahead's base rule use the same choice."""
     path = cells / CHOICE_FILE
-    kept = choice_kept(suite, cells)
+    team, scenario = load_team(team_name), suite.build_scenario()
+    kept = choice_kept(suite, cells, team.spec)
     if kept is not None:
         return kept
-    team, scenario = load_team(team_name), suite.build_scenario()
     seeds = range(*suite.calibration_seeds)
     res = {
         d: {t: solo_outcomes(scenario, team, d, t, seeds) for t in suite.tasks}
@@ -138,6 +138,7 @@ def per_task_choice(suite: Suite, team_name: str, cells: Path) -> dict[str, Any]
     }
     record = {
         "choice": task_best(res),
+        "team_spec": _plain(team.spec),
         "calibration_seeds": list(suite.calibration_seeds),
         "calibration_n_g": {d: {t: rate(v) for t, v in per.items()} for d, per in res.items()},
     }
@@ -145,13 +146,16 @@ def per_task_choice(suite: Suite, team_name: str, cells: Path) -> dict[str, Any]
     return record
 
 
-def choice_kept(suite: Suite, cells: Path) -> dict[str, Any] | None:
-    """The per-task choice kept in ``cells``, if it was made on the suite's calibration seeds."""
+def choice_kept(suite: Suite, cells: Path, team_spec: dict[str, Any]) -> dict[str, Any] | None:
+    """The per-task choice kept in ``cells``, if it was made for this team definition (an
+    edited team file chooses again: its solo cells run again too) on the suite's calibration
+    seeds."""
     path = cells / CHOICE_FILE
     if not path.exists():
         return None
     kept = read_json(path)
-    return kept if kept["calibration_seeds"] == list(suite.calibration_seeds) else None
+    same = kept.get("team_spec") == _plain(team_spec)
+    return kept if same and kept["calibration_seeds"] == list(suite.calibration_seeds) else None
 
 
 def compose_task_best(suite: Suite, team_name: str, cells: Path, choice: dict[str, Any]) -> None:

@@ -255,11 +255,11 @@ def is_done(cell: Cell, folder: Path) -> bool:
     if cell.kind == "curve":
         return curve_complete(suite, folder, cell.job["k"])
     if cell.kind == "choice":
-        return choice_kept(suite, folder) is not None
+        return choice_kept(suite, folder, _team_spec(cell)) is not None
     path = folder / cell.outputs[-1]
     if not holds_test_cell(path, suite, _team_spec(cell)):
         return False
-    choice = choice_kept(suite, folder)
+    choice = choice_kept(suite, folder, _team_spec(cell))
     if cell.kind == "task-best":
         return choice is not None and ran_with(path, {"choice": choice["choice"]})
     if cell.job["reference"] == "lookahead":

@@ -34,6 +34,7 @@ from experiments.suite.cells import (
     run_reference_cell,
 )
 from experiments.suite.plan import Cell, Context
+from sim_server.teams import load_team
 
 Progress = Callable[[int], None] | None
 #: A managed cell's simulator waits long for its manager and its replies: cells side by side
@@ -68,7 +69,7 @@ def execute(
         elif cell.kind == "choice":
             per_task_choice(cell.suite, team, folder)
         elif cell.kind == "task-best":
-            choice = choice_kept(cell.suite, folder)
+            choice = choice_kept(cell.suite, folder, load_team(team).spec)
             assert choice is not None  # planned after it
             compose_task_best(cell.suite, team, folder, choice)
         elif cell.kind == "curve":
@@ -176,7 +177,7 @@ def prepare(cell: Cell, folder: Path) -> None:
 def _reference(cell: Cell, folder: Path, team: str, workers: int, on_progress: Progress) -> None:
     suite, kind = cell.suite, cell.job["reference"]
     if kind == "lookahead":
-        choice = choice_kept(suite, folder)
+        choice = choice_kept(suite, folder, load_team(team).spec)
         assert choice is not None  # planned after it
         settings = lookahead_settings(suite, choice)
     else:

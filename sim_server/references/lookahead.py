@@ -18,9 +18,13 @@ probability of reaching the goal by rollouts:
   paired and its noise small.
 
 It then delegates to the driver with the most successful rollouts; a tie goes to the base
-rule's choice. This is one step of policy improvement over the base rule (rollout, in
-Bertsekas' sense), so, up to the rollouts' noise, it does at least as well as per-task choice;
-it is causal, so it is no better than the oracle, which also knows the draws.
+rule's choice. With ``holds = (0,)`` this is one step of policy improvement over the base rule
+(rollout, in Bertsekas' sense), so, up to the rollouts' noise, it does at least as well as
+per-task choice. With several holds it is a parallel rollout whose continuations are not all
+stationary policies (a hold of h steps from the branch), and a driver's value is the best of
+its continuations' estimates on the same streams, a bias towards switching: the guarantee is
+then not literal, and the n_g says what it buys. It is causal, so it is no better than the
+oracle, which also knows the draws.
 
 Budget: ``screen`` paired rollouts first; if every driver's outcomes agree on all of them (the
 common case: everybody reaches the goal), the choice cannot matter much and the base rule's is
@@ -28,8 +32,13 @@ kept; otherwise ``rollouts`` paired rollouts in all. A rollout runs to the episo
 choice is that count's, but a rollout whose outcome can no longer change it is not run
 (``stopping``), and a branch's rollouts share what they have in common (``Branch``): the same
 choices and episodes as running them all, for fewer rollouts and steps (docs/benchmarks.md).
-With ``keep_glance`` the known present includes what the drivers detect now (their glances in
-progress keep their draws): the bound that goes with the ``observe_detections`` observation.
+With ``keep_glance`` the known present includes what the drivers detect now: their glances in
+progress keep their draws, the reference that goes with the ``observe_detections``
+observation. A kept draw is the uniform itself, not only the detected / missed bit the
+observation shows, and for the rest of its glance it also decides detections that are not
+observed yet (a car that comes into range, a distance that changes the probability): a little
+more than the observation gives. Redrawing each held uniform given the observed bit instead
+changed nothing measurable (docs/delegation.md).
 The result is a pure function of (scenario, team, task, seed, base, budget): rollout streams
 are keyed by the decision's step and the rollout's index.
 """

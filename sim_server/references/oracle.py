@@ -7,7 +7,7 @@ one known to fail fails again). It is clairvoyant (it knows every future detecti
 bounds what delegation can do for a team; no causal manager need reach it.
 
 The search is bounded by ``budget``: the number of branch expansions (one ``next_point`` call
-each). An episode whose budget ran out is *unknown*: never counted as a success or a failure;
+each in the search; each driver's whole solo run, tried first, counts as one). An episode whose budget ran out is *unknown*: never counted as a success or a failure;
 report the oracle's n_g as the bounds [known successes / N, (known + unknown) / N].
 """
 

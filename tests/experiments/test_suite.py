@@ -122,6 +122,26 @@ def test_tiny_suite_runs_every_control_on_the_same_seeds_and_resumes(tmp_path):
     assert "random_episodes = 3" in (cells / "sac-s0.train.toml").read_text()
 
 
+def test_an_edited_team_file_chooses_its_per_task_driver_again(tmp_path):
+    """The per-task choice (and so task-best and the lookahead's base rule) is kept only for
+    the team definition it was made for, like every other cell of the team."""
+    from experiments.suite.cells import choice_kept, per_task_choice
+
+    suite = Suite.load(write_suite(tmp_path))
+    team_file = tmp_path / "team.toml"
+    team_file.write_text(THREE_DRIVERS)
+    cells = tmp_path / "cells"
+    cells.mkdir()
+    made = per_task_choice(suite, str(team_file), cells)
+    assert choice_kept(suite, cells, load_team(str(team_file)).spec) == made
+    team_file.write_text(THREE_DRIVERS.replace("p0 = 0.35", "p0 = 0.9"))
+    edited = load_team(str(team_file)).spec
+    assert choice_kept(suite, cells, edited) is None
+    assert per_task_choice(suite, str(team_file), cells)["team_spec"] == json.loads(
+        json.dumps(edited)
+    )
+
+
 def test_a_bad_suite_file_is_one_clear_error(tmp_path, capsys):
     bad = tmp_path / "bad.toml"
     bad.write_text(TINY.format(extra="").replace("oracle_budget", "oracle_budgte"))
