@@ -44,7 +44,9 @@ class Manager:
 
     def decide_batch(self, decisions: list[Decision]) -> list[str]:
         """Decide for several simulators at once (``manager-agent --batch``); override to run
-        one forward pass for all. Decisions of one episode never share a batch."""
+        one forward pass for all. Decisions of one episode never share a batch. If it raises,
+        the agent asks ``decide`` for each decision alone (so that one simulator's bad event
+        costs only its own answer): an override should change nothing before it can fail."""
         return [self.decide(d) for d in decisions]
 
     def episode_end(self, hello: Hello, event: Intervention, reward: float) -> None:
