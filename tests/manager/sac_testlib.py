@@ -12,6 +12,7 @@ import torch
 from experiments.train_inprocess import train
 from manager_agent.learning.checkpoints import NETS
 from manager_agent.policies.sac_manager import SACManager
+from protocol import Intervention
 from sim_server.episodes import Scenario
 from sim_server.teams import load_team
 
@@ -65,3 +66,25 @@ def csv_rows(path: Path, without: tuple[str, ...] = ("wall_s",)) -> list[dict[st
     """A CSV log's rows without the columns that differ between runs by nature (wall time)."""
     with open(path, encoding="utf-8", newline="") as f:
         return [{k: v for k, v in row.items() if k not in without} for row in csv.DictReader(f)]
+
+
+def synthetic_event(
+    sim_id: str, episode: int, seq: int, obs: tuple[float, ...], terminal: bool = False
+) -> Intervention:
+    """An event of a synthetic 'left' episode: the start at seq 0, a speed cue after, a goal
+    at the end (for tests of the manager's bookkeeping that need no simulator)."""
+    return Intervention(
+        sim_id=sim_id,
+        episode=episode,
+        seed=episode,
+        task="left",
+        seq=seq,
+        step=seq * 10,
+        t=float(seq),
+        cues=("goal",) if terminal else (("start",) if seq == 0 else ("speed",)),
+        onsets={},
+        driver=None if seq == 0 else "ai",
+        obs=obs,
+        terminal=terminal,
+        outcome="goal" if terminal else None,
+    )

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 import torch
+from sac_testlib import synthetic_event
 
 from manager_agent.agent import Agent
 from manager_agent.managers.base import Decision, Manager
@@ -29,21 +30,7 @@ def hello(sim_id: str) -> Hello:
 
 
 def event(sim_id: str, episode: int, seq: int, value: float = 0.1, end: bool = False):
-    return Intervention(
-        sim_id=sim_id,
-        episode=episode,
-        seed=episode,
-        task="left",
-        seq=seq,
-        step=seq * 10,
-        t=float(seq),
-        cues=("goal",) if end else (("start",) if seq == 0 else ("speed",)),
-        onsets={},
-        driver=None if seq == 0 else "ai",
-        obs=(value,) * OBS_DIM,
-        terminal=end,
-        outcome="goal" if end else None,
-    )
+    return synthetic_event(sim_id, episode, seq, (value,) * OBS_DIM, end)
 
 
 def episodes(sims: dict[str, float], n: int, decisions: int = 3):

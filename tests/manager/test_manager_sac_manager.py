@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from sac_testlib import synthetic_event
 
 from manager_agent.learning.credit import transitions
 from manager_agent.managers.base import Decision
@@ -30,21 +31,7 @@ HELLO = make_hello(
 
 
 def event(episode: int, seq: int, terminal: bool = False, value: float = 0.0) -> Intervention:
-    return Intervention(
-        sim_id="sim0",
-        episode=episode,
-        seed=episode,
-        task="left",
-        seq=seq,
-        step=seq * 10,
-        t=float(seq),
-        cues=("goal",) if terminal else (("start",) if seq == 0 else ("speed",)),
-        onsets={},
-        driver=None if seq == 0 else "ai",
-        obs=(value, float(seq) / 10, 0.5, -0.5),
-        terminal=terminal,
-        outcome="goal" if terminal else None,
-    )
+    return synthetic_event("sim0", episode, seq, (value, float(seq) / 10, 0.5, -0.5), terminal)
 
 
 def play(
