@@ -24,7 +24,8 @@ an interruption between the two can only leave the manager without an episode th
 never the file without one the manager learned from.
 Concurrent (``--concurrent K``, :class:`ConcurrentRun`): K episodes of the plan at once, in a
 fixed order, so that one steps while another waits; the same faults end every episode in
-flight at once (each recorded ``aborted``, each run again from its start).
+flight at once (each recorded ``aborted``, each run again from its start; when the run itself
+ends for want of a manager, every attempt in flight is recorded ``aborted`` first).
 Solo: one driver throughout; β is still computed, so the would-be interventions are counted.
 """
 
