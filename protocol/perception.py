@@ -30,6 +30,11 @@ SEVERITY_FEATURE_NAMES: tuple[str, ...] = (
     "color_d0",
 )
 
+#: The unit of an entry that a simulator zeroes (``sim-server --no-context-estimate``, the
+#: ablation without the manager's context estimate): its scale ``0`` before the ``: ``, so that
+#: a manager that needs the entry (the detection features) or was trained on it can refuse it.
+ZEROED_UNIT = "0: always 0 here (the simulator runs without the context estimate)"
+
 #: Largest redmean distance between two 8-bit colours, black vs white: 255·sqrt(8 + 255/256)
 #: ≈ 764.83. Used to scale colour distances to [0, 1] in the manager's features.
 REDMEAN_MAX = 255.0 * math.sqrt(8.0 + 255.0 / 256.0)

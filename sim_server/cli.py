@@ -242,6 +242,7 @@ def run_main(argv: list[str], prog: str = "sim-server run") -> int:
                 args.reply_timeout,
                 observe_detections=args.observe_detections,
                 concurrent=args.concurrent,
+                observe_contexts=not args.no_context_estimate,
             )
             transport = TransportConfig.from_namespace(args)
             link, endpoints = open_link(

@@ -18,10 +18,11 @@ def hello_for(
     reply_timeout_s: float = 2.0,
     observe_detections: bool = False,
     concurrent: int = 1,
+    observe_contexts: bool = True,
 ) -> Hello:
     """The hello of a simulator running ``team`` in ``scenario`` (the observation's layout),
     ``concurrent`` episodes at once."""
-    observer = ObservationBuilder(scenario, team, observe_detections=observe_detections)
+    observer = ObservationBuilder(scenario, team, observe_contexts, observe_detections)
     return make_hello(
         sim_id,
         team=team.name,

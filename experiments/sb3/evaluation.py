@@ -27,7 +27,9 @@ def validation_episodes(n_episodes: int, tasks: Sequence[str]) -> list[tuple[str
 
 def hello_for(env: ManagerEnv) -> Hello:
     """The hello a ``sim-server`` of this env's team and settings would send."""
-    return wire.hello_for(SIM_ID, env.team, env.scenario, env.asking_rule)
+    return wire.hello_for(
+        SIM_ID, env.team, env.scenario, env.asking_rule, observe_contexts=env.observe_contexts
+    )
 
 
 def play_manager(

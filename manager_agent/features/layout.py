@@ -15,7 +15,7 @@ import re
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from protocol.perception import SEVERITY_FEATURE_NAMES
+from protocol.perception import SEVERITY_FEATURE_NAMES, ZEROED_UNIT
 
 #: What each car needs (the simulator's ``car{k}.*`` entries).
 CAR_FIELDS = (
@@ -88,6 +88,16 @@ class Layout:
 
         cars = tuple({f: need(f"car{k}.{f}") for f in CAR_FIELDS} for k in ks)
         contexts = {d: {f: need(f"context.{d}.{f}") for f in CONTEXT_FIELDS} for d in drivers}
+        zeroed = [
+            f"context.{d}"
+            for d in drivers
+            if units[contexts[d]["sensing_radius"].index] == ZEROED_UNIT
+        ]
+        if zeroed:
+            raise ValueError(
+                f"detection features need the drivers' context estimate; the hello says "
+                f"{zeroed[0]}.* is zeroed (the simulator runs without it: --no-context-estimate)"
+            )
         detects = {}
         if any(n.startswith("detects.") for n in names):  # every driver and car, or none
             detects = {(d, k): need(f"detects.{d}.car{k}") for d in drivers for k in ks}

@@ -58,14 +58,24 @@ def ready_folder(folder: str | Path) -> Path:
     return path
 
 
+#: What a network keeps of the hello it was built for, to check every later one against
+#: (:func:`check_hello`); a format-4 checkpoint holds them.
+BUILT_FOR = ("obs_names", "obs_units", "asking_rule")
+
+
+def built_for(hello: Hello) -> dict[str, Any]:
+    """The :data:`BUILT_FOR` fields of ``hello``, as plain data (lists, not tuples)."""
+    return {k: list(v) if isinstance(v := getattr(hello, k), tuple) else v for k in BUILT_FOR}
+
+
 def check_hello(
     hello: Hello, drivers: tuple[str, ...], obs_dim: int, built: dict[str, Any], training: bool
 ) -> None:
     """A hello against what a manager's network was built for: its ``drivers``, ``obs_dim``
-    and ``built``'s ``obs_names`` and ``asking_rule`` (the hello it first met, or a format-4
-    checkpoint's; an older file holds neither, and only the length is checked). Names, not
-    only their count: two layouts of one length (another team's contexts, detections on or
-    off) mean different things to the network. ``training``: a learner also refuses another
+    and ``built``'s ``obs_names``, ``obs_units`` and ``asking_rule`` (the hello it first met, or
+    a format-4 checkpoint's; an older file holds none, and only the length is checked). Names
+    and units, not only their count: two layouts of one length (detections on or off, another
+    speed scale, a zeroed context estimate) mean different things to the network. ``training``: a learner also refuses another
     asking rule (one run would learn from two kinds of decision point); an evaluation may
     deliberately run under another."""
     who = f"simulator {hello.sim_id}"
@@ -85,6 +95,13 @@ def check_hello(
             else "has the same entries in another order"
         )
         raise ValueError(f"{who}'s observation {what} against this manager's network")
+    units = tuple(built.get("obs_units") or ())
+    if units and tuple(hello.obs_units) != units:
+        i = next(i for i, (a, b) in enumerate(zip(hello.obs_units, units, strict=True)) if a != b)
+        raise ValueError(
+            f"{who}'s observation entry {hello.obs_names[i]!r} has unit {hello.obs_units[i]!r}; "
+            f"this manager's network learned it as {units[i]!r}"
+        )
     if not names and len(hello.obs_names) != obs_dim:
         raise ValueError(
             f"{who} has {len(hello.obs_names)} observations; this manager's network takes {obs_dim}"

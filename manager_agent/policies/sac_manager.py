@@ -59,7 +59,8 @@ from protocol import Hello, Intervention
 
 #: 2: the replay's contents, the random streams, seed and wall time; 3: the network's input
 #: (``input_dim``) may differ from the obs (``obs_dim``): the ``features`` setting; 4: the
-#: hello the network was built for (``obs_names``, ``asking_rule``: ``checkpoints.check_hello``).
+#: hello the network was built for (``obs_names``, ``obs_units``, ``asking_rule``:
+#: ``checkpoints.check_hello``).
 #: Formats 2 and 3 still load (their input is the obs; only its length is checked).
 CHECKPOINT_FORMAT = 4
 READS_FORMATS = (2, 3, 4)
@@ -165,7 +166,7 @@ class SACManager(Manager):
         else:
             ckpt.check_hello(hello, self.drivers, self.obs_dim, self.built, not self.greedy)
         if not self.built:  # the first hello met (an older checkpoint kept none)
-            self.built = {"obs_names": list(hello.obs_names), "asking_rule": hello.asking_rule}
+            self.built = ckpt.built_for(hello)
         if self.features is None:  # a restored manager: its net's input must be these
             self._features_for(hello, self.nets.input_dim)
 
@@ -389,7 +390,7 @@ class SACManager(Manager):
     def _restore(self, path: Path, st: dict[str, Any]) -> None:
         obs_dim = int(st["obs_dim"])
         self._build(obs_dim, tuple(st["drivers"]), int(st.get("input_dim", obs_dim)))
-        self.built = {k: st[k] for k in ("obs_names", "asking_rule") if k in st}
+        self.built = {k: st[k] for k in ckpt.BUILT_FOR if k in st}
         n = self.nets
         assert n is not None and self.replay is not None
         ckpt.restore_nets(n, st)

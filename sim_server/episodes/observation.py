@@ -19,6 +19,7 @@ import math
 from typing import TYPE_CHECKING
 
 from protocol import CUES
+from protocol.perception import ZEROED_UNIT
 from sim_server.cars.interaction import CROSS, closest_contact
 from sim_server.episodes.scenario import TASKS
 from sim_server.perception import CONTEXT_FEATURE_NAMES, context_features
@@ -137,7 +138,11 @@ class ObservationBuilder:
             ]
         for d in team.drivers:
             names += [
-                (f"context.{d.name}.{f}", CONTEXT_FEATURE_UNITS[f]) for f in CONTEXT_FEATURE_NAMES
+                (
+                    f"context.{d.name}.{f}",
+                    CONTEXT_FEATURE_UNITS[f] if observe_contexts else ZEROED_UNIT,
+                )
+                for f in CONTEXT_FEATURE_NAMES
             ]
         names += [
             (

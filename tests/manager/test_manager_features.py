@@ -143,12 +143,18 @@ def test_a_hello_without_the_entries_is_one_error():
 
 def test_a_hello_with_some_detections_or_cars_out_of_order_is_one_error():
     """Detections come for every driver and car or for none; cars are numbered 1..K (the
-    features index them by position): a hello otherwise fails at once, not at an event."""
+    features index them by position); the contexts must be estimated, not zeroed: a hello
+    otherwise fails at once, not at an event (nor computes zeros without a word)."""
     hello = next(_points("night1_colorblind1", seeds=SEEDS[:1]))[0]
     names, units = list(hello.obs_names), list(hello.obs_units)
     i = names.index("detects.ai.car1")
     with pytest.raises(ValueError, match=r"need obs entry 'detects.ai.car1'"):
         make_features("detection", hello.drivers, names[:i] + names[i + 1 :], units[:-1])
+    ablated = wire.hello_for(
+        "t", load_team("night1_colorblind1"), Scenario(load_scenario(None)), observe_contexts=False
+    )
+    with pytest.raises(ValueError, match=r"context.human.\* is zeroed \(the simulator runs"):
+        make_features("detection", ablated.drivers, ablated.obs_names, ablated.obs_units)
     renamed = [n.replace("car2.", "car3.") for n in names]
     with pytest.raises(ValueError, match=r"cars numbered 1..2; the hello has \[1, 3\]"):
         make_features("detection", hello.drivers, renamed, units)

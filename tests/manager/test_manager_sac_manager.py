@@ -264,6 +264,10 @@ def _like(**changes) -> Hello:
             r"observation adds 'detects.ai.car1' against",
         ),
         ({"asking_rule": "periodic"}, r"asks under rule 'periodic'; this manager learns under"),
+        (
+            {"obs_units": ("1", "1", "0: always 0 here", "1")},
+            r"entry 'o2' has unit '0: always 0 here'; this manager's network learned it as '1'",
+        ),
     ],
 )
 def test_a_hello_unlike_the_one_the_nets_were_built_for_is_refused(
@@ -287,7 +291,7 @@ def test_an_older_checkpoint_adopts_the_first_hello(tmp_path: Path) -> None:
     m = small()
     play(m, 0)
     st = m.state()
-    del st["obs_names"], st["asking_rule"]
+    del st["obs_names"], st["obs_units"], st["asking_rule"]
     torch.save({**st, "format": 3}, tmp_path / "old.pt")
     old = SACManager(checkpoint=tmp_path / "old.pt")
     play(old, 1)

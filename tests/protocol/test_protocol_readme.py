@@ -328,8 +328,12 @@ def test_every_observation_unit_is_one_of_the_documented_scales() -> None:
     hello = hello_for(
         "s", load_team("night1_colorblind1"), Scenario(load_scenario(None)), observe_detections=True
     )
-    used = {unit.split(": ", 1)[0] for unit in hello.obs_units}
-    assert all(": " in unit and "see perception" not in unit for unit in hello.obs_units)
+    ablated = hello_for(
+        "s", load_team("night1_colorblind1"), Scenario(load_scenario(None)), observe_contexts=False
+    )
+    units = hello.obs_units + ablated.obs_units
+    used = {unit.split(": ", 1)[0] for unit in units}
+    assert all(": " in unit and "see perception" not in unit for unit in units)
     assert used == scales
     assert f"v_max_straight = {DrivingParams().v_max_straight:g} m/s" in obs
     assert f"DIST = {DIST:g} m" in obs and f"TIME = {TIME:g} s" in obs
