@@ -77,23 +77,36 @@ class Agent:
     def _decide(self, asked: list[tuple[int, Decision]], answers: list[str | None]) -> None:
         """One ``decide_batch`` for ``asked``, written into ``answers`` by position. If it
         fails, each decision is asked alone: one simulator's event that the manager cannot
-        decide must not leave the other simulators of the batch without an answer."""
-        try:
-            drivers = self.manager.decide_batch([d for _, d in asked])
-        except Exception as exc:  # a user's manager must not take the agent down
-            if len(asked) == 1:
-                self._manager_failed(exc, 1)
-                return
-            drivers = []
-            for _, decision in asked:
-                try:
-                    drivers.append(self.manager.decide(decision))
-                except Exception as one:
-                    self._manager_failed(one, 1)
-                    drivers.append(None)
+        decide must not leave the other simulators of the batch without an answer. (A manager
+        without its own ``decide_batch`` is asked one decision at a time from the start, so
+        that none is asked twice.)"""
+        decisions = [d for _, d in asked]
+        if type(self.manager).decide_batch is Manager.decide_batch:
+            drivers = self._one_by_one(decisions)
+        else:
+            try:
+                drivers = self.manager.decide_batch(decisions)
+            except Exception as exc:  # a user's manager must not take the agent down
+                drivers = self._one_by_one(decisions)
+                if None not in drivers:  # the batch failed where each decision did not
+                    self._log(
+                        f"manager-agent: {self.manager.name} failed to decide a batch "
+                        f"({type(exc).__name__}: {exc}); answered one decision at a time"
+                    )
         for (i, _), driver in zip(asked, drivers, strict=True):
             answers[i] = driver
             self.stats.decisions += driver is not None
+
+    def _one_by_one(self, decisions: list[Decision]) -> list[str | None]:
+        """Each decision alone; one that fails gets no answer (and one line)."""
+        drivers: list[str | None] = []
+        for decision in decisions:
+            try:
+                drivers.append(self.manager.decide(decision))
+            except Exception as exc:
+                self._manager_failed(exc, 1)
+                drivers.append(None)
+        return drivers
 
     def _manager_failed(self, exc: Exception, n: int, what: str = "decide") -> None:
         self.stats.manager_errors += n

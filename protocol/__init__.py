@@ -35,6 +35,7 @@ from protocol.messages import (
     Intervention,
     Message,
     make_hello,
+    unit_head,
 )
 from protocol.process import StopSignals
 from protocol.simulator_link import (
@@ -106,4 +107,5 @@ __all__ = [
     "make_hello",
     "open_session",
     "query_hellos",
+    "unit_head",
 ]

@@ -341,6 +341,13 @@ MESSAGE_CLASSES: Final[dict[str, type]] = {
 MESSAGE_TYPES: Final = tuple(MESSAGE_CLASSES)
 
 
+def unit_head(unit: str) -> str:
+    """An ``obs_units`` entry's unit or scale, before its description (protocol/README.md, "The
+    observation of sim_server"): ``m/50: distance ...`` -> ``m/50``. Two entries of one head
+    mean the same number, whatever their descriptions say."""
+    return unit.split(": ", 1)[0]
+
+
 def make_hello(
     sim_id: str,
     *,

@@ -72,7 +72,13 @@ def check_sim_args(args: list[str]) -> None:
         raise ValueError(f"sim_args {args}: {' '.join(message.split())}")
 
     parser.error = error  # type: ignore[method-assign]
-    parser.parse_args(args)
+    if parser.parse_args(args).no_context_estimate:
+        # The in-process cells (per-task choice, references, learning curves) would show the
+        # contexts the simulator cells hide: one run would compare two observations.
+        error(
+            "--no-context-estimate: the suite's in-process cells cannot follow it; run that "
+            "ablation with sim-server and manager-agent directly"
+        )
 
 
 def _against(base: Path, value: object) -> object:

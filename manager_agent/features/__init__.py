@@ -18,6 +18,7 @@ Never imports the simulator: everything comes from the hello's names and units.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -32,10 +33,11 @@ from protocol import Hello
 
 FEATURE_KINDS = ("none", "detection", "forecast")
 
-#: The largest input magnitude a network takes. The wire's entries are scaled to about
-#: [-1, 1] (their units); a finite value far beyond (1e300 is valid msgpack and a valid
-#: float64) would overflow float32 in the replay and turn a shared learner's nets into NaN
-#: for every simulator it serves. Such an event is refused, so it spoils only its episode.
+#: The largest Euclidean norm of a network's input. The wire's entries are scaled to about
+#: [-1, 1] (their units), so a real input's norm is about 10 at most; a finite value far beyond
+#: (1e300 is valid msgpack and a valid float64) would overflow float32 in the replay and turn a
+#: shared learner's nets into NaN for every simulator it serves. Such an event is refused, so
+#: it spoils only its own episode. (The norm, ``math.hypot``, is one C call on the hot path.)
 INPUT_BOUND = 1e3
 
 
@@ -57,19 +59,20 @@ class Features:
         return self.obs_dim + len(self.extra_names)
 
     def __call__(self, obs: Sequence[float]) -> tuple[float, ...]:
-        """The input; a ValueError naming the first entry beyond ±INPUT_BOUND (or NaN)."""
+        """The input; a ValueError naming its largest entry (or a NaN) when its norm is
+        beyond INPUT_BOUND."""
         x = tuple(obs)
         if self.layout is not None:
             extra = detection_features(self.layout, obs)
             if self.kind == "forecast":
                 extra += forecast_features(self.layout, obs)
             x = (*x, *extra)
-        if not all(-INPUT_BOUND <= v <= INPUT_BOUND for v in x):
+        if not math.hypot(*x) <= INPUT_BOUND:  # also NaN
             names = self.obs_names + self.extra_names
-            i = next(i for i, v in enumerate(x) if not -INPUT_BOUND <= v <= INPUT_BOUND)
+            i = max(range(len(x)), key=lambda j: math.inf if math.isnan(x[j]) else abs(x[j]))
             raise ValueError(
-                f"input {names[i] if i < len(names) else i} = {x[i]!r} is beyond "
-                f"±{INPUT_BOUND:g} (the wire's entries are scaled to about [-1, 1])"
+                f"input {names[i] if i < len(names) else i} = {x[i]!r}: the input's norm is "
+                f"beyond {INPUT_BOUND:g} (the wire's entries are scaled to about [-1, 1])"
             )
         return x
 

@@ -15,6 +15,7 @@ import re
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+from protocol.messages import unit_head
 from protocol.perception import SEVERITY_FEATURE_NAMES, ZEROED_UNIT
 
 #: What each car needs (the simulator's ``car{k}.*`` entries).
@@ -53,8 +54,7 @@ class Entry:
 
 def unit_scale(unit: str) -> float:
     """The scale of a unit string: ``m/50: ...`` -> 50.0, ``bool: ...`` -> 1.0."""
-    head = unit.split(": ", 1)[0]
-    m = _SCALE.search(head)
+    m = _SCALE.search(unit_head(unit))
     return float(m.group(1)) if m else 1.0
 
 
@@ -91,7 +91,7 @@ class Layout:
         zeroed = [
             f"context.{d}"
             for d in drivers
-            if units[contexts[d]["sensing_radius"].index] == ZEROED_UNIT
+            if unit_head(units[contexts[d]["sensing_radius"].index]) == unit_head(ZEROED_UNIT)
         ]
         if zeroed:
             raise ValueError(

@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from protocol import Hello
+from protocol import Hello, unit_head
 
 LATEST = "latest.pt"
 _SNAPSHOT = re.compile(r"episode-(\d+)\.pt")
@@ -74,8 +74,9 @@ def check_hello(
     """A hello against what a manager's network was built for: its ``drivers``, ``obs_dim``
     and ``built``'s ``obs_names``, ``obs_units`` and ``asking_rule`` (the hello it first met, or
     a format-4 checkpoint's; an older file holds none, and only the length is checked). Names
-    and units, not only their count: two layouts of one length (detections on or off, another
-    speed scale, a zeroed context estimate) mean different things to the network. ``training``: a learner also refuses another
+    and units (their heads, ``protocol.unit_head``: a reworded description changes nothing),
+    not only their count: two layouts of one length (detections on or off, another speed
+    scale, a zeroed context estimate) mean different things to the network. ``training``: a learner also refuses another
     asking rule (one run would learn from two kinds of decision point); an evaluation may
     deliberately run under another."""
     who = f"simulator {hello.sim_id}"
@@ -95,9 +96,10 @@ def check_hello(
             else "has the same entries in another order"
         )
         raise ValueError(f"{who}'s observation {what} against this manager's network")
-    units = tuple(built.get("obs_units") or ())
-    if units and tuple(hello.obs_units) != units:
-        i = next(i for i, (a, b) in enumerate(zip(hello.obs_units, units, strict=True)) if a != b)
+    units = tuple(map(unit_head, built.get("obs_units") or ()))
+    if units and tuple(map(unit_head, hello.obs_units)) != units:
+        heads = map(unit_head, hello.obs_units)
+        i = next(i for i, (a, b) in enumerate(zip(heads, units, strict=True)) if a != b)
         raise ValueError(
             f"{who}'s observation entry {hello.obs_names[i]!r} has unit {hello.obs_units[i]!r}; "
             f"this manager's network learned it as {units[i]!r}"

@@ -44,9 +44,10 @@ class Manager:
 
     def decide_batch(self, decisions: list[Decision]) -> list[str]:
         """Decide for several simulators at once (``manager-agent --batch``); override to run
-        one forward pass for all. Decisions of one episode never share a batch. If it raises,
-        the agent asks ``decide`` for each decision alone (so that one simulator's bad event
-        costs only its own answer): an override should change nothing before it can fail."""
+        one forward pass for all. Decisions of one episode never share a batch. If an override
+        raises, the agent asks ``decide`` for each decision alone (so that one simulator's bad
+        event costs only its own answer): it should change nothing before it can fail. This
+        default is never called by the agent, which then asks ``decide`` one at a time."""
         return [self.decide(d) for d in decisions]
 
     def episode_end(self, hello: Hello, event: Intervention, reward: float) -> None:

@@ -165,10 +165,10 @@ class SACManager(Manager):
             self._build(feats.obs_dim, hello.drivers, feats.input_dim)
         else:
             ckpt.check_hello(hello, self.drivers, self.obs_dim, self.built, not self.greedy)
-        if not self.built:  # the first hello met (an older checkpoint kept none)
-            self.built = ckpt.built_for(hello)
         if self.features is None:  # a restored manager: its net's input must be these
             self._features_for(hello, self.nets.input_dim)
+        if not self.built:  # the first hello taken (an older checkpoint kept none)
+            self.built = ckpt.built_for(hello)
 
     def _features_for(self, hello: Hello, input_dim: int | None = None) -> Features:
         """The network's input for this hello's layout (``SACConfig.features``)."""
@@ -206,18 +206,19 @@ class SACManager(Manager):
 
     def decide_batch(self, decisions: list[Decision]) -> list[str]:
         """One actor forward pass for every decision that needs the policy. Every input is
-        computed before any trace is written, so a decision that raises changes nothing."""
-        actions: list[int | None] = []
-        inputs: list[tuple[float, ...]] = []
-        need: list[tuple[int, tuple[float, ...], bool, random.Random]] = []
-        traces = []
-        for i, decision in enumerate(decisions):
-            trace, action = self._schedule(decision)
-            traces.append(trace)
-            actions.append(action)
-            inputs.append(self._input(decision.event.obs))
-            if action is None:
-                need.append((i, inputs[-1], trace.phase == "greedy", trace.rng))
+        computed before any draw or write, so a decision that raises changes nothing (the
+        agent then asks each alone, and the others draw as they would have)."""
+        traces = [self._trace(d) for d in decisions]
+        inputs = [
+            None if self._kept(t) else self._input(d.event.obs)
+            for d, t in zip(decisions, traces, strict=True)
+        ]
+        actions = [imposed_action(t, self.drivers, self.first_choice) for t in traces]
+        need = [
+            (i, inputs[i], t.phase == "greedy", t.rng)
+            for i, (t, a) in enumerate(zip(traces, actions, strict=True))
+            if a is None
+        ]
         if need:
             _, obs, greedy, rngs = zip(*need, strict=True)
             for (i, *_), a in zip(need, self.act_batch(obs, greedy, rngs), strict=True):
@@ -232,8 +233,8 @@ class SACManager(Manager):
             out.append(self.drivers[action])
         return out
 
-    def _schedule(self, decision: Decision) -> tuple[Trace, int | None]:
-        """The episode's trace, and the action its schedule phase imposes (None: the policy)."""
+    def _trace(self, decision: Decision) -> Trace:
+        """The episode's trace (its schedule phase and random stream)."""
         event = decision.event
         key = (event.sim_id, event.episode)
         trace = self._open.get(key)
@@ -241,7 +242,11 @@ class SACManager(Manager):
             self._ensure(decision.hello)
             phase = "partial" if not self.greedy else "greedy"
             trace = self._open[key] = Trace(phase, self._episode_rng(event))
-        return trace, imposed_action(trace, self.drivers, self.first_choice)
+        return trace
+
+    def _kept(self, trace: Trace) -> bool:
+        """An evaluation's decision that keeps the first choice: it needs no input."""
+        return trace.phase == "greedy" and self.first_choice and trace.first is not None
 
     def act(self, obs: tuple[float, ...] | list[float], greedy: bool = False) -> int:
         """The action index: argmax of pi when greedy, else a draw from pi (own RNG)."""

@@ -248,6 +248,11 @@ def test_a_suite_on_another_map_with_a_three_driver_team_file(tmp_path, capsys):
         ("random_episodes = 4", 'credit = "bogus"', r"\[sac\]: .*credit"),
         ("random_episodes = 4", "nosuch = 1", r"\[sac\]: unknown SAC setting\(s\) \['nosuch'\]"),
         ("reference_processes = 2", 'sim_args = ["--bogus"]', r"sim_args \['--bogus'\]: "),
+        (
+            "reference_processes = 2",
+            'sim_args = ["--no-context-estimate"]',
+            "the suite's in-process cells cannot follow it",
+        ),
     ],
 )
 def test_a_badly_typed_suite_is_one_clear_error(tmp_path, old, new, message):

@@ -59,7 +59,50 @@ def test_a_peer_with_huge_obs_spoils_only_its_own_episodes() -> None:
     assert m.updates > 0 and finite(m)
     assert m.episodes_done == 6  # the honest simulator's, every one learned from
     assert agent.stats.episodes_ended == 12
-    assert any("input o0 = 1e+300 is beyond ±1000" in line for line in lines)
+    assert any("input o0 = 1e+300: the input's norm is beyond 1000" in line for line in lines)
+
+
+def test_a_refused_event_leaves_the_other_simulators_draws_as_they_were() -> None:
+    """In the random phase each episode draws from its own stream: a batch that fails on a
+    hostile event and is asked again decision by decision must give the honest simulator
+    the answers it gets when the events come one at a time (nothing drawn twice)."""
+
+    def answers(batched: bool) -> list[str | None]:
+        m = SACManager(seed=0, solo_episodes=0, random_episodes=100, hidden=8, batch_size=4)
+        agent = Agent(m, log=lambda _line: None)
+        out = []
+        for batch in episodes({"honest": 0.1, "hostile": 1e300}, 3):
+            if batched:
+                out.append(agent.handle_batch(batch)[0])
+            else:
+                each = [agent.handle(h, e) for h, e in batch]  # every event, in order
+                out.append(each[0])
+        return out
+
+    assert answers(batched=True) == answers(batched=False)
+
+
+class _BrokenBatch(Manager):
+    """A manager whose own decide_batch always fails, while decide works."""
+
+    name = "broken-batch"
+
+    def decide(self, decision: Decision) -> str:
+        return "ai"
+
+    def decide_batch(self, decisions: list[Decision]) -> list[str]:
+        raise RuntimeError("a bug in the batched path")
+
+
+def test_a_broken_decide_batch_is_said_not_hidden_by_the_fallback() -> None:
+    lines: list[str] = []
+    agent = Agent(_BrokenBatch(), log=lines.append)
+    batch = next(episodes({"a": 0.1, "b": 0.1}, 1))
+    assert agent.handle_batch(batch) == ["ai", "ai"]
+    assert lines == [
+        "manager-agent: broken-batch failed to decide a batch (RuntimeError: a bug in the "
+        "batched path); answered one decision at a time"
+    ]
 
 
 class _FailsFor(Manager):

@@ -195,6 +195,39 @@ def test_sac_with_detection_features_trains_saves_and_reloads(tmp_path):
         SACManager(checkpoint=tmp_path / "m.pt", features="none")
 
 
+def test_an_older_checkpoint_takes_no_layout_from_a_hello_it_refuses(tmp_path):
+    """A format-3 file keeps no hello: the first hello whose features fit is the layout, not
+    a first one that its features refused (which would then lock out every right hello)."""
+    from experiments.train_inprocess import Rules, hello_for
+    from manager_agent.policies.sac_manager import SACManager
+    from protocol import make_hello
+
+    m, team = _sac_run(tmp_path, features="detection")
+    st = m.state()
+    for key in ("obs_names", "obs_units", "asking_rule"):
+        del st[key]
+    torch.save({**st, "format": 3}, tmp_path / "old.pt")
+    old = SACManager(checkpoint=tmp_path / "old.pt", greedy=True)
+    right = hello_for(team, Scenario(), Rules("periodic", True))
+    names, units = list(right.obs_names), list(right.obs_units)
+    i = names.index("detects.ai.car1")
+    names[i] = "detects.ai.carX"  # same length, a detection entry the features cannot find
+    wrong = make_hello(
+        "t",
+        team=team.name,
+        drivers=right.drivers,
+        tasks=right.tasks,
+        obs_names=names,
+        obs_units=units,
+        asking_rule="periodic",
+    )
+    with pytest.raises(ValueError, match=r"need obs entry 'detects\.ai\.car1'"):
+        old._ensure(wrong)
+    assert old.built == {}
+    old._ensure(right)
+    assert old.built["obs_names"] == list(right.obs_names)
+
+
 def test_a_format_2_checkpoint_still_loads(tmp_path):
     """Format 2 (before ``features``): its network's input is the obs; it loads and plays."""
     from experiments.train_inprocess import Rules, evaluate

@@ -332,7 +332,7 @@ def test_every_observation_unit_is_one_of_the_documented_scales() -> None:
         "s", load_team("night1_colorblind1"), Scenario(load_scenario(None)), observe_contexts=False
     )
     units = hello.obs_units + ablated.obs_units
-    used = {unit.split(": ", 1)[0] for unit in units}
+    used = {messages.unit_head(unit) for unit in units}
     assert all(": " in unit and "see perception" not in unit for unit in units)
     assert used == scales
     assert f"v_max_straight = {DrivingParams().v_max_straight:g} m/s" in obs
