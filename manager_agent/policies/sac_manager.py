@@ -112,6 +112,7 @@ class SACManager(Manager):
         self.replay: PrioritizedReplay | None = None
         self.drivers: tuple[str, ...] = ()
         self.built: dict[str, Any] = {}  # the hello's obs_names and asking_rule the nets fit
+        self._fits: set[tuple] = set()  # hellos (and greedy) check_hello accepted
         self.episodes_done = 0
         self.updates = 0
         self._open: dict[tuple[str, int], Trace] = {}
@@ -163,8 +164,11 @@ class SACManager(Manager):
             self._log.check_drivers(list(hello.drivers))  # before any episode counts
             feats = self._features_for(hello)
             self._build(feats.obs_dim, hello.drivers, feats.input_dim)
-        else:
+        elif (
+            fit := (hello.drivers, hello.obs_names, hello.obs_units, hello.asking_rule, self.greedy)
+        ) not in self._fits:
             ckpt.check_hello(hello, self.drivers, self.obs_dim, self.built, not self.greedy)
+            self._fits.add(fit)  # checked once per layout, not at every episode's start
         if self.features is None:  # a restored manager: its net's input must be these
             self._features_for(hello, self.nets.input_dim)
         if not self.built:  # the first hello taken (an older checkpoint kept none)
