@@ -173,7 +173,7 @@ def _sac_run(tmp_path, **kw):
 
 
 def test_sac_with_detection_features_trains_saves_and_reloads(tmp_path):
-    """The network takes the obs and the features; the checkpoint (format 3) records both
+    """The network takes the obs and the features; the checkpoint (format 4) records both
     lengths, and a greedy reload rebuilds the features from the hello and acts the same."""
     from experiments.train_inprocess import Rules, evaluate, hello_for
     from manager_agent.policies.sac_manager import SACManager
