@@ -84,7 +84,7 @@ def forecast_features(layout: Layout, obs: Sequence[float]) -> list[float]:
     independent draw per half second (the glance lengths are not on the wire: a rough
     horizon, not the simulator's draws). No key car: 1 (nothing to miss)."""
     cars = [_read(c, obs) for c in layout.cars]
-    key = _key_car(cars, _none(layout))
+    key = _key_car(cars, _conflicting(cars, _none(layout)))
     if key is None:
         return [1.0] * len(layout.drivers)
     c = cars[key - 1]
@@ -107,10 +107,9 @@ def _none(layout: Layout) -> float:
     return layout.cars[0]["distance"].scale * (1.0 - 1e-9) if layout.cars else math.inf
 
 
-def _key_car(cars: Sequence[Mapping[str, float]], none: float) -> int | None:
-    """The present car whose path crosses or shares the team's with the smallest
-    interaction distance (its number k), or None."""
-    conflicting = _conflicting(cars, none)
+def _key_car(cars: Sequence[Mapping[str, float]], conflicting: list[int]) -> int | None:
+    """Of the ``conflicting`` cars (present, their path crossing or sharing the team's), the
+    one with the smallest interaction distance (its number k), or None."""
     return min(conflicting, key=lambda k: cars[k - 1]["distance"], default=None)
 
 
@@ -155,7 +154,7 @@ def detection_features(layout: Layout, obs: Sequence[float]) -> list[float]:
     }
     out = [p[(d, k)] for d in layout.drivers for k in range(1, len(cars) + 1)]
     conflicting = _conflicting(cars, _none(layout))
-    key = _key_car(cars, _none(layout))
+    key = _key_car(cars, conflicting)
     if key is None:
         out += [0.0, 0.0] + [1.0] * (2 * len(layout.drivers))
     else:
