@@ -20,7 +20,8 @@ from sac_testlib import CLI, EPISODES, SMALL, csv_rows, resume, same_nets, train
 from manager_agent.learning import checkpoints as ckpt
 from manager_agent.managers.loading import load_manager
 from manager_agent.policies.sac import SACConfig
-from manager_agent.policies.sac_manager import CHECKPOINT_FORMAT, SACManager
+from manager_agent.policies.sac_checkpoints import CHECKPOINT_FORMAT
+from manager_agent.policies.sac_manager import SACManager
 
 SEED = 4
 
