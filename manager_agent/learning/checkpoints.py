@@ -76,9 +76,9 @@ def check_hello(
     a format-4 checkpoint's; an older file holds none, and only the length is checked). Names
     and units (their heads, ``protocol.unit_head``: a reworded description changes nothing),
     not only their count: two layouts of one length (detections on or off, another speed
-    scale, a zeroed context estimate) mean different things to the network. ``training``: a learner also refuses another
-    asking rule (one run would learn from two kinds of decision point); an evaluation may
-    deliberately run under another."""
+    scale, a zeroed context estimate) mean different things to the network. ``training``: a
+    learner also refuses another asking rule (one run would learn from two kinds of decision
+    point); an evaluation may deliberately run under another."""
     who = f"simulator {hello.sim_id}"
     if tuple(hello.drivers) != drivers:
         raise ValueError(
@@ -89,16 +89,16 @@ def check_hello(
         gone = [n for n in names if n not in hello.obs_names]
         new = [n for n in hello.obs_names if n not in names]
         what = (
-            f"lacks {gone[0]!r}" + (f" and {len(gone) - 1} more" if len(gone) > 1 else "")
+            f"lacks {_some(gone)}"
             if gone
-            else f"adds {new[0]!r}" + (f" and {len(new) - 1} more" if len(new) > 1 else "")
+            else f"adds {_some(new)}"
             if new
             else "has the same entries in another order"
         )
         raise ValueError(f"{who}'s observation {what} against this manager's network")
     units = tuple(map(unit_head, built.get("obs_units") or ()))
-    if units and tuple(map(unit_head, hello.obs_units)) != units:
-        heads = map(unit_head, hello.obs_units)
+    heads = tuple(map(unit_head, hello.obs_units))
+    if units and heads != units:
         i = next(i for i, (a, b) in enumerate(zip(heads, units, strict=True)) if a != b)
         raise ValueError(
             f"{who}'s observation entry {hello.obs_names[i]!r} has unit {hello.obs_units[i]!r}; "
@@ -114,6 +114,11 @@ def check_hello(
             f"{who} asks under rule {hello.asking_rule!r}; this manager learns under {rule!r} "
             "(evaluate with greedy = true to run it under another rule)"
         )
+
+
+def _some(names: list[str]) -> str:
+    """The first name, and how many more: ``'a' and 2 more``."""
+    return f"{names[0]!r}" + (f" and {len(names) - 1} more" if len(names) > 1 else "")
 
 
 def clear_stale(folder: str | Path) -> None:
