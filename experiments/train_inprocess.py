@@ -349,6 +349,7 @@ def main(argv: list[str] | None = None) -> int:
         for k, v in (("solo_episodes", args.solo), ("random_episodes", args.random))
         if v is not None or default is not None
     }
+    manager = None
     try:
         team, scenario = load_team(args.team), Scenario(load_scenario(args.scenario))
         manager = SACManager(
@@ -362,14 +363,10 @@ def main(argv: list[str] | None = None) -> int:
             save_path=args.save,
             **{**schedule, **args.settings},
         )
-    except (OSError, ValueError) as exc:
-        print(f"train_inprocess: {exc}", file=sys.stderr)
-        return 2
-    cfg = manager.cfg
-    total = cfg.solo_episodes * len(team.driver_names) + cfg.random_episodes + args.learn
-    seeds = heldout_seeds(args.test_per_task, scenario.tasks)
-    t0 = time.perf_counter()
-    try:
+        cfg = manager.cfg
+        total = cfg.solo_episodes * len(team.driver_names) + cfg.random_episodes + args.learn
+        seeds = heldout_seeds(args.test_per_task, scenario.tasks)
+        t0 = time.perf_counter()
         train(
             manager,
             team,
@@ -391,11 +388,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"training: {total} episodes in {wall:.1f} s")
         if args.goals_out:
             write_goals(args.goals_out, seeds, mine, solos, manager.cfg.to_dict(), total)
-    except ValueError as exc:  # e.g. a resumed network that does not fit this team's hello
+    except (OSError, ValueError) as exc:  # a bad file, a resumed net unlike this team's hello
         print(f"train_inprocess: {exc}", file=sys.stderr)
         return 2
     finally:  # the trained manager is saved whatever failed after its training
-        manager.close()
+        if manager is not None:
+            manager.close()
     return 0
 
 
