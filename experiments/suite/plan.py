@@ -256,10 +256,10 @@ def is_done(cell: Cell, folder: Path) -> bool:
         return curve_complete(suite, folder, cell.job["k"])
     if cell.kind == "choice":
         return choice_kept(suite, folder, _team_spec(cell)) is not None
-    path = folder / cell.outputs[-1]
-    if not holds_test_cell(path, suite, _team_spec(cell)):
+    path, spec = folder / cell.outputs[-1], _team_spec(cell)
+    if not holds_test_cell(path, suite, spec):
         return False
-    choice = choice_kept(suite, folder, _team_spec(cell))
+    choice = choice_kept(suite, folder, spec)
     if cell.kind == "task-best":
         return choice is not None and ran_with(path, {"choice": choice["choice"]})
     if cell.job["reference"] == "lookahead":
